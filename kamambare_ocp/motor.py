@@ -1,0 +1,137 @@
+"""DC motor, gearbox and joint friction at every joint; energy bookkeeping.
+
+Per joint (joint angle ``q``, rate ``qd``, acceleration ``qdd``, armature current ``i``, voltage
+``V``), with ``n`` the gear ratio, ``eta`` the gear efficiency and SI constants ``k_t = k_e``:
+
+* armature (electrical equation):  ``V = R i + L di/dt + k_e n qd``;
+* quasi-static armature (``L`` neglected, ``L/R`` ~ 0.1 ms):  ``i = (V - k_e n qd) / R``;
+* torque on the link:  ``tau = n k_t i - tau_gear - tau_friction - n^2 J_m qdd``.
+
+**Gear efficiency when the motor is driven backwards.**  A constant factor ``tau = eta n k_t i``
+is right while the motor drives the load, but when the load drives the motor (current and rate of
+opposite signs: lowering the leg, braking) it would make the gearbox *create* energy.  The loss is
+modelled instead as a load-dependent Coulomb meshing friction
+
+    ``tau_gear = (1 - eta) n k_t |i| sgn(qd)``,
+
+which equals the catalogue efficiency exactly when motoring (``tau = eta n k_t i``), always
+dissipates (``tau_gear qd >= 0``), keeps the energy balance exact, and is smooth once ``|.|`` and
+``sgn`` are smoothed.  When back-driven it gives an output torque ``(2 - eta) n k_t i`` against
+the ``n k_t i / eta`` of the reverse-efficiency rule (1.25 vs 1.33 for eta = 0.75).
+
+Joint friction (eq. 60): ``tau_friction = c sgn(qd) + b qd`` with ``sgn(x) ~ tanh(x / w)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .robot import Friction, Motor, Robot
+
+#: Smoothing of |i| in the gear loss, A.  sqrt(i^2 + eps^2) - eps (0 at i = 0, >= 0).
+CURRENT_ABS_EPS = 1e-3
+
+
+def smooth_sign(x: ca.SX, width: float) -> ca.SX:
+    """``tanh(x / width)``: the sign function of eq. 60 smoothed over ``width``."""
+    return ca.tanh(x / width)
+
+
+def smooth_abs(x: ca.SX, eps: float = CURRENT_ABS_EPS) -> ca.SX:
+    """``sqrt(x^2 + eps^2) - eps``: |x| smoothed near 0, exact to ``eps`` elsewhere, >= 0."""
+    return ca.sqrt(x**2 + eps**2) - eps
+
+
+@dataclass(frozen=True)
+class JointDrive:
+    """Motor + gearbox + friction of one joint.
+
+    Parameters
+    ----------
+    motor, friction
+        Constants from the robot description.
+    """
+
+    motor: Motor
+    friction: Friction
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> JointDrive:
+        """The drive shared by every joint of the robot."""
+        return cls(robot.motor, robot.friction)
+
+    # --- torques (N m) ---------------------------------------------------------------------
+    def gear_torque(self, i: ca.SX) -> ca.SX:
+        """Ideal gearbox output torque ``n k_t i``."""
+        return self.motor.gear_ratio * self.motor.torque_constant * i
+
+    def gear_loss_torque(self, i: ca.SX, qd: ca.SX) -> ca.SX:
+        """Meshing loss ``(1 - eta) n k_t |i| sgn(qd)`` (dissipative in both directions)."""
+        m = self.motor
+        return (
+            (1 - m.gear_efficiency)
+            * m.gear_ratio
+            * m.torque_constant
+            * smooth_abs(i)
+            * smooth_sign(qd, self.friction.sign_width)
+        )
+
+    def friction_torque(self, qd: ca.SX) -> ca.SX:
+        """Eq. 60, ``c sgn(qd) + b qd``."""
+        f = self.friction
+        return f.coulomb * smooth_sign(qd, f.sign_width) + f.viscous * qd
+
+    def reflected_inertia(self) -> float:
+        """``n^2 J_m`` seen at the joint, kg m^2."""
+        return self.motor.gear_ratio**2 * self.motor.rotor_inertia
+
+    def link_torque(self, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
+        """Torque delivered to the link: ``n k_t i - tau_gear - tau_friction - n^2 J_m qdd``."""
+        return (
+            self.gear_torque(i)
+            - self.gear_loss_torque(i, qd)
+            - self.friction_torque(qd)
+            - self.reflected_inertia() * qdd
+        )
+
+    # --- electrical ------------------------------------------------------------------------
+    def back_emf(self, qd: ca.SX) -> ca.SX:
+        """``k_e n qd``, V."""
+        return self.motor.emf_constant * self.motor.gear_ratio * qd
+
+    def current_rate(self, V: ca.SX, i: ca.SX, qd: ca.SX) -> ca.SX:
+        """``di/dt = (V - R i - k_e n qd) / L``, A/s (full electrical model)."""
+        m = self.motor
+        return (V - m.resistance * i - self.back_emf(qd)) / m.inductance
+
+    def quasi_static_current(self, V: ca.SX, qd: ca.SX) -> ca.SX:
+        """``i = (V - k_e n qd) / R`` (inductance neglected), A."""
+        return (V - self.back_emf(qd)) / self.motor.resistance
+
+    def voltage(self, i: ca.SX, qd: ca.SX, di: ca.SX | float = 0.0) -> ca.SX:
+        """``V = R i + L di/dt + k_e n qd``, V."""
+        m = self.motor
+        return m.resistance * i + m.inductance * di + self.back_emf(qd)
+
+    # --- power (W) -------------------------------------------------------------------------
+    def powers(self, V: ca.SX, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> dict[str, ca.SX]:
+        """Power terms of one joint (W), all elementwise.
+
+        ``electrical = copper + magnetic + gear_loss + friction + rotor_kinetic + link``
+        where ``link = tau qd`` is the mechanical power delivered to the link.
+        """
+        m = self.motor
+        tau = self.link_torque(i, qd, qdd)
+        return {
+            "electrical": V * i,
+            "copper": m.resistance * i**2,
+            "gear_loss": self.gear_loss_torque(i, qd) * qd,
+            "friction": self.friction_torque(qd) * qd,
+            "rotor_kinetic": self.reflected_inertia() * qdd * qd,
+            "link": tau * qd,
+        }
+
+
+__all__ = ["CURRENT_ABS_EPS", "JointDrive", "smooth_abs", "smooth_sign"]
