@@ -21,7 +21,7 @@ from pinocchio_reference import (
 )
 
 from kamambare_ocp.dynamics import air_chain, clinging_chain, forward_kinematics_chain
-from kamambare_ocp.kinematics import LegKinematics
+from kamambare_ocp.kinematics import LegKinematics, hip_position_in_platform
 
 N_SAMPLES = 300
 TOL = 1e-9
@@ -86,18 +86,17 @@ def test_air_frames_match_pinocchio(robot, rng, record_error, frames_fun, leg):
 
 
 def test_air_hips_on_square_corners(robot):
-    """The hip E_l sits at distance L1 from P at the corner angle; x_{P_l} points from E_l to P."""
-    model_frames = {}
+    """The hip E_l sits at distance L1 from P at the corner angle (reference and
+    kinematics.hip_position_in_platform); P is at +L1 along x_E (last row of Table 1)."""
+    L1 = robot.L["L1"]
     for leg in LEGS:
         m = air_model(robot, leg)
         d = m.createData()
         pin.framesForwardKinematics(m, d, np.zeros(4))
-        model_frames[leg] = frame_T(m, d, "E")
-    L1 = robot.L["L1"]
-    for leg, T in model_frames.items():
+        T = frame_T(m, d, "E")
         a = np.radians(robot.platform.corner_angle_deg[leg])
         np.testing.assert_allclose(T[:3, 3], L1 * np.array([np.cos(a), np.sin(a), 0]), atol=1e-12)
-        # P is at +L1 along x_E (last row of Table 1)
+        np.testing.assert_allclose(hip_position_in_platform(robot, leg), T[:3, 3], atol=1e-12)
         np.testing.assert_allclose((inv(T) @ np.r_[0, 0, 0, 1.0])[:3], [L1, 0, 0], atol=1e-12)
 
 
@@ -142,15 +141,21 @@ def test_air_jacobians_match_pinocchio(robot, rng, record_error, leg):
     assert err_t < TOL
 
 
-def test_joint4_turns_the_gripper_about_minus_z(robot, rng):
-    """In the air joint 4 turns the gripper about -z_G = -z_A (inverse of Table 1's +z turn): the
-    LOCAL tip Jacobian's joint-4 column is a pure rotation (0, 0, -1)."""
-    model = air_model(robot, 1)
+@pytest.mark.parametrize("leg", LEGS)
+def test_joint4_turns_the_gripper_about_minus_z(robot, rng, leg):
+    """In the air joint 4 turns the gripper about -z_G = -z_A (inverse of Table 1's +z turn): in
+    the tip frame, the joint-4 column of the tip Jacobian is a pure rotation (0, 0, -1)."""
+    k = LegKinematics(robot, leg)
+    model = air_model(robot, leg)
     data = model.createData()
     fid = model.getFrameId("A")
     for q in _all_configs(robot, rng)[:20]:
         J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
         np.testing.assert_allclose(J[:, 3], [0, 0, 0, 0, 0, -1.0], atol=1e-12)
+        R = _np(k.fk_air(q)[0])[:3, :3]
+        Js = _np(k.jacobian_air_spatial(q))
+        np.testing.assert_allclose(R.T @ Js[:3, 3], [0, 0, -1.0], atol=1e-12)
+        np.testing.assert_allclose(Js[3:, 3], 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("leg", LEGS)
