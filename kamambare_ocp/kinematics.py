@@ -111,9 +111,11 @@ class LegKinematics:
     # ------------------------------------------------------------------ casadi functions
     @cached_property
     def fk_air(self) -> ca.Function:
-        """Leg in the air (eqs. 8-10): ``q (4) -> T_P_A (4x4), p_A (3), p_knee, p_hip2, p_hip1``.
+        """Leg in the air (eqs. 8-10): ``q (4,) -> T_P_A, p_tip, p_gripper_joint, p_knee,
+        p_joint2, p_hip``.
 
-        All positions in the platform frame {P}, m.  ``T_P_A`` is the gripper-tip frame.
+        ``T_P_A`` (4, 4) is the gripper-tip frame; the positions (3,) are the tip A, the gripper
+        joint G, the knee C (joint 3), joint 2 (D) and the hip E (joint 1), all in {P}, m.
         """
         q = ca.SX.sym("q", 4)
         fr = self.T_P_frames(q)
@@ -155,7 +157,11 @@ class LegKinematics:
 
     @cached_property
     def jacobian_air_spatial(self) -> ca.Function:
-        """Spatial Jacobian of the tip frame in {P}: ``q -> J (6x4)`` rows ``[omega; v]``."""
+        """Tip Jacobian in {P}: ``q -> J (6, 4)``, rows ``[omega; v]`` (angular first).
+
+        ``omega`` is the gripper's angular velocity and ``v`` the velocity of the tip point, both
+        in {P} axes (Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian with its rows swapped).
+        """
         q = ca.SX.sym("q", 4)
         T = self.fk_air(q)[0]
         R = rotation(T)

@@ -119,8 +119,10 @@ class JointDrive:
     def powers(self, V: ca.SX, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> dict[str, ca.SX]:
         """Power terms of one joint (W), all elementwise.
 
-        ``electrical = copper + magnetic + gear_loss + friction + rotor_kinetic + link``
-        where ``link = tau qd`` is the mechanical power delivered to the link.
+        ``electrical = copper + d/dt(L i^2 / 2) + gear_loss + friction + rotor_kinetic + link``,
+        where ``link = tau qd`` is the mechanical power delivered to the link and
+        ``rotor_kinetic = n^2 J_m qdd qd``.  The magnetic term needs ``di/dt`` and is left to the
+        caller (it integrates to ``L (i_f^2 - i_0^2) / 2``).
         """
         m = self.motor
         tau = self.link_torque(i, qd, qdd)

@@ -112,6 +112,17 @@ class Motor(_Frozen):
     gear_ratio: float = Field(gt=0)
     gear_efficiency: float = Field(gt=0, le=1)
 
+    @model_validator(mode="after")
+    def _si_constants(self) -> Motor:
+        # In SI units energy conservation makes k_e (V s/rad) equal k_t (N m/A); a mismatch would
+        # let the model create or destroy energy.
+        if abs(self.emf_constant - self.torque_constant) > 1e-9 * self.torque_constant:
+            raise ValueError(
+                f"emf_constant {self.emf_constant} V s/rad must equal torque_constant "
+                f"{self.torque_constant} N m/A in SI units"
+            )
+        return self
+
 
 class Friction(_Frozen):
     """Joint friction of eq. 60: ``c sgn(qdot) + b qdot``, with sgn smoothed by tanh(qdot/width)."""
@@ -194,6 +205,8 @@ def format_validation_error(exc: ValidationError, prefix: str = "") -> InputErro
     loc = ".".join(str(p) for p in err["loc"])
     field = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
     msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
     elif err["type"] == "missing":

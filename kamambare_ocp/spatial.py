@@ -1,7 +1,7 @@
 """Rigid-body transforms and spatial-vector algebra in CasADi (SX/MX) and NumPy alike.
 
-Homogeneous transforms are 4x4 matrices.  Spatial motion vectors are ``[omega; v]`` (angular
-first, as in Featherstone and Pinocchio), forces ``[n; f]``.
+Homogeneous transforms are 4x4 matrices.  Where the package stacks a velocity "twist" it says
+which order it uses (Pinocchio's ``Motion`` is linear first, ``[v; omega]``).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@
 name: kamambare_i
 
 # Table 1, rows in the order of the table (surface -> platform).  Each row gives
-# ^{i-1}T_i = RotX(alpha_prev) TransX(a_prev) RotZ(theta_i + offset) TransZ(d).  Symbolic lengths
+# ^{i-1}T_i = RotX(alpha_prev) TransX(a_prev) RotZ(theta_i) TransZ(d).  Symbolic lengths
 # are written as the link names of Table 2 (L1..L5) and resolved below.
 dh_table:
   - {joint: 4, alpha_prev: 0.0, a_prev: "0", d: L4}
@@ -40,14 +40,17 @@ platform:
   corner_angle_deg: {1: 225.0, 2: 135.0, 3: 45.0, 4: 315.0}
   diagonal_pairs: [[1, 3], [2, 4]]
 
-# ASSUMPTION: joint ranges of the real mechanism (no mechanical data in the paper).  They keep the
-# knee above the gripper, stop the femur from folding through the platform and the hip from
-# turning the leg into its neighbours; see docs/assumptions.md.
+# ASSUMPTION: joint ranges of the real mechanism (no mechanical data in the paper).
+# theta1: the paper's own example forces |theta1| = 106 deg on leg 1 at P(0) (docs/assumptions.md),
+#   so the hip yaw range is +-120 deg; below 135 deg the coxa never points into the square platform.
+# theta2: |theta2| <= 90 deg keeps the femur on the outer side of the hip (no folding over the body).
+# theta3: the knee bends the tibia towards the surface; clinging needs theta3 = -theta2.
+# theta4: tibia roll (gripper yaw), a full turn.
 joint_limits:
-  theta1: [-1.0471975511965976, 1.0471975511965976]   # +-60 deg hip yaw about z_E
-  theta2: [-2.0943951023931953, 2.0943951023931953]   # +-120 deg hip pitch
-  theta3: [-2.0943951023931953, 2.0943951023931953]   # +-120 deg knee
-  theta4: [-3.141592653589793, 3.141592653589793]     # +-180 deg tibia roll (gripper yaw)
+  theta1: [-2.0943951023931953, 2.0943951023931953]   # +-120 deg
+  theta2: [-1.0471975511965976, 1.5707963267948966]   # -60 .. +90 deg
+  theta3: [-2.356194490192345, 0.7853981633974483]    # -135 .. +45 deg
+  theta4: [-3.141592653589793, 3.141592653589793]     # +-180 deg
 
 # Surface and gravity.  {O} has z normal to the surface pointing away from it and y along the
 # climbing direction.  ASSUMPTION: inclination 90 deg = vertical wall (the robot climbs trees and

@@ -1,0 +1,230 @@
+"""Problem files: YAML validated into typed, frozen objects before any model is built.
+
+A problem file has a ``name``, a ``stage`` (``leg_on_air`` or ``pushing_stage``), the common
+sections below, and the section of its stage.  ``robot`` overrides the shipped robot description
+field by field.  Every error is an :class:`~kamambare_ocp.errors.InputError` that names the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import InputError
+from .robot import Robot, default_robot_dict, format_validation_error, robot_from_dict, _deep_merge
+
+TranscriptionMethod = Literal["radau", "hermite_simpson", "trapezoidal"]
+ElectricalModel = Literal["full", "quasi_static"]
+Objective = Literal["copper", "copper_friction", "electrical", "electrical_no_regen"]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Horizon(_Spec):
+    """Duration of the stage (s) and number of collocation intervals."""
+
+    duration: float = Field(gt=0, description="t_f, s")
+    nodes: int = Field(ge=2, le=5000, description="N, number of intervals")
+
+
+class Transcription(_Spec):
+    """Direct collocation scheme.  ``radau`` (Legendre-Gauss-Radau, L-stable) is the default."""
+
+    method: TranscriptionMethod = "radau"
+    degree: int = Field(default=3, ge=1, le=9, description="collocation points per interval (radau)")
+
+
+class Limits(_Spec):
+    """Motor limits, the same for every driven motor."""
+
+    current_max: float = Field(gt=0, description="I_max, A")
+    voltage_max: float = Field(gt=0, description="V_max, V")
+
+
+class Solver(_Spec):
+    """Ipopt settings."""
+
+    max_iter: int = Field(default=1000, ge=1)
+    tol: float = Field(default=1e-8, gt=0)
+    print_level: int = Field(default=5, ge=0, le=12)
+    linear_solver: str = "mumps"
+
+
+class MultiStart(_Spec):
+    """Extra solves from perturbed initial guesses; the best optimum is kept."""
+
+    runs: int = Field(default=0, ge=0, le=200)
+    seed: int = 0
+    perturbation: float = Field(default=0.15, ge=0, description="rad, joint-angle perturbation")
+
+
+class Clearance(_Spec):
+    """Collision margins, m."""
+
+    tip_height: float = Field(default=0.03, ge=0, description="gripper lift at mid-swing")
+    surface: float = Field(default=0.02, ge=0, description="knee/joints above the surface")
+    neighbour: float = Field(default=0.06, ge=0, description="between legs")
+
+
+class PlatformPose(_Spec):
+    """Platform pose on the surface: centre in {O} (m) and yaw about the normal (deg).
+
+    The mobility analysis (docs/closed_chain.md) shows that two clinging legs keep the platform
+    parallel to the surface, so a pose is a position and a yaw.
+    """
+
+    position: tuple[float, float, float]
+    yaw_deg: float = 0.0
+
+    @field_validator("position")
+    @classmethod
+    def _above(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if v[2] <= 0:
+            raise ValueError("the platform centre must be above the surface (z > 0)")
+        return v
+
+
+class SwingLeg(_Spec):
+    """One swinging leg: from its foothold ``start`` to ``target`` (points on the surface, m)."""
+
+    leg: int = Field(ge=1, le=4)
+    start: tuple[float, float]
+    target: tuple[float, float]
+
+
+class LegOnAir(_Spec):
+    """The "leg on the air" stage: the platform still, the listed legs swing."""
+
+    platform: PlatformPose
+    swing: tuple[SwingLeg, ...] = Field(min_length=1, max_length=2)
+    clinging: dict[int, tuple[float, float]] = Field(
+        default_factory=dict, description="footholds of the legs that hold the platform"
+    )
+    gripper_angle_deg: float = Field(
+        default=0.0, description="phi = theta4 of the swinging legs at both ends (section 5: 0)"
+    )
+    clearance: Clearance = Clearance()
+
+    @model_validator(mode="after")
+    def _legs(self) -> LegOnAir:
+        legs = [s.leg for s in self.swing]
+        if len(set(legs)) != len(legs):
+            raise ValueError("a leg is listed twice in swing")
+        for k in self.clinging:
+            if k not in (1, 2, 3, 4):
+                raise ValueError(f"clinging: leg {k} does not exist (legs are 1..4)")
+            if k in legs:
+                raise ValueError(f"clinging: leg {k} cannot both swing and cling")
+        return self
+
+
+class PushingStage(_Spec):
+    """The "pushing stage": two diagonal legs cling, the platform moves (closed chain)."""
+
+    clinging: dict[int, tuple[float, float]] = Field(description="footholds of the two legs")
+    start: tuple[float, float, float] = Field(description="platform centre P(0) in {O}, m")
+    target: tuple[float, float, float] = Field(description="platform centre P(1) in {O}, m")
+    start_yaw_deg: float = Field(description="platform yaw at P(0), deg")
+    passive_joints: tuple[int, ...] = (1,)
+    torque_split: Literal["optimal", "pseudo_inverse"] = "optimal"
+    clearance: Clearance = Clearance()
+
+    @field_validator("clinging")
+    @classmethod
+    def _pair(cls, v: dict[int, tuple[float, float]]) -> dict[int, tuple[float, float]]:
+        legs = sorted(v)
+        if any(k not in (1, 2, 3, 4) for k in legs):
+            raise ValueError(f"legs {legs}: a leg that does not exist (legs are 1..4)")
+        if legs not in ([1, 3], [2, 4]):
+            raise ValueError(f"needs a diagonal pair (1 and 3, or 2 and 4), got {legs}")
+        return v
+
+
+class Problem(_Spec):
+    """A whole problem file."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    stage: Literal["leg_on_air", "pushing_stage"]
+    description: str = ""
+    robot: dict[str, Any] = Field(default_factory=dict)
+    horizon: Horizon
+    transcription: Transcription = Transcription()
+    electrical_model: ElectricalModel = "full"
+    objective: Objective = "copper"
+    limits: Limits
+    singularity_margin: float | None = Field(default=None, ge=0)
+    solver: Solver = Solver()
+    multistart: MultiStart = MultiStart()
+    leg_on_air: LegOnAir | None = None
+    pushing_stage: PushingStage | None = None
+
+    @model_validator(mode="after")
+    def _stage_section(self) -> Problem:
+        if self.stage == "leg_on_air" and self.leg_on_air is None:
+            raise ValueError("stage leg_on_air needs a leg_on_air section")
+        if self.stage == "pushing_stage" and self.pushing_stage is None:
+            raise ValueError("stage pushing_stage needs a pushing_stage section")
+        return self
+
+    def resolved_robot(self) -> Robot:
+        """The robot description with this problem's overrides applied."""
+        return robot_from_dict(_deep_merge(default_robot_dict(), self.robot), prefix="robot")
+
+    def with_overrides(self, **changes: Any) -> Problem:
+        """A copy with nested fields replaced, e.g. ``with_overrides(horizon={"nodes": 50})``."""
+        data = _deep_merge(self.model_dump(mode="python"), changes)
+        return problem_from_dict(data)
+
+
+def problem_from_dict(data: Any) -> Problem:
+    """Validate a dictionary into a :class:`Problem`; robot overrides are validated too."""
+    if not isinstance(data, dict):
+        raise InputError("", "a problem file must be a YAML mapping of keys to values")
+    try:
+        problem = Problem.model_validate(data)
+    except ValidationError as exc:
+        err = format_validation_error(exc)
+        raise err from None
+    problem.resolved_robot()
+    return problem
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate a problem file (raises :class:`InputError` with a one-line reason)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise InputError(str(p), f"cannot read file ({exc.strerror or exc.__class__.__name__})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise InputError(str(p), f"malformed YAML{where}") from None
+    return problem_from_dict(data)
+
+
+__all__ = [
+    "Clearance",
+    "ElectricalModel",
+    "Horizon",
+    "LegOnAir",
+    "Limits",
+    "MultiStart",
+    "Objective",
+    "PlatformPose",
+    "Problem",
+    "PushingStage",
+    "Solver",
+    "SwingLeg",
+    "Transcription",
+    "TranscriptionMethod",
+    "load_problem",
+    "problem_from_dict",
+]

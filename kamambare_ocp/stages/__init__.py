@@ -1,0 +1,1 @@
+"""Optimal-control problems of the gait stages."""

@@ -1,0 +1,90 @@
+"""Pieces shared by the stage OCPs: motor columns, energies, objective integrands."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..motor import JointDrive
+from ..spec import Objective
+
+#: smoothing of max(P, 0) in the no-regeneration objective, W
+REGEN_SMOOTHING = 1e-3
+
+
+def objective_integrand(
+    objective: Objective, drive: JointDrive, V: ca.SX, i: ca.SX, qd: ca.SX
+) -> ca.SX:
+    """Integrand (W) of the selected objective, summed over the motors in ``V, i, qd``.
+
+    ``copper``: ``sum R i^2``; ``copper_friction``: plus gear and joint friction losses;
+    ``electrical``: ``sum V i`` (regeneration recovered); ``electrical_no_regen``:
+    ``sum max(V i, 0)`` (smoothed), i.e. energy fed back by a motor is lost.
+    """
+    R = drive.motor.resistance
+    if objective == "copper":
+        return ca.sum1(R * i**2)
+    if objective == "copper_friction":
+        loss = R * i**2 + drive.gear_loss_torque(i, qd) * qd + drive.friction_torque(qd) * qd
+        return ca.sum1(loss)
+    p = V * i
+    if objective == "electrical":
+        return ca.sum1(p)
+    if objective == "electrical_no_regen":
+        return ca.sum1(0.5 * (p + ca.sqrt(p**2 + REGEN_SMOOTHING**2)))
+    raise ValueError(f"unknown objective {objective!r}")
+
+
+def power_function(drive: JointDrive, n: int) -> ca.Function:
+    """``(V, i, qd, qdd) -> power terms (n,) each``: electrical, copper, gear_loss, friction,
+    rotor_kinetic, link (see :meth:`JointDrive.powers`)."""
+    V, i, qd, qdd = (ca.SX.sym(k, n) for k in ("V", "i", "qd", "qdd"))
+    p = drive.powers(V, i, qd, qdd)
+    names = list(p)
+    return ca.Function("powers", [V, i, qd, qdd], [p[k] for k in names], ["V", "i", "qd", "qdd"], names)
+
+
+def energy_terms(
+    drive: JointDrive,
+    w: np.ndarray,
+    V: np.ndarray,
+    i: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+) -> dict[str, float]:
+    """Integrals (J) of the power terms over the grid with quadrature weights ``w`` (P,).
+
+    ``V, i, qd, qdd`` are ``(n, P)``.  Adds ``regenerated`` (J fed back, >= 0) and
+    ``electrical_positive`` (J drawn from the supply when regeneration is lost).
+    """
+    n, P = V.shape
+    f = power_function(drive, n).map(P)
+    out = f(V, i, qd, qdd)
+    names = ["electrical", "copper", "gear_loss", "friction", "rotor_kinetic", "link"]
+    res = {k: float(np.array(v).sum(axis=0) @ w) for k, v in zip(names, out, strict=True)}
+    pe = V * i
+    res["electrical_positive"] = float(np.maximum(pe, 0).sum(axis=0) @ w)
+    res["regenerated"] = float(-np.minimum(pe, 0).sum(axis=0) @ w)
+    res["copper_friction"] = res["copper"] + res["gear_loss"] + res["friction"]
+    return res
+
+
+def quadrature_weights(grid) -> np.ndarray:  # noqa: ANN001 - Grid, avoids an import cycle
+    """The NLP's quadrature weights on the point grid (P,), s."""
+    from ..transcription import _scheme_matrices
+
+    return np.array(_scheme_matrices(grid)[2]).ravel()
+
+
+def smooth_bump(s: np.ndarray) -> np.ndarray:
+    """``sin(pi s)``: a perturbation that vanishes at both ends."""
+    return np.sin(np.pi * s)
+
+
+def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest-to-rest quintic ``10 s^3 - 15 s^4 + 6 s^5`` and its first two derivatives."""
+    return (
+        10 * s**3 - 15 * s**4 + 6 * s**5,
+        30 * s**2 - 60 * s**3 + 30 * s**4,
+        60 * s - 180 * s**2 + 120 * s**3,
+    )
