@@ -74,11 +74,10 @@ def in_range(theta: np.ndarray, rng: tuple[float, float] | None, tol: float = 0.
     if rng is None:
         return np.ones(theta.shape, dtype=bool)
     lo, hi = rng
-    ok = np.zeros(theta.shape, dtype=bool)
-    for k in range(-2, 3):
-        t = theta + TWO_PI * k
-        ok |= (t >= lo - tol) & (t <= hi + tol)
-    return ok
+    width = hi - lo + 2.0 * tol
+    if width >= TWO_PI:
+        return np.isfinite(theta)
+    return np.mod(theta - (lo - tol), TWO_PI) <= width
 
 
 def _wrap_into(theta: float, rng: tuple[float, float] | None) -> float:
@@ -186,18 +185,25 @@ def _is_boundary(
 
 
 def _bisect(
-    c: _Candidate, inside: Predicate, t_in: float, t_out: float, domain: Predicate | None = None
-) -> float:
-    """Last parameter on the boundary between ``t_in`` (on it) and ``t_out`` (off it)."""
-    a, b = t_in, t_out
-    for _ in range(100):
-        if abs(b - a) <= CUT_TOL:
+    c: _Candidate,
+    inside: Predicate,
+    t_in: np.ndarray,
+    t_out: np.ndarray,
+    domain: Predicate | None = None,
+) -> np.ndarray:
+    """Last parameters on the boundary between ``t_in`` (on it) and ``t_out`` (off it), for all
+    the cut points of one curve at once (vectorised bisection to :data:`CUT_TOL`)."""
+    a = np.asarray(t_in, dtype=float).copy()
+    b = np.asarray(t_out, dtype=float).copy()
+    if a.size == 0:
+        return a
+    for _ in range(200):
+        if np.max(np.abs(b - a)) <= CUT_TOL:
             break
         m = 0.5 * (a + b)
-        if _is_boundary(c, np.array([m]), inside, domain)[0]:
-            a = m
-        else:
-            b = m
+        on = _is_boundary(c, m, inside, domain)
+        a = np.where(on, m, a)
+        b = np.where(on, b, m)
     return a
 
 
@@ -213,6 +219,7 @@ def _extract(
         n = max(3, math.ceil((c.t1 - c.t0) * c.speed / resolution) + 1)
         t = np.linspace(c.t0, c.t1, n)
         flag = _is_boundary(c, t, inside, domain)
+        runs = []
         i = 0
         while i < n:
             if not flag[i]:
@@ -221,17 +228,26 @@ def _extract(
             j = i
             while j + 1 < n and flag[j + 1]:
                 j += 1
+            runs.append((i, j))
+            i = j + 1
+        starts = [(k, i) for k, (i, _) in enumerate(runs) if i > 0]
+        ends = [(k, j) for k, (_, j) in enumerate(runs) if j < n - 1]
+        cut_in = np.array([t[i] for _, i in starts] + [t[j] for _, j in ends])
+        cut_out = np.array([t[i - 1] for _, i in starts] + [t[j + 1] for _, j in ends])
+        cuts = _bisect(c, inside, cut_in, cut_out, domain)
+        first = {k: cuts[m] for m, (k, _) in enumerate(starts)}
+        last = {k: cuts[len(starts) + m] for m, (k, _) in enumerate(ends)}
+        for k, (i, j) in enumerate(runs):
             ts = list(t[i : j + 1])
-            if i > 0:
-                ts.insert(0, _bisect(c, inside, t[i], t[i - 1], domain))
-            if j < n - 1:
-                ts.append(_bisect(c, inside, t[j], t[j + 1], domain))
+            if k in first:
+                ts.insert(0, first[k])
+            if k in last:
+                ts.append(last[k])
             tt = np.array(sorted(set(ts)))
             if tt.size >= 2:
                 out.append(
                     BoundaryCurve(c.kind, c.joint, c.value, tt, c.fn(tt), c.center, c.radius)
                 )
-            i = j + 1
     return out
 
 
@@ -1218,64 +1234,69 @@ def _closed_chain_curves(
     resolution: float,
     use_joint_limits: bool,
 ) -> list[ClosedChainCurve]:
+    """Coupler curves at height z for every knee-branch pair and assembly mode."""
     L = robot.L
     out = []
     for bj in (0, 1):
         for bk in (0, 1):
+            if bj == 1 and _branch_theta3(robot, footholds[legs[0]], z, 0) == _branch_theta3(
+                robot, footholds[legs[0]], z, 1
+            ):
+                continue
+            th3j = _branch_theta3(robot, footholds[legs[0]], z, bj)
+            rj = abs(L["L2"] + L["L3"] * math.cos(th3j))
+            n = max(73, math.ceil(TWO_PI * max(rj, 0.05) * 4 / resolution) + 1)
+            u = np.linspace(-math.pi, math.pi, n)
             for asm in (1, -1):
-                rj = abs(
-                    L["L2"] + L["L3"] * math.cos(_branch_theta3(robot, footholds[legs[0]], z, bj))
-                )
-                n = max(73, math.ceil(TWO_PI * max(rj, 0.05) * 4 / resolution) + 1)
-                u = np.linspace(-math.pi, math.pi, n)
 
-                def valid_at(uu: float, bj: int = bj, bk: int = bk, asm: int = asm) -> bool:
-                    return bool(
-                        closed_chain_configuration(
-                            robot,
-                            legs,
-                            footholds,
-                            z,
-                            np.array([uu]),
-                            (bj, bk),
-                            asm,
-                            use_joint_limits,
-                        )[3][0]
+                def cfg(uu: np.ndarray, bj: int = bj, bk: int = bk, asm: int = asm) -> tuple:
+                    return closed_chain_configuration(
+                        robot, legs, footholds, z, uu, (bj, bk), asm, use_joint_limits
                     )
 
-                P, yaw, qs, valid = closed_chain_configuration(
-                    robot, legs, footholds, z, u, (bj, bk), asm, use_joint_limits
-                )
+                valid = cfg(u)[3]
+                runs = []
                 i = 0
                 while i < n:
                     if not valid[i]:
                         i += 1
                         continue
-                    jj = i
-                    while jj + 1 < n and valid[jj + 1]:
-                        jj += 1
-                    us = list(u[i : jj + 1])
-                    for a, b, front in (
-                        (u[i], u[i - 1], True),
-                        (u[jj], u[jj + 1] if jj + 1 < n else None, False),
-                    ):
-                        if b is None or (front and i == 0):
-                            continue
-                        lo, hi = a, b
-                        for _ in range(60):
-                            if abs(hi - lo) < CUT_TOL:
-                                break
-                            m = 0.5 * (lo + hi)
-                            lo, hi = (m, hi) if valid_at(m) else (lo, m)
-                        if front:
-                            us.insert(0, lo)
-                        else:
-                            us.append(lo)
+                    j = i
+                    while j + 1 < n and valid[j + 1]:
+                        j += 1
+                    runs.append((i, j))
+                    i = j + 1
+                if not runs:
+                    continue
+                # a run that wraps through u = +-pi is joined with the first one
+                if len(runs) > 1 and runs[0][0] == 0 and runs[-1][1] == n - 1:
+                    i0, j0 = runs.pop()
+                    i1, j1 = runs[0]
+                    runs[0] = (i0 - n, j1)
+                starts = [(k, i % n) for k, (i, _) in enumerate(runs) if i != 0]
+                ends = [(k, j) for k, (_, j) in enumerate(runs) if j < n - 1]
+                lo = np.array([u[i] for _, i in starts] + [u[j] for _, j in ends])
+                hi = np.array([u[i - 1] for _, i in starts] + [u[j + 1] for _, j in ends])
+                for _ in range(200):
+                    if lo.size == 0 or np.max(np.abs(hi - lo)) < CUT_TOL:
+                        break
+                    m = 0.5 * (lo + hi)
+                    ok = cfg(m)[3]
+                    lo = np.where(ok, m, lo)
+                    hi = np.where(ok, hi, m)
+                first = {k: lo[m] for m, (k, _) in enumerate(starts)}
+                last = {k: lo[len(starts) + m] for m, (k, _) in enumerate(ends)}
+                for k, (i, j) in enumerate(runs):
+                    if i < 0:
+                        us = list(u[i + n : n - 1] - TWO_PI) + list(u[0 : j + 1])
+                    else:
+                        us = list(u[i : j + 1])
+                    if k in first:
+                        us.insert(0, first[k] - (TWO_PI if i < 0 else 0.0))
+                    if k in last:
+                        us.append(last[k])
                     uu = np.array(us)
-                    P2, yaw2, qs2, v2 = closed_chain_configuration(
-                        robot, legs, footholds, z, uu, (bj, bk), asm, use_joint_limits
-                    )
-                    keep = v2
+                    P2, yaw2, qs2, keep = cfg(uu)
                     if keep.sum() >= 2:
                         out.append(
                             ClosedChainCurve(
@@ -1288,7 +1309,6 @@ def _closed_chain_curves(
                                 {l: qs2[l][keep] for l in legs},
                             )
                         )
-                    i = jj + 1
     return out
 
 
