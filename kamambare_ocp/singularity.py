@@ -412,6 +412,19 @@ def clinging_hip_position(robot: Robot, leg: int, q: ca.SX, p_A: ca.SX) -> ca.SX
     return p_A + ca.vertcat(0, 0, robot.L["L5"]) + T_G_E[:3, 3]
 
 
+def clinging_hip_function(robot: Robot, leg: int) -> ca.Function:
+    """``q (4,), p_A (3,) -> E (3,)``: hip of a clinging leg in {O} (m), gripper yaw 0."""
+    q = ca.SX.sym("q", 4)
+    pA = ca.SX.sym("p_A", 3)
+    return ca.Function(
+        f"hip_clinging_leg{leg}",
+        [q, pA],
+        [clinging_hip_position(robot, leg, q, pA)],
+        ["q", "p_A"],
+        ["E"],
+    )
+
+
 def hip_jacobian_clinging_function(robot: Robot, leg: int) -> ca.Function:
     """``J_q,l`` of eqs. 38-39 from the DH chain: ``q (4,) -> J (3, 3)``, m/rad.
 
@@ -489,6 +502,42 @@ def euler_rate_matrix(phi, theta):  # noqa: ANN001, ANN201
     c, s = ca.cos(phi), ca.sin(phi)
     st, ct = ca.sin(theta), ca.cos(theta)
     return ca.vertcat(ca.horzcat(0, -s, st * c), ca.horzcat(0, c, st * s), ca.horzcat(1, 0, ct))
+
+
+def euler_frame_matrix(frame: str | np.ndarray) -> np.ndarray:
+    """``^O R_O'`` of an Euler reference frame: ``"surface"``, ``"rotated"`` or a 3x3 array."""
+    if isinstance(frame, str):
+        if frame not in EULER_FRAMES:
+            raise ValueError(f"frame must be one of {sorted(EULER_FRAMES)} or a 3x3 rotation")
+        return EULER_FRAMES[frame]
+    R = np.asarray(frame, dtype=float)
+    if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-12):
+        raise ValueError("frame must be a 3x3 rotation matrix")
+    return R
+
+
+def euler_singularity(
+    R_O_P: np.ndarray, frame: str | np.ndarray = "surface"
+) -> tuple[np.ndarray, float]:
+    """Z-Y-Z angles of the platform in an Euler reference frame and ``det J_x2``.
+
+    Parameters
+    ----------
+    R_O_P
+        (3, 3) platform orientation in {O}.
+    frame
+        The reference frame {O'} (:func:`euler_frame_matrix`).
+
+    Returns
+    -------
+    tuple
+        ``(phi', theta', psi')`` (3,) rad of ``^O' R_P`` (branch theta' in [0, pi]) and
+        ``det J_x2 = det(^O R_O' E(phi', theta')) = -sin(theta')``.
+    """
+    R_ref = euler_frame_matrix(frame)
+    ang = np.array(zyz_angles(ca.DM(R_ref.T @ np.asarray(R_O_P, dtype=float))), dtype=float).ravel()
+    E = np.array(euler_rate_matrix(ang[0], ang[1]), dtype=float)
+    return ang, float(np.linalg.det(R_ref @ E))
 
 
 def omega_f(Y):  # noqa: ANN001, ANN201
@@ -722,6 +771,7 @@ def closed_chain_singularity_measures(
 __all__ = [
     "EULER_FRAMES",
     "ROTATED_EULER_FRAME",
+    "clinging_hip_function",
     "clinging_hip_position",
     "clinging_leg_singularity_margin_function",
     "closed_chain_function",
@@ -729,7 +779,9 @@ __all__ = [
     "det_jq_closed_form",
     "eq52_theta3_solutions",
     "eq58_theta2_solutions",
+    "euler_frame_matrix",
     "euler_rate_matrix",
+    "euler_singularity",
     "hip_jacobian_clinging_function",
     "jq_det_scale",
     "leg_det_closed_form",

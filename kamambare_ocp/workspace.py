@@ -1129,6 +1129,26 @@ class PlatformWorkspace:
         hi = min(self.footholds[l][2] + self.leg_sections[l].z_range[1] for l in self.legs)
         return lo, hi
 
+    def section_bound_residual(self, curve: BoundaryCurve) -> np.ndarray:
+        """How far the points ``(h, z_rel)`` of a per-leg section curve are from its bound (m).
+
+        ``theta1`` curves: ``|h - sqrt(rho_c^2 + L1^2 + 2 rho_c L1 cos(value))|`` with ``rho_c``
+        from the height (the nearer knee branch); ``theta3`` segments:
+        ``|z_rel - (L4 + L5 + L3 sin(value))|``.
+        """
+        L = self.robot.L
+        L1, L2, L3 = L["L1"], L["L2"], L["L3"]
+        h, z = curve.points[:, 0], curve.points[:, 1]
+        if curve.joint == "theta3":
+            return np.abs(z - (L["L4"] + L["L5"] + L3 * math.sin(curve.value)))
+        s3 = np.clip((z - L["L4"] - L["L5"]) / L3, -1.0, 1.0)
+        res = np.full(len(h), np.inf)
+        for c3 in (np.sqrt(1.0 - s3**2), -np.sqrt(1.0 - s3**2)):
+            rho = L2 + L3 * c3
+            hb = np.sqrt(np.maximum(0.0, rho**2 + L1**2 + 2 * rho * L1 * math.cos(curve.value)))
+            res = np.minimum(res, np.abs(h - hb))
+        return res
+
     def slice_bound_residual(self, sl: PlatformSlice, curve: BoundaryCurve) -> np.ndarray:
         """|h_l - bound| (m) at the points of a slice curve, with the bound recomputed in closed
         form (:func:`platform_leg_h_bounds`) for the curve's leg at the slice height."""
