@@ -99,7 +99,12 @@ def plot_leg_workspace_3d(ws: LegWorkspace, path: str | Path, n_theta1: int = 41
     ax = fig.add_subplot(projection="3d")
     th = np.linspace(ws.theta1_range[0], ws.theta1_range[1], n_theta1)
     for i, c in enumerate(ws.section_curves):
-        pts = ws.from_section(c.points[:, None, 0], c.points[:, None, 1], th[None, :])
+        # a surface mesh needs far fewer points than the boundary resolution
+        idx = np.unique(
+            np.r_[np.arange(0, len(c.points), max(1, len(c.points) // 30)), -1 % len(c.points)]
+        )
+        pc = c.points[idx]
+        pts = ws.from_section(pc[:, None, 0], pc[:, None, 1], th[None, :])
         ax.plot_surface(
             pts[..., 0],
             pts[..., 1],

@@ -578,15 +578,25 @@ class LegWorkspace:
         """Per point of ``curve`` (section coordinates), how far the bound is from equality.
 
         The distance to the curve's circle (m) and, over the closed-form IK solutions of the
-        point, the smallest ``|theta_joint - value|`` (rad, mod 2 pi), whichever is larger.
+        point, the smallest ``|theta_joint - value|`` (rad, mod 2 pi), whichever is larger.  On
+        the singular arcs ``theta3 = +-pi/2`` the knee angle is only defined to ~sqrt(eps) by the
+        position, so there the residual is ``|s3(point) - sin(value)|`` (the reach bound
+        ``|DA| = L3 + Lb4`` or ``|Lb4 - L3|``) instead.
         """
-        p = curve.points
-        if curve.kind.endswith("[mirrored]"):
-            p = np.stack([-p[:, 0], p[:, 1]], axis=1)
+        mirrored = curve.kind.endswith("[mirrored]")
+        p = (
+            np.stack([-curve.points[:, 0], curve.points[:, 1]], axis=1)
+            if mirrored
+            else curve.points
+        )
         res = np.zeros(len(p))
         if curve.center is not None:
-            c = curve.center if not curve.kind.endswith("[mirrored]") else curve.center * [-1, 1]
+            c = curve.center * [-1.0, 1.0] if mirrored else curve.center
             res = np.abs(np.linalg.norm(p - c, axis=1) - curve.radius)
+        if curve.joint == "theta3" and abs(abs(curve.value) - math.pi / 2) < 1e-15:
+            L2, L3, Lb4 = _leg_lengths(self.robot)
+            s3 = ((p[:, 0] - L2) ** 2 + p[:, 1] ** 2 - L3**2 - Lb4**2) / (2 * L3 * Lb4)
+            return np.maximum(res, np.abs(s3 - math.sin(curve.value)))
         idx = {"theta2": 0, "theta3": 1}[curve.joint]
         for i, (rho, zeta) in enumerate(p):
             sols = leg_section_ik(self.robot, float(rho), float(zeta))
