@@ -715,6 +715,11 @@ def closed_chain_singularity_measures(
         * ``combined_<f>`` = max(|det_Jq| normalised, |det_Jx_corrected| normalised): near 0
           only where both kinds vanish together (section 3.1.3);
 
+        ``sigma_min_locked_actuators`` (m/rad): smallest singular value of the passive hip-joint
+        screws of the legs (6 x n, angular rows scaled by L1); 0 only if the platform could move
+        with every actuator locked -- the physical direct-kinematics singularity, which needs
+        collinear hip axes and so never occurs with the platform's hips apart;
+
         and ``closure_position`` (m), ``closure_rotation`` (largest over the legs).
     """
     legs_t = tuple(int(l) for l in legs)
@@ -754,6 +759,11 @@ def closed_chain_singularity_measures(
                 Jl = Jfull[:, :, 4 * i : 4 * i + 4].copy()
                 Jl[:, :3, :] *= L1
                 out[f"sigma_min_leg{l}_full"] = svd_measures(Jl)["sigma_min"]
+            # actuators locked: the platform can only turn about each passive hip axis; it moves
+            # iff those screws are dependent (a real type-II singularity)
+            xi = np.stack([Jfull[:, :, 4 * i] for i in range(n)], axis=2)
+            xi[:, :3, :] *= L1
+            out["sigma_min_locked_actuators"] = svd_measures(xi)["sigma_min"]
             out["det_Jq"] = np.prod([out[f"det_Jq_leg{l}"] for l in legs_t], axis=0)
             sv = svd_measures(Jq)
             out["Jq_cond"] = sv["cond"]

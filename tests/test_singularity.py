@@ -269,6 +269,9 @@ def test_eq23_sign_counterexample(robot):
         T = np.array(kin.fk_clinging(q, np.zeros(3), 0))
         ang, _ = sing.euler_singularity(T[:3, :3])
         assert abs(math.cos(ang[1]) - math.cos(q[1] + q[2])) < 1e-14
+        # ^O R_P = Rz(theta4) Ry(-theta23) Rz(theta1 - beta_l): eqs. 24-25 up to beta_l
+        R = num(zyz_matrix(q[3], -(q[1] + q[2]), q[0] - kin.beta))
+        assert np.allclose(R, T[:3, :3], atol=1e-14)
 
 
 def test_paper_jx_is_identically_singular_and_corrected_is_not(robot, stance, record_error):
@@ -289,6 +292,7 @@ def test_paper_jx_is_identically_singular_and_corrected_is_not(robot, stance, re
     assert np.allclose(m["det_Jx_corrected_surface"], 0.0, atol=1e-15)
     assert np.allclose(m["theta_P_rotated"], math.pi / 2, atol=1e-14)
     assert np.all(m["Jx_corrected_sigma_min_rotated"] > 1e-3)
+    assert np.all(m["sigma_min_locked_actuators"] > 0.1)  # no physical type-II singularity
     # combined: never both singular in the rotated frame
     assert np.all(m["combined_rotated"] > 0.1)
     for leg in (1, 3):
