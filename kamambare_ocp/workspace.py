@@ -320,7 +320,8 @@ class LeastSquaresIK:
         return best_x, best
 
 
-def _seed_grid(ranges: list[tuple[float, float]], per_joint: int) -> np.ndarray:
+def seed_grid(ranges: list[tuple[float, float]], per_joint: int) -> np.ndarray:
+    """IK seeds: a grid of ``per_joint`` interior values per range -> (per_joint^n, n), rad."""
     axes = [np.linspace(lo, hi, per_joint + 2)[1:-1] for lo, hi in ranges]
     return np.array(np.meshgrid(*axes, indexing="ij")).reshape(len(ranges), -1).T
 
@@ -344,7 +345,7 @@ def leg_air_ik(robot: Robot, leg: int, use_joint_limits: bool = True) -> LeastSq
 def leg_air_ik_seeds(robot: Robot, use_joint_limits: bool = True, per_joint: int = 3) -> np.ndarray:
     """A grid of seeds (per_joint^3, 3) inside the joint ranges."""
     rng = joint_ranges(robot, use_joint_limits)[:3]
-    return _seed_grid([r if r is not None else (-math.pi, math.pi) for r in rng], per_joint)
+    return seed_grid([r if r is not None else (-math.pi, math.pi) for r in rng], per_joint)
 
 
 def platform_leg_ik(robot: Robot, leg: int, use_joint_limits: bool = True) -> LeastSquaresIK:
@@ -620,8 +621,9 @@ class LegWorkspace:
     def surface_points(self, n_theta1: int = 49) -> np.ndarray:
         """Section boundary revolved over the theta1 range: (M, n_theta1, 3) in {P}, m.
 
-        Only the part with ``rho >= 0`` is kept on the side the coxa points to and the part with
-        ``rho <= 0`` on the other (both come out of the same revolution).
+        Points with ``rho > 0`` land on the side the coxa points to, those with ``rho < 0`` on
+        the other; where both sides' sectors overlap (|theta1| range > pi) some of these surfaces
+        are interior (the exact section there is :attr:`folded_curves`).
         """
         pts, _ = self.boundary_points()
         th = np.linspace(self.theta1_range[0], self.theta1_range[1], n_theta1)
@@ -1453,6 +1455,7 @@ __all__ = [
     "leg_air_ik_seeds",
     "leg_section_contains",
     "leg_section_ik",
+    "seed_grid",
     "paper_eq16_17",
     "paper_eq28",
     "paper_eq34",

@@ -235,7 +235,7 @@ def test_platform_leg_inside_outside_numerical_ik(robot, plat_ws, footholds, rec
     leg = 1
     A = footholds[leg]
     ik = ws_mod.platform_leg_ik(robot, leg)
-    seeds = ws_mod._seed_grid(robot.joint_limits.as_list(), 2)
+    seeds = ws_mod.seed_grid(robot.joint_limits.as_list(), 2)
     kin = LegKinematics(robot, leg)
     for c in long_pieces(plat_ws.leg_sections[leg].curves):
         p, n = mid_normal(c)
@@ -256,7 +256,7 @@ def test_platform_slices(robot, plat_ws, footholds, record_error):
     """Eq. 35: slice boundaries on the recomputed bounds; probes decided by the legs' IK."""
     assert plat_ws.slices
     iks = {leg: ws_mod.platform_leg_ik(robot, leg) for leg in footholds}
-    seeds = ws_mod._seed_grid(robot.joint_limits.as_list(), 2)
+    seeds = ws_mod.seed_grid(robot.joint_limits.as_list(), 2)
     checked = 0
     for sl in plat_ws.slices[:: max(1, len(plat_ws.slices) // 4)]:
         for c in sl.curves:
