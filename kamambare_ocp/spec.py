@@ -69,6 +69,10 @@ class Clearance(_Spec):
     tip_height: float = Field(default=0.03, ge=0, description="gripper lift at mid-swing")
     surface: float = Field(default=0.02, ge=0, description="knee/joints above the surface")
     neighbour: float = Field(default=0.06, ge=0, description="between legs")
+    corridor: float = Field(
+        default=0.08, gt=0, description="gripper within this distance of its foothold-to-foothold line"
+    )
+    max_height: float = Field(default=0.15, gt=0, description="gripper at most this far off the surface")
 
 
 class PlatformPose(_Spec):

@@ -296,9 +296,9 @@ class CollocationNLP:
         self.cost_scale = cost_scale
         P = grid.points
         nx, nz, nu = dae.nx, dae.nz, dae.nu
-        Xs = ca.MX.sym("X", nx, P)
-        Zs = ca.MX.sym("Z", nz, P)
-        Us = ca.MX.sym("U", nu, P)
+        Xs = ca.SX.sym("X", nx, P)
+        Zs = ca.SX.sym("Z", nz, P)
+        Us = ca.SX.sym("U", nu, P)
         sx, sz, su = (ca.DM(v) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
         X = ca.repmat(sx, 1, P) * Xs
         Z = ca.repmat(sz, 1, P) * Zs
@@ -361,7 +361,6 @@ class CollocationNLP:
         self.ubx = np.concatenate([xub.ravel("F"), zub.ravel("F"), uub.ravel("F")])
         self._sizes = (nx * P, nz * P, nu * P)
         opts: dict[str, Any] = {
-            "expand": True,
             "print_time": False,
             "ipopt": {
                 "tol": 1e-8,
