@@ -641,3 +641,50 @@ def test_eq30_34_conditions(robot, kins):
     u = math.hypot(x, y) - L2
     val = Lb4**2 + 2 * math.sin(q[2]) * Lb4 * L3 + L3**2 - z * z
     assert val == pytest.approx(u * u, abs=1e-12)
+
+
+def test_eq11_disagrees_with_the_papers_own_eq6(robot, rng):
+    """Eq. 11 fits Table 1 (above) but not eq. 6 (alpha = +pi/2), where the s1 terms flip."""
+    L = robot.L
+    L1, L2, L3 = L["L1"], L["L2"], L["L3"]
+    wrong = 0
+    for q in random_q(rng, N):
+        t1, t2, t3, t4 = q
+        x, y, _ = _paper_eq6(q, robot.L)
+        s1, c1 = math.sin(t1), math.cos(t1)
+        X = L3 * math.cos(t3) + (L2 + L1 * c1) * math.cos(t2 + t3)
+        rt = math.sqrt(max(0.0, x * x + y * y - (s1 * L1) ** 2))
+        c4 = (y * s1 * L1 + (1 if X >= 0 else -1) * x * rt) / (x * x + y * y)
+        wrong += abs(c4 - math.cos(t4)) > 1e-6
+    assert wrong > 0.9 * N
+
+
+def test_eq16_17_swap_when_lbar2_is_negative(robot, kins):
+    """For L2 + L1 c1 < 0 (theta1 > 109.5 deg) the printed bound of eq. 16 is the minimum."""
+    L = robot.L
+    L1, L2, L3 = L["L1"], L["L2"], L["L3"]
+    t1 = math.radians(115.0)
+    assert L2 + L1 * math.cos(t1) < 0
+    pA = np.zeros(3)
+    q = np.array([t1, math.pi, 0.4, 0.2])  # femur folded back over the coxa+platform arm
+    P = T_cling(kins[1], q, pA, 0.0)[:3, 3]
+    x, y, z = P[0], P[1], P[2] - L["L5"] - L["L4"]
+    r2 = x * x + y * y + z * z
+    printed_max = (L3 + L2) ** 2 + 2 * L1 * math.cos(t1) * (L3 + L2) + L1**2
+    assert r2 > printed_max + 1e-3  # eq. 16 as printed would refuse it
+    sols = ik.platform_ik_position_all(robot, 1, P, t1, pA)
+    assert any(same_angles(s.q, q) for s in sols)
+    assert all(s.position_error < FK_TOL for s in sols)
+
+
+def test_eq19_21_z_pab_zero_is_solvable(robot, kins):
+    """The paper's extra condition z_PAB != 0 is not needed: theta2 = theta3 = 0 gives Z = 0."""
+    q = np.array([0.4, 0.0, 0.0, -0.3])
+    pA = np.array([0.2, 0.1, 0.0])
+    P = T_cling(kins[2], q, pA, 0.0)[:3, 3]
+    L = robot.L
+    assert P[2] - pA[2] - L["L5"] - L["L4"] == pytest.approx(0.0, abs=1e-14)
+    sols = ik.platform_ik_position_all(robot, 2, P, q[0], pA)
+    # theta2 = 0 is also the stretched (eq. 16) boundary: the angle is sqrt(eps)-conditioned
+    assert any(same_angles(s.q, q, 1e-6) for s in sols)
+    assert all(s.position_error < FK_TOL for s in sols)
