@@ -665,7 +665,6 @@ def platform_ik(
     best = sols[0]
     if strict or not refine or best.residual <= tol:
         return best
-    geo, kin = _cached(robot, leg)
     res = numerical_ik(
         robot,
         leg,
@@ -766,7 +765,8 @@ def platform_ik_position_all(
         raise UnreachableError(
             "p_P_O",
             f"leg {leg}: platform centre {r:.4g} m from the knee in the leg plane, outside "
-            f"[{lo:.4g}, {hi:.4g}] m = [|L3 - (L2 + L1 c1)|, L3 + L2 + L1 c1] (eq. {which})",
+            f"[{lo:.4g}, {hi:.4g}] m = [|L3 - |Lb2||, L3 + |Lb2|], Lb2 = L2 + L1 c1 "
+            f"(eq. {which}, corrected)",
         )
     c2 = min(1.0, max(-1.0, c2))
     sols = []
@@ -1242,6 +1242,12 @@ def numerical_ik(
         def fun(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             r, J = fns.air_pos(q, tpos)
             return np.array(r, dtype=float).ravel(), np.array(J, dtype=float)
+
+        if q0 is None:
+            try:
+                seeds += [s.q for s in leg_ik_air_all(robot, leg, tpos)]
+            except UnreachableError:
+                pass
 
     if q0 is not None:
         arr = np.asarray(q0, dtype=float)
