@@ -29,7 +29,8 @@ from ..robot import Robot
 from ..spec import LegOnAir, Problem
 from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
-from .common import objective_integrand, quintic, smooth_bump
+from .base import StageOCP
+from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
 QD_MAX = 3.0  # rad/s, generous bound on joint rates
@@ -117,7 +118,7 @@ def _leg_points(kin: LegKinematics, q: ca.SX, T_O_P: np.ndarray) -> dict[str, ca
 COLLISION_POINTS = ("knee", "mid_tibia", "gripper_joint", "tip", "mid_femur")
 
 
-class LegSwingOCP:
+class LegSwingOCP(StageOCP):
     """The swing OCP built from a :class:`Problem` with ``stage: leg_on_air``.
 
     Parameters
@@ -130,6 +131,7 @@ class LegSwingOCP:
         t0 = time.perf_counter()
         self.problem = problem
         self.setup = setup_swing(problem)
+        self.robot = self.setup.robot
         self.full = problem.electrical_model == "full"
         self.guess_strategy = "rest"
         self.dae, self.boundary, self.names = self._build_dae()
@@ -507,6 +509,174 @@ class LegSwingOCP:
             q, qd = sol.x[:n], sol.x[n:]
             qdd, i = sol.z[:n], sol.z[n:]
         return {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": sol.u}
+
+
+    # ------------------------------------------------------------------------- results
+    def motors(self) -> list[str]:
+        """Motor names, ``leg<l>_theta<j>``."""
+        return list(self.names["joints"])
+
+    def _tip_positions(self, q: np.ndarray) -> dict[int, np.ndarray]:
+        T = self.setup.pose.matrix()
+        out = {}
+        for k, lm in enumerate(self.setup.legs):
+            f = lm.kin.fk_air.map(q.shape[1])
+            tip = np.array(f(q[4 * k : 4 * k + 4])[1])
+            out[lm.leg] = T[:3, :3] @ tip + T[:3, 3:4]
+        return out
+
+    def link_torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques on the links (RNEA), N m, (n, P)."""
+        st = self.setup
+        P = q.shape[1]
+        tau = np.zeros_like(q)
+        for k, lm in enumerate(st.legs):
+            sl = slice(4 * k, 4 * k + 4)
+            f = lm.dyn.inverse_dynamics.map(P)
+            tau[sl] = np.array(f(q[sl], qd[sl], qdd[sl], ca.repmat(ca.DM(st.gravity_P), 1, P)))
+        return tau
+
+    def columns(self, sol: Solution) -> dict[str, np.ndarray]:
+        """``time`` (s) and per motor: angle (rad), rate (rad/s), acc (rad/s^2), torque (N m),
+        current (A), voltage (V); the gripper tip in {O} (m)."""
+        sp = self.split(sol)
+        tau = self.link_torques(sp["q"], sp["qd"], sp["qdd"])
+        cols: dict[str, np.ndarray] = {"time": self.grid.t.copy()}
+        for r, name in enumerate(self.names["joints"]):
+            cols[name] = sp["q"][r]
+            cols[f"{name}_rate"] = sp["qd"][r]
+            cols[f"{name}_acc"] = sp["qdd"][r]
+            cols[f"{name}_torque"] = tau[r]
+            cols[f"{name}_current"] = sp["i"][r]
+            cols[f"{name}_voltage"] = sp["V"][r]
+        for leg, tip in self._tip_positions(sp["q"]).items():
+            for a_, row in zip("xyz", tip, strict=True):
+                cols[f"leg{leg}_tip_{a_}"] = row
+        return cols
+
+    def energies(self, sol: Solution) -> dict[str, float]:
+        """Energy terms (J): electrical input, copper, gear and joint friction losses, the
+        change of magnetic, rotor and link energy, and the regenerated energy."""
+        sp = self.split(sol)
+        w = quadrature_weights(self.grid)
+        e = energy_terms(self.setup.drive, w, sp["V"], sp["i"], sp["qd"], sp["qdd"])
+        L = self.robot.motor.inductance
+        e["magnetic_change"] = float(0.5 * L * (sp["i"][:, -1] ** 2 - sp["i"][:, 0] ** 2).sum())
+        return e
+
+    def baseline(self) -> dict[str, Any]:
+        """Rest-to-rest quintic joint trajectory over the same t_f on the same model.
+
+        Currents by inverse dynamics with the inductance neglected; integrals by the trapezoid
+        rule on 2001 points.  Clearance constraints are not imposed on the baseline.
+        """
+        st = self.setup
+        T = self.problem.horizon.duration
+        t = np.linspace(0.0, T, 2001)
+        s = t / T
+        a, da, dda = quintic(s)
+        q0 = np.concatenate([lm.q_start for lm in st.legs])[:, None]
+        qf = np.concatenate([lm.q_target for lm in st.legs])[:, None]
+        q = q0 + (qf - q0) * a
+        qd = (qf - q0) * da / T
+        qdd = (qf - q0) * dda / T**2
+        i = self.currents_for(q, qd, qdd)
+        m = st.robot.motor
+        V = m.resistance * i + m.emf_constant * m.gear_ratio * qd
+        w = np.full(len(t), t[1] - t[0])
+        w[0] = w[-1] = 0.5 * (t[1] - t[0])
+        e = energy_terms(st.drive, w, V, i, qd, qdd)
+        obj = {
+            "copper": e["copper"],
+            "copper_friction": e["copper_friction"],
+            "electrical": e["electrical"],
+            "electrical_no_regen": e["electrical_positive"],
+        }[self.problem.objective]
+        lim = self.problem.limits
+        return {
+            "kind": "quintic joint trajectory",
+            "objective": obj,
+            "energies": e,
+            "max_abs_current": float(np.abs(i).max()),
+            "max_abs_voltage": float(np.abs(V).max()),
+            "within_limits": bool(np.abs(i).max() <= lim.current_max and np.abs(V).max() <= lim.voltage_max),
+        }
+
+
+def explicit_leg_dynamics(robot: Robot, legs: list[int], gravity_P: np.ndarray, full: bool) -> ca.Function:
+    """``(x, V) -> xdot`` of the swinging legs with the platform still, from the mass matrix.
+
+    Independent of the collocation: ``(M + n^2 J_m) qdd = n k_t i - tau_gear - tau_f - b``.
+    ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static, ``i = (V - k_e n qd) / R``).
+    """
+    drv = JointDrive.from_robot(robot)
+    m = robot.motor
+    n = 4 * len(legs)
+    q, qd, V = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("V", n)
+    i = ca.SX.sym("i", n) if full else drv.quasi_static_current(V, qd)
+    qdd = []
+    for k, leg in enumerate(legs):
+        d = LegDynamics(robot, leg)
+        sl = slice(4 * k, 4 * k + 4)
+        M = d.mass_matrix(q[sl]) + drv.reflected_inertia() * ca.DM.eye(4)
+        b = d.bias(q[sl], qd[sl], ca.DM(gravity_P))
+        rhs = drv.gear_torque(i[sl]) - drv.gear_loss_torque(i[sl], qd[sl]) - drv.friction_torque(qd[sl]) - b
+        qdd.append(ca.solve(M, rhs))
+    qdd = ca.vertcat(*qdd)
+    if full:
+        x = ca.vertcat(q, qd, i)
+        xdot = ca.vertcat(qd, qdd, drv.current_rate(V, i, qd))
+    else:
+        x = ca.vertcat(q, qd)
+        xdot = ca.vertcat(qd, qdd)
+    return ca.Function("leg_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
+
+
+def simulate_swing(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Re-simulate the saved voltages (piecewise linear in time) with CVODES.
+
+    Returns the simulated joint angles (n, P) and the drift from the saved ones: largest joint
+    error (rad), largest gripper-tip error (m), and the error at the end.
+    """
+    spec = problem.leg_on_air
+    assert spec is not None
+    legs = [s.leg for s in spec.swing]
+    names = [f"leg{l}_{j}" for l in legs for j in JOINT_NAMES]
+    pose = PlanarPose(np.array(spec.platform.position), math.radians(spec.platform.yaw_deg))
+    g_P = pose.matrix()[:3, :3].T @ np.array(robot.gravity())
+    full = problem.electrical_model == "full"
+    f = explicit_leg_dynamics(robot, legs, g_P, full)
+    t = np.asarray(columns["time"])
+    V = np.array([columns[f"{k}_voltage"] for k in names])
+    q_saved = np.array([columns[k] for k in names])
+    qd_saved = np.array([columns[f"{k}_rate"] for k in names])
+    i_saved = np.array([columns[f"{k}_current"] for k in names])
+    n = len(names)
+    from ..simulate import control_samples, integrate_piecewise_linear
+
+    tr = problem.transcription
+    t_fine, V_fine = control_samples(tr.method, tr.degree, problem.horizon.nodes,
+                                     problem.horizon.duration, V)
+    x0 = np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q_saved[:, 0], qd_saved[:, 0]]
+    X_fine = integrate_piecewise_linear(f, x0, t_fine, V_fine)
+    # back to the saved points
+    X = np.array([np.interp(t, t_fine, row) for row in X_fine])
+    q_sim = X[:n]
+    T = pose.matrix()
+    tip_err = 0.0
+    for k, leg in enumerate(legs):
+        kin = LegKinematics(robot, leg)
+        fk = kin.fk_air.map(len(t))
+        a = np.array(fk(q_sim[4 * k : 4 * k + 4])[1])
+        b = np.array(fk(q_saved[4 * k : 4 * k + 4])[1])
+        tip_err = max(tip_err, float(np.abs(T[:3, :3] @ (a - b)).max()))
+    return {
+        "time": t,
+        "q_sim": q_sim,
+        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
+        "max_tip_drift": tip_err,
+        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
+    }
 
 
 def check_reachable(problem: Problem) -> None:

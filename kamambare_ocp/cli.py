@@ -1,0 +1,176 @@
+"""Command line: ``kamambare-ocp {solve,verify,workspace,singularities}``.
+
+A thin shell over the Python API.  Exit codes, the same for every command:
+
+* 0  success
+* 2  bad input (malformed or invalid file, unknown key, unreachable foothold, existing result
+     without ``--force``): one line on stderr naming the field and the reason
+* 3  the solver failed (not converged or infeasible): the solver's status in words; the failed
+     attempt is written to ``<out>/<name>.failed`` and never replaces a good result
+* 4  verification failed (the re-simulated states drift from the saved ones beyond tolerance)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED, InputError
+
+EPILOG = """exit codes: 0 success; 2 bad input (the message names the field); 3 solver failure
+(status in words; good results are never overwritten); 4 verification drift above tolerance."""
+
+
+def _err(msg: str) -> None:
+    print(f"kamambare-ocp: error: {msg}", file=sys.stderr)
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    ov: dict[str, Any] = {}
+    if args.nodes is not None:
+        ov.setdefault("horizon", {})["nodes"] = args.nodes
+    if args.transcription is not None:
+        ov.setdefault("transcription", {})["method"] = args.transcription
+    if args.degree is not None:
+        ov.setdefault("transcription", {})["degree"] = args.degree
+    if args.electrical is not None:
+        ov["electrical_model"] = args.electrical
+    if args.objective is not None:
+        ov["objective"] = args.objective
+    if args.multistart is not None:
+        ov.setdefault("multistart", {})["runs"] = args.multistart
+    if args.quiet:
+        ov.setdefault("solver", {})["print_level"] = 0
+    return ov
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """Solve a stage problem and write results."""
+    from .results import save_result, solve_problem
+    from .spec import load_problem
+
+    problem = load_problem(args.problem)
+    ov = _overrides(args)
+    if ov:
+        problem = problem.with_overrides(**ov)
+    out = Path(args.out)
+    final = out / problem.name
+    if final.exists() and not args.force:
+        raise InputError(str(final), "a result already exists; use --force to replace it")
+    log = (lambda m: None) if args.quiet else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
+    result = solve_problem(problem, log=log)
+    path = save_result(result, out, force=args.force, plots=not args.no_plots)
+    s = result.summary
+    lines = [
+        f"stage          {s['stage']} ({s['transcription']['method']}, N = {s['transcription']['intervals']})",
+        f"status         {s['status']} after {s['iterations']} iterations",
+        f"time           construction {s['construction_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s",
+        f"objective      {s['objective_name']} = {s['objective']:.6g} J",
+        f"violation      {s['max_constraint_violation']:.2e} (collocation error {s['collocation_error_estimate']:.2e})",
+    ]
+    if s.get("saving_vs_baseline"):
+        sv = s["saving_vs_baseline"]
+        lines.append(
+            f"baseline       {s['baseline']['kind']}: {sv['baseline_J']:.6g} J "
+            f"(saving {sv['saving_percent']:.1f} %)"
+        )
+    if s.get("verification"):
+        v = s["verification"]
+        lines.append("verification   " + ", ".join(f"{k} {val:.3g}" for k, val in v.items()
+                                                   if isinstance(val, float)))
+    lines.append(f"written        {path}")
+    print("\n".join(lines))
+    if not result.success:
+        _err(f"the solver did not converge: {s['status']} (attempt written to {path})")
+        return EXIT_SOLVER_FAILED
+    return EXIT_OK
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """Re-simulate saved voltages and report the drift."""
+    from .results import verify_result
+
+    report = verify_result(args.results)
+    print(json.dumps(report, indent=2))
+    drift = report.get("max_joint_drift", 0.0)
+    if drift > args.tolerance:
+        _err(f"max joint drift {drift:.3g} rad exceeds the tolerance {args.tolerance:.3g} rad")
+        return EXIT_VERIFY_FAILED
+    return EXIT_OK
+
+
+def cmd_workspace(args: argparse.Namespace) -> int:
+    """Compute and draw the leg and platform workspaces."""
+    from .analysis import workspace_report
+
+    paths = workspace_report(args.file, Path(args.out), args.resolution)
+    print("\n".join(str(p) for p in paths))
+    return EXIT_OK
+
+
+def cmd_singularities(args: argparse.Namespace) -> int:
+    """Singularity measures of a saved result or of a configuration file."""
+    from .analysis import singularity_report
+
+    paths = singularity_report(args.source, Path(args.out) if args.out else None)
+    print("\n".join(str(p) for p in paths))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (also used for ``--help``)."""
+    p = argparse.ArgumentParser(
+        prog="kamambare-ocp",
+        description="Energy-optimal trajectories of the Kamambare I climbing robot.",
+        epilog=EPILOG,
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("solve", help="solve a stage problem (YAML) and write results", epilog=EPILOG)
+    s.add_argument("problem", help="problem file, e.g. problems/leg_on_air.yaml")
+    s.add_argument("--out", default="results", help="results root (default: results)")
+    s.add_argument("--nodes", type=int, help="number of collocation intervals N")
+    s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
+    s.add_argument("--degree", type=int, help="Radau collocation degree")
+    s.add_argument("--electrical", choices=["full", "quasi_static"], help="motor model")
+    s.add_argument("--objective", choices=["copper", "copper_friction", "electrical",
+                                            "electrical_no_regen"])
+    s.add_argument("--multistart", type=int, help="extra solves from perturbed guesses")
+    s.add_argument("--force", action="store_true", help="replace an existing result")
+    s.add_argument("--no-plots", action="store_true", help="skip the figures")
+    s.add_argument("--quiet", action="store_true", help="no solver progress")
+    s.set_defaults(func=cmd_solve)
+    v = sub.add_parser("verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG)
+    v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
+    v.add_argument("--tolerance", type=float, default=0.05, help="max joint drift, rad")
+    v.set_defaults(func=cmd_verify)
+    w = sub.add_parser("workspace", help="leg and platform workspaces", epilog=EPILOG)
+    w.add_argument("file", help="a problem file (or a robot description YAML)")
+    w.add_argument("--out", default="results", help="results root (default: results)")
+    w.add_argument("--resolution", type=float, default=0.005, help="boundary resolution, m")
+    w.set_defaults(func=cmd_workspace)
+    g = sub.add_parser("singularities", help="singularity measures", epilog=EPILOG)
+    g.add_argument("source", help="a results directory or a configuration YAML")
+    g.add_argument("--out", help="output directory (default: the results directory)")
+    g.set_defaults(func=cmd_singularities)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``kamambare-ocp`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InputError as exc:
+        _err(str(exc))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

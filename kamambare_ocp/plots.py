@@ -1,0 +1,194 @@
+"""Figures of a saved result, in the style of the paper's Figs. 14-19, plus motor limits.
+
+Only this module (and plots_workspace) imports matplotlib; it draws on Agg canvases and never
+changes the global backend.  Functions take a :class:`~kamambare_ocp.results.StageResult`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+JOINT_RE = re.compile(r"^(leg\d)_(theta\d)$")
+
+
+def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (9, 6)) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=size, constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    return fig, axes
+
+
+def _joints(columns: dict[str, np.ndarray]) -> dict[str, list[str]]:
+    legs: dict[str, list[str]] = {}
+    for k in columns:
+        m = JOINT_RE.match(k)
+        if m:
+            legs.setdefault(m.group(1), []).append(k)
+    return legs
+
+
+def _per_leg(columns: dict[str, np.ndarray], suffix: str, ylabel: str, title: str, limit: float | None = None) -> Figure:
+    legs = _joints(columns)
+    t = columns["time"]
+    fig, axes = _figure(len(legs), 1, (9, 3.2 * len(legs)))
+    for ax, (leg, joints) in zip(axes, legs.items(), strict=False):
+        for j in joints:
+            key = f"{j}{suffix}"
+            if key in columns:
+                ax.plot(t, columns[key], label=j.split("_")[1].replace("theta", "θ"))
+        if limit is not None:
+            for s in (-1, 1):
+                ax.axhline(s * limit, color="k", ls="--", lw=0.8)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{title}, {leg}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[len(legs) - 1].set_xlabel("time (s)")
+    return fig
+
+
+def joint_space_figure(columns: dict[str, np.ndarray]) -> Figure:
+    """Joint angles against time (Figs. 14, 17)."""
+    return _per_leg(columns, "", "angle (rad)", "Joint space")
+
+
+def joint_torque_figure(columns: dict[str, np.ndarray]) -> Figure:
+    """Joint torques on the links against time (Figs. 15, 18)."""
+    return _per_leg(columns, "_torque", "torque (N m)", "Joint torques")
+
+
+def current_figure(columns: dict[str, np.ndarray], limit: float) -> Figure:
+    """Motor currents against +-I_max."""
+    return _per_leg(columns, "_current", "current (A)", "Motor currents", limit)
+
+
+def voltage_figure(columns: dict[str, np.ndarray], limit: float) -> Figure:
+    """Motor voltages against +-V_max."""
+    return _per_leg(columns, "_voltage", "voltage (V)", "Motor voltages", limit)
+
+
+def gripper_path_figure(columns: dict[str, np.ndarray]) -> Figure:
+    """Gripper tips in Cartesian space (Fig. 19)."""
+    fig = Figure(figsize=(8, 6), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    for k in columns:
+        m = re.match(r"^(leg\d)_tip_x$", k)
+        if m:
+            leg = m.group(1)
+            x, y, z = (columns[f"{leg}_tip_{a}"] for a in "xyz")
+            ax.plot(x, y, z, label=f"{leg} gripper")
+            ax.scatter([x[0], x[-1]], [y[0], y[-1]], [z[0], z[-1]], s=20)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z, off the surface (m)")
+    ax.set_title("Gripper path in the surface frame {O}")
+    ax.legend()
+    return fig
+
+
+def platform_figure(columns: dict[str, np.ndarray]) -> Figure:
+    """Platform position and orientation against time (Fig. 16)."""
+    t = columns["time"]
+    fig, axes = _figure(2, 1, (9, 6))
+    for a in "xyz":
+        k = f"platform_{a}"
+        if k in columns:
+            axes[0].plot(t, columns[k], label=a)
+    axes[0].set_ylabel("position (m)")
+    axes[0].set_title("Platform centre in {O}")
+    axes[0].legend()
+    for k in columns:
+        if k.startswith("platform_") and column_is_angle(k):
+            axes[1].plot(t, columns[k], label=k.replace("platform_", ""))
+    axes[1].set_ylabel("angle (rad)")
+    axes[1].set_xlabel("time (s)")
+    axes[1].set_title("Platform orientation")
+    axes[1].legend()
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig
+
+
+def column_is_angle(name: str) -> bool:
+    """Whether a platform column is an orientation angle."""
+    return name.endswith(("_yaw", "_roll", "_pitch", "_phi", "_theta", "_psi"))
+
+
+def wrench_figure(columns: dict[str, np.ndarray]) -> Figure:
+    """Reaction wrench at each clinging gripper."""
+    t = columns["time"]
+    legs = sorted({k.split("_wrench_")[0] for k in columns if "_wrench_" in k})
+    fig, axes = _figure(len(legs), 2, (11, 3.2 * len(legs)))
+    axes = axes.reshape(len(legs), 2)
+    for r, leg in enumerate(legs):
+        for a in ("fx", "fy", "fz"):
+            axes[r, 0].plot(t, columns[f"{leg}_wrench_{a}"], label=a)
+        for a in ("mx", "my", "mz"):
+            axes[r, 1].plot(t, columns[f"{leg}_wrench_{a}"], label=a)
+        axes[r, 0].set_ylabel("force (N)")
+        axes[r, 1].set_ylabel("moment (N m)")
+        axes[r, 0].set_title(f"{leg}: reaction force at the gripper")
+        axes[r, 1].set_title(f"{leg}: reaction moment at the gripper")
+        for c in (0, 1):
+            axes[r, c].legend(fontsize=8)
+            axes[r, c].grid(True, alpha=0.3)
+    return fig
+
+
+def energy_figure(summary: dict) -> Figure:
+    """Bar chart of the energy terms (J)."""
+    e = summary["energies_J"]
+    keys = [k for k in ("copper", "gear_loss", "friction", "link", "rotor_kinetic",
+                        "electrical", "regenerated") if k in e]
+    fig, axes = _figure(1, 1, (8, 4))
+    ax = axes[0]
+    ax.bar(keys, [e[k] for k in keys])
+    ax.set_ylabel("energy (J)")
+    ax.set_title(f"Energy over the stage ({summary['name']})")
+    ax.tick_params(axis="x", rotation=30)
+    return fig
+
+
+def plot_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - StageResult
+    """Write every figure of a result into ``directory`` as PNG; returns the paths."""
+    d = Path(directory)
+    cols = result.columns
+    lim = result.summary["problem"]["limits"]
+    figs = {
+        "joint_space.png": joint_space_figure(cols),
+        "joint_torques.png": joint_torque_figure(cols),
+        "currents.png": current_figure(cols, lim["current_max"]),
+        "voltages.png": voltage_figure(cols, lim["voltage_max"]),
+        "energy.png": energy_figure(result.summary),
+    }
+    if any("_tip_" in k for k in cols):
+        figs["gripper_path.png"] = gripper_path_figure(cols)
+    if any(k.startswith("platform_") for k in cols):
+        figs["platform.png"] = platform_figure(cols)
+    if any("_wrench_" in k for k in cols):
+        figs["gripper_wrenches.png"] = wrench_figure(cols)
+    out = []
+    for name, fig in figs.items():
+        path = d / name
+        fig.savefig(path, dpi=110)
+        out.append(path)
+    return out
+
+
+__all__ = [
+    "current_figure",
+    "energy_figure",
+    "gripper_path_figure",
+    "joint_space_figure",
+    "joint_torque_figure",
+    "platform_figure",
+    "plot_result",
+    "voltage_figure",
+    "wrench_figure",
+]

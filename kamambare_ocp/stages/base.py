@@ -1,0 +1,87 @@
+"""The interface every stage OCP offers to the results layer and the command line."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from ..robot import Robot
+from ..spec import Problem
+from ..transcription import DAE, Grid, Guess, Solution
+
+
+class StageOCP(ABC):
+    """A gait-stage optimal control problem built from a validated :class:`Problem`.
+
+    Attributes
+    ----------
+    problem, robot, dae, grid
+        The problem, its resolved robot, the DAE and the time grid.
+    build_time
+        Seconds from the problem object to a ready NLP.
+    """
+
+    problem: Problem
+    robot: Robot
+    dae: DAE
+    grid: Grid
+    build_time: float
+
+    @abstractmethod
+    def initial_guess(self, perturb: np.ndarray | None = None) -> Guess:
+        """The deterministic initial guess; ``perturb`` (n_joints,) shifts it for multi-start."""
+
+    @property
+    @abstractmethod
+    def n_joints(self) -> int:
+        """Number of joint angles in the state."""
+
+    @abstractmethod
+    def solve(self, guess: Guess | None = None) -> Solution:
+        """One Ipopt solve."""
+
+    @abstractmethod
+    def columns(self, sol: Solution) -> dict[str, np.ndarray]:
+        """Named trajectory columns on the point grid, SI units (see README, "Results")."""
+
+    @abstractmethod
+    def energies(self, sol: Solution) -> dict[str, float]:
+        """Energy terms (J) over the stage."""
+
+    @abstractmethod
+    def baseline(self) -> dict[str, Any]:
+        """The reference the optimum is compared with (quintic swing / pseudo-inverse split)."""
+
+    @abstractmethod
+    def motors(self) -> list[str]:
+        """Names of the driven motors, e.g. ``leg2_theta1``."""
+
+
+def simulate_columns(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Forward-simulate saved voltages of a stage through an independent integrator.
+
+    Dispatches on ``problem.stage``; returns the simulated columns and drift measures.
+    """
+    if problem.stage == "leg_on_air":
+        from .leg_swing import simulate_swing
+
+        return simulate_swing(problem, robot, columns)
+    from .pushing import simulate_pushing  # type: ignore[attr-defined]
+
+    return simulate_pushing(problem, robot, columns)
+
+
+def make_ocp(problem: Problem) -> StageOCP:
+    """The OCP of the problem's stage."""
+    if problem.stage == "leg_on_air":
+        from .leg_swing import LegSwingOCP
+
+        return LegSwingOCP(problem)
+    from .pushing import PushingOCP  # type: ignore[attr-defined]
+
+    return PushingOCP(problem)
+
+
+__all__ = ["StageOCP", "make_ocp", "simulate_columns"]
