@@ -20,8 +20,12 @@ from typing import Any
 
 from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED, InputError
 
-EPILOG = """exit codes: 0 success; 2 bad input (the message names the field); 3 solver failure
-(status in words; good results are never overwritten); 4 verification drift above tolerance."""
+EPILOG = """exit codes:
+  0 success
+  2 bad input (one line naming the field and the reason)
+  3 solver failure (status in words; a good result is never overwritten)
+  4 verification drift above the tolerance"""
+FMT = argparse.RawDescriptionHelpFormatter
 
 
 def _err(msg: str) -> None:
@@ -126,9 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="kamambare-ocp",
         description="Energy-optimal trajectories of the Kamambare I climbing robot.",
         epilog=EPILOG,
+        formatter_class=FMT,
     )
     sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("solve", help="solve a stage problem (YAML) and write results", epilog=EPILOG)
+    s = sub.add_parser("solve", help="solve a stage problem (YAML) and write results", epilog=EPILOG, formatter_class=FMT)
     s.add_argument("problem", help="problem file, e.g. problems/leg_on_air.yaml")
     s.add_argument("--out", default="results", help="results root (default: results)")
     s.add_argument("--nodes", type=int, help="number of collocation intervals N")
@@ -142,16 +147,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no solver progress")
     s.set_defaults(func=cmd_solve)
-    v = sub.add_parser("verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG)
+    v = sub.add_parser("verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT)
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
     v.add_argument("--tolerance", type=float, default=0.05, help="max joint drift, rad")
     v.set_defaults(func=cmd_verify)
-    w = sub.add_parser("workspace", help="leg and platform workspaces", epilog=EPILOG)
+    w = sub.add_parser("workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT)
     w.add_argument("file", help="a problem file (or a robot description YAML)")
     w.add_argument("--out", default="results", help="results root (default: results)")
     w.add_argument("--resolution", type=float, default=0.005, help="boundary resolution, m")
     w.set_defaults(func=cmd_workspace)
-    g = sub.add_parser("singularities", help="singularity measures", epilog=EPILOG)
+    g = sub.add_parser("singularities", help="singularity measures", epilog=EPILOG, formatter_class=FMT)
     g.add_argument("source", help="a results directory or a configuration YAML")
     g.add_argument("--out", help="output directory (default: the results directory)")
     g.set_defaults(func=cmd_singularities)

@@ -25,7 +25,7 @@ from . import __version__
 from .errors import InputError
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
-from .stages.base import StageOCP, make_ocp, simulate_columns
+from .stages.base import StageOCP, holding_currents, make_ocp, simulate_columns
 from .transcription import Solution, collocation_error
 
 SUMMARY = "summary.json"
@@ -193,6 +193,31 @@ def summarize(
     return summary
 
 
+def check_static_limits(ocp: StageOCP) -> None:
+    """Refuse limits that cannot hold the robot still at the stage's start or end.
+
+    Raises :class:`InputError` naming ``limits.current_max`` / ``limits.voltage_max``.
+    """
+    lim = ocp.problem.limits
+    R = ocp.robot.motor.resistance
+    for where, currents in holding_currents(ocp).items():
+        imax = float(np.abs(currents).max())
+        k = int(np.abs(currents).argmax())
+        motor = ocp.motors()[k]
+        if imax > lim.current_max:
+            raise InputError(
+                "limits.current_max",
+                f"{lim.current_max:g} A cannot hold the robot still at the {where}: motor "
+                f"{motor} needs {imax:.3g} A",
+            )
+        if imax * R > lim.voltage_max:
+            raise InputError(
+                "limits.voltage_max",
+                f"{lim.voltage_max:g} V cannot drive the {imax:.3g} A that motor {motor} needs "
+                f"to hold the robot still at the {where} (R i = {imax * R:.3g} V)",
+            )
+
+
 def solve_problem(
     problem: Problem,
     *,
@@ -204,6 +229,7 @@ def solve_problem(
     t0 = time.perf_counter()
     ocp = make_ocp(problem)
     construction = time.perf_counter() - t0
+    check_static_limits(ocp)
     say(f"built {problem.stage} NLP in {construction:.2f} s ({ocp.grid.points} points)")
     guess = ocp.initial_guess()
     sol = ocp.solve(guess)

@@ -58,6 +58,13 @@ class StageOCP(ABC):
     def motors(self) -> list[str]:
         """Names of the driven motors, e.g. ``leg2_theta1``."""
 
+    def holding_currents(self) -> dict[str, np.ndarray]:
+        """Motor currents (A) that hold the robot still at the stage's ends, by place name.
+
+        Used to refuse limits that can never be met before solving; stages override it.
+        """
+        return {}
+
 
 def simulate_columns(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
     """Forward-simulate saved voltages of a stage through an independent integrator.
@@ -73,6 +80,15 @@ def simulate_columns(problem: Problem, robot: Robot, columns: dict[str, np.ndarr
     return simulate_pushing(problem, robot, columns)
 
 
+def holding_currents(ocp: StageOCP) -> dict[str, np.ndarray]:
+    """Currents (A) that hold the robot still at the stage's ends (see StageOCP)."""
+    if ocp.problem.stage == "leg_on_air":
+        from .swing_checks import swing_holding_currents
+
+        return swing_holding_currents(ocp)
+    return ocp.holding_currents()
+
+
 def make_ocp(problem: Problem) -> StageOCP:
     """The OCP of the problem's stage."""
     if problem.stage == "leg_on_air":
@@ -84,4 +100,4 @@ def make_ocp(problem: Problem) -> StageOCP:
     return PushingOCP(problem)
 
 
-__all__ = ["StageOCP", "make_ocp", "simulate_columns"]
+__all__ = ["StageOCP", "holding_currents", "make_ocp", "simulate_columns"]
