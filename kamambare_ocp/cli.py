@@ -52,11 +52,19 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    """Solve a stage problem and write results."""
+    """Solve each stage problem in turn and write results; stops at the first failure."""
+    for path in args.problem:
+        code = _solve_one(path, args)
+        if code != EXIT_OK:
+            return code
+    return EXIT_OK
+
+
+def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
     from .results import save_result, solve_problem
     from .spec import load_problem
 
-    problem = load_problem(args.problem)
+    problem = load_problem(problem_path)
     ov = _overrides(args)
     if ov:
         problem = problem.with_overrides(**ov)
@@ -134,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve a stage problem (YAML) and write results", epilog=EPILOG, formatter_class=FMT)
-    s.add_argument("problem", help="problem file, e.g. problems/leg_on_air.yaml")
+    s.add_argument("problem", nargs="+", help="problem file(s), e.g. problems/leg_on_air.yaml")
     s.add_argument("--out", default="results", help="results root (default: results)")
     s.add_argument("--nodes", type=int, help="number of collocation intervals N")
     s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
