@@ -80,7 +80,9 @@ def _joint_trajectories(columns: dict[str, np.ndarray]) -> dict[int, np.ndarray]
     return {leg: np.array(v).T for leg, v in legs.items() if all(x is not None for x in v)}
 
 
-def singularity_measures(summary: dict[str, Any], columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def singularity_measures(
+    summary: dict[str, Any], columns: dict[str, np.ndarray]
+) -> dict[str, np.ndarray]:
     """Singularity measures along a saved trajectory (leg-in-the-air or closed chain)."""
     from .singularity import closed_chain_singularity_measures, leg_singularity_measures
 
@@ -99,7 +101,9 @@ def singularity_measures(summary: dict[str, Any], columns: dict[str, np.ndarray]
     return out
 
 
-def singularity_summary(summary: dict[str, Any], columns: dict[str, np.ndarray]) -> dict[str, float]:
+def singularity_summary(
+    summary: dict[str, Any], columns: dict[str, np.ndarray]
+) -> dict[str, float]:
     """Smallest value along the motion of each finite singularity measure."""
     meas = singularity_measures(summary, columns)
     out = {}
@@ -132,13 +136,19 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
         if res.summary["stage"] == "pushing_stage":
             plot_closed_chain_singularity_measures(meas, fig, t)
         else:
-            keys = [k for k in meas if k.split("_", 1)[1] in ("det_J_pos", "margin", "rho", "cos_theta3")]
+            keys = [
+                k
+                for k in meas
+                if k.split("_", 1)[1] in ("det_J_pos", "margin", "rho", "cos_theta3")
+            ]
             plot_singularity_measures(meas, fig, keys, t, "Leg in the air: singularity measures")
     else:
         try:
             data = yaml.safe_load(src.read_text())
         except (OSError, yaml.YAMLError) as exc:
-            raise InputError(str(src), f"cannot read configuration ({exc.__class__.__name__})") from None
+            raise InputError(
+                str(src), f"cannot read configuration ({exc.__class__.__name__})"
+            ) from None
         if not isinstance(data, dict) or "q" not in data or "leg" not in data:
             raise InputError(str(src), "a configuration needs 'leg' and 'q' (4 angles in rad)")
         unknown = set(data) - {"leg", "q", "robot"}
@@ -158,8 +168,13 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
         plot_singularity_measures(meas, fig, None, None, f"Leg {leg}: singularity measures")
     data_path = d / "singularities.csv"
     keys = [k for k, v in meas.items() if np.asarray(v).ndim == 1]
-    np.savetxt(data_path, np.column_stack([np.asarray(meas[k], float) for k in keys]),
-               delimiter=",", header=",".join(keys), comments="")
+    np.savetxt(
+        data_path,
+        np.column_stack([np.asarray(meas[k], float) for k in keys]),
+        delimiter=",",
+        header=",".join(keys),
+        comments="",
+    )
     return [fig, data_path]
 
 

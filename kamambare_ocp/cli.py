@@ -72,16 +72,23 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
     final = out / problem.name
     if final.exists() and not args.force:
         raise InputError(str(final), "a result already exists; use --force to replace it")
-    log = (lambda m: None) if args.quiet else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
+    log = (
+        (lambda m: None)
+        if args.quiet
+        else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
+    )
     result = solve_problem(problem, log=log)
     path = save_result(result, out, force=args.force, plots=not args.no_plots)
     s = result.summary
+    tr = s["transcription"]
     lines = [
-        f"stage          {s['stage']} ({s['transcription']['method']}, N = {s['transcription']['intervals']})",
+        f"stage          {s['stage']} ({tr['method']}, N = {tr['intervals']})",
         f"status         {s['status']} after {s['iterations']} iterations",
-        f"time           construction {s['construction_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s",
+        f"time           construction {s['construction_time_s']:.2f} s, "
+        f"solve {s['solve_time_s']:.2f} s",
         f"objective      {s['objective_name']} = {s['objective']:.6g} J",
-        f"violation      {s['max_constraint_violation']:.2e} (collocation error {s['collocation_error_estimate']:.2e})",
+        f"violation      {s['max_constraint_violation']:.2e} "
+        f"(collocation error {s['collocation_error_estimate']:.2e})",
     ]
     if s.get("saving_vs_baseline"):
         sv = s["saving_vs_baseline"]
@@ -91,8 +98,10 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         )
     if s.get("verification"):
         v = s["verification"]
-        lines.append("verification   " + ", ".join(f"{k} {val:.3g}" for k, val in v.items()
-                                                   if isinstance(val, float)))
+        lines.append(
+            "verification   "
+            + ", ".join(f"{k} {val:.3g}" for k, val in v.items() if isinstance(val, float))
+        )
     lines.append(f"written        {path}")
     print("\n".join(lines))
     if not result.success:
@@ -141,30 +150,42 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=FMT,
     )
     sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("solve", help="solve a stage problem (YAML) and write results", epilog=EPILOG, formatter_class=FMT)
+    s = sub.add_parser(
+        "solve",
+        help="solve a stage problem (YAML) and write results",
+        epilog=EPILOG,
+        formatter_class=FMT,
+    )
     s.add_argument("problem", nargs="+", help="problem file(s), e.g. problems/leg_on_air.yaml")
     s.add_argument("--out", default="results", help="results root (default: results)")
     s.add_argument("--nodes", type=int, help="number of collocation intervals N")
     s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
     s.add_argument("--degree", type=int, help="Radau collocation degree")
     s.add_argument("--electrical", choices=["full", "quasi_static"], help="motor model")
-    s.add_argument("--objective", choices=["copper", "copper_friction", "electrical",
-                                            "electrical_no_regen"])
+    s.add_argument(
+        "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
+    )
     s.add_argument("--multistart", type=int, help="extra solves from perturbed guesses")
     s.add_argument("--force", action="store_true", help="replace an existing result")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no solver progress")
     s.set_defaults(func=cmd_solve)
-    v = sub.add_parser("verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT)
+    v = sub.add_parser(
+        "verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT
+    )
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
     v.add_argument("--tolerance", type=float, default=0.05, help="max joint drift, rad")
     v.set_defaults(func=cmd_verify)
-    w = sub.add_parser("workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT)
+    w = sub.add_parser(
+        "workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT
+    )
     w.add_argument("file", help="a problem file (or a robot description YAML)")
     w.add_argument("--out", default="results", help="results root (default: results)")
     w.add_argument("--resolution", type=float, default=0.005, help="boundary resolution, m")
     w.set_defaults(func=cmd_workspace)
-    g = sub.add_parser("singularities", help="singularity measures", epilog=EPILOG, formatter_class=FMT)
+    g = sub.add_parser(
+        "singularities", help="singularity measures", epilog=EPILOG, formatter_class=FMT
+    )
     g.add_argument("source", help="a results directory or a configuration YAML")
     g.add_argument("--out", help="output directory (default: the results directory)")
     g.set_defaults(func=cmd_singularities)

@@ -85,7 +85,8 @@ def air_chain(robot: Robot, leg: int) -> SerialChain:
     k = LegKinematics(robot, leg)
     L = robot.L
     rows = k.rows
-    # Row k of Table 1 is ^{k-1}T_k = X_k Rz(theta_k) Z_k, X_k = RotX(alpha) TransX(a), Z_k = TransZ(d).
+    # Row k of Table 1 is ^{k-1}T_k = X_k Rz(theta_k) Z_k, with X_k = RotX(alpha) TransX(a) and
+    # Z_k = TransZ(d).
     # Its inverse (platform side -> gripper side) is Z_k^-1 Rz(-theta_k) X_k^-1.
     X = {j: _dm(hx(rows[j].alpha_prev) @ tx(rows[j].a_prev)) for j in (1, 2, 3, 4)}
     Z = {j: _dm(tz(rows[j].d)) for j in (1, 2, 3, 4)}
@@ -297,8 +298,9 @@ class LegDynamics:
         """``(q, qd, qdd, omega, v, omegadot, a, g) -> tau, f_base, n_base`` (see :func:`rnea`)."""
         s = {k: ca.SX.sym(k, 4) for k in ("q", "qd", "qdd")}
         b = {k: ca.SX.sym(k, 3) for k in ("omega", "v", "omegadot", "a", "g")}
-        tau, fb, nb = rnea(self.chain, s["q"], s["qd"], s["qdd"], b["omega"], b["v"],
-                           b["omegadot"], b["a"], b["g"])
+        tau, fb, nb = rnea(
+            self.chain, s["q"], s["qd"], s["qdd"], b["omega"], b["v"], b["omegadot"], b["a"], b["g"]
+        )
         names = ["q", "qd", "qdd", "omega", "v", "omegadot", "a", "g"]
         return ca.Function(
             f"rnea_moving_base_leg{self.leg}",
@@ -315,8 +317,9 @@ class LegDynamics:
         g = ca.SX.sym("g", 3)
         z = ca.SX.zeros(3)
         tau, _, _ = rnea(self.chain, q, qd, qdd, z, z, z, z, g)
-        return ca.Function(f"rnea_leg{self.leg}", [q, qd, qdd, g], [tau],
-                           ["q", "qd", "qdd", "g"], ["tau"])
+        return ca.Function(
+            f"rnea_leg{self.leg}", [q, qd, qdd, g], [tau], ["q", "qd", "qdd", "g"], ["tau"]
+        )
 
     @cached_property
     def mass_matrix(self) -> ca.Function:
@@ -342,8 +345,9 @@ class LegDynamics:
         q, qd, tau = (ca.SX.sym(k, 4) for k in ("q", "qd", "tau"))
         g = ca.SX.sym("g", 3)
         qdd = ca.solve(self.mass_matrix(q), tau - self.bias(q, qd, g))
-        return ca.Function(f"fd_leg{self.leg}", [q, qd, tau, g], [qdd],
-                           ["q", "qd", "tau", "g"], ["qdd"])
+        return ca.Function(
+            f"fd_leg{self.leg}", [q, qd, tau, g], [qdd], ["q", "qd", "tau", "g"], ["qdd"]
+        )
 
     @cached_property
     def tip_frame(self) -> ca.Function:

@@ -74,11 +74,15 @@ class LegKinematics:
         self.L = robot.L
         rows = {r.joint: r for r in robot.dh_table}
         self.rows = {
-            j: DHRowValues(j, rows[j].alpha_prev, robot.length(rows[j].a_prev), robot.length(rows[j].d))
+            j: DHRowValues(
+                j, rows[j].alpha_prev, robot.length(rows[j].a_prev), robot.length(rows[j].d)
+            )
             for j in (4, 3, 2, 1)
         }
         pr = robot.platform_row
-        self.platform_row = dh_modified(pr.alpha_prev, robot.length(pr.a_prev), 0.0, robot.length(pr.d))
+        self.platform_row = dh_modified(
+            pr.alpha_prev, robot.length(pr.a_prev), 0.0, robot.length(pr.d)
+        )
         gamma = math.radians(robot.platform.corner_angle_deg[leg])
         #: angle of the leg frame {P_l} in {P}: x_{P_l} points from the hip E_l to the centre P.
         self.beta = gamma + math.pi
@@ -122,8 +126,14 @@ class LegKinematics:
         return ca.Function(
             f"fk_air_leg{self.leg}",
             [q],
-            [fr["A"], position(fr["A"]), position(fr["G"]), position(fr["C"]), position(fr["D"]),
-             position(fr["E"])],
+            [
+                fr["A"],
+                position(fr["A"]),
+                position(fr["G"]),
+                position(fr["C"]),
+                position(fr["D"]),
+                position(fr["E"]),
+            ],
             ["q"],
             ["T_P_A", "p_tip", "p_gripper_joint", "p_knee", "p_joint2", "p_hip"],
         )

@@ -62,7 +62,9 @@ class PushingGeometry:
     q_target: dict[int, np.ndarray]
 
 
-def pushing_geometry(robot: Robot, start: np.ndarray = P0, target: np.ndarray = P1) -> PushingGeometry:
+def pushing_geometry(
+    robot: Robot, start: np.ndarray = P0, target: np.ndarray = P1
+) -> PushingGeometry:
     """Leg 3's foothold and the platform yaw at P(0), P(1) for legs 1 and 3 clinging, A_1 = 0."""
     if abs(start[2] - target[2]) > 1e-12:
         raise ValueError("the derivation assumes the same platform height at both ends")

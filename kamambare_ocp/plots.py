@@ -16,7 +16,9 @@ from matplotlib.figure import Figure
 JOINT_RE = re.compile(r"^(leg\d)_(theta\d)$")
 
 
-def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (9, 6)) -> tuple[Figure, np.ndarray]:
+def _figure(
+    rows: int = 1, cols: int = 1, size: tuple[float, float] = (9, 6)
+) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=size, constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
@@ -32,7 +34,9 @@ def _joints(columns: dict[str, np.ndarray]) -> dict[str, list[str]]:
     return legs
 
 
-def _per_leg(columns: dict[str, np.ndarray], suffix: str, ylabel: str, title: str, limit: float | None = None) -> Figure:
+def _per_leg(
+    columns: dict[str, np.ndarray], suffix: str, ylabel: str, title: str, limit: float | None = None
+) -> Figure:
     legs = _joints(columns)
     t = columns["time"]
     fig, axes = _figure(len(legs), 1, (9, 3.2 * len(legs)))
@@ -144,8 +148,19 @@ def wrench_figure(columns: dict[str, np.ndarray]) -> Figure:
 def energy_figure(summary: dict) -> Figure:
     """Bar chart of the energy terms (J)."""
     e = summary["energies_J"]
-    keys = [k for k in ("copper", "gear_loss", "friction", "link", "rotor_kinetic",
-                        "electrical", "regenerated") if k in e]
+    keys = [
+        k
+        for k in (
+            "copper",
+            "gear_loss",
+            "friction",
+            "link",
+            "rotor_kinetic",
+            "electrical",
+            "regenerated",
+        )
+        if k in e
+    ]
     fig, axes = _figure(1, 1, (8, 4))
     ax = axes[0]
     ax.bar(keys, [e[k] for k in keys])

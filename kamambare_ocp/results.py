@@ -15,9 +15,10 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -103,7 +104,9 @@ class StageResult:
             with open(d / TRAJECTORY, newline="") as fh:
                 rows = list(csv.reader(fh))
         except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(str(d), f"not a results directory ({exc.__class__.__name__})") from None
+            raise InputError(
+                str(d), f"not a results directory ({exc.__class__.__name__})"
+            ) from None
         header = rows[0]
         data = np.array([[float(v) for v in r] for r in rows[1:]])
         cols = {k: data[:, j] for j, k in enumerate(header)}
@@ -266,8 +269,13 @@ def solve_problem(
         say(f"verification: {verification}")
     baseline = ocp.baseline()
     summary = summarize(
-        ocp, sol, columns, verification=verification, baseline=baseline,
-        multistart=multistart, construction_time=construction,
+        ocp,
+        sol,
+        columns,
+        verification=verification,
+        baseline=baseline,
+        multistart=multistart,
+        construction_time=construction,
     )
     try:
         from .analysis import singularity_summary

@@ -171,7 +171,9 @@ class Robot(_Frozen):
         try:
             return float(value)
         except ValueError:
-            raise ValueError(f"unknown length {value!r}; use a number or one of {LINK_KEYS}") from None
+            raise ValueError(
+                f"unknown length {value!r}; use a number or one of {LINK_KEYS}"
+            ) from None
 
     @property
     def L(self) -> dict[str, float]:
@@ -228,7 +230,9 @@ def load_robot(overrides: dict[str, Any] | None = None, path: str | Path | None 
         try:
             data = yaml.safe_load(Path(path).read_text())
         except (OSError, yaml.YAMLError) as exc:
-            raise InputError(str(path), f"cannot read robot file ({exc.__class__.__name__})") from None
+            raise InputError(
+                str(path), f"cannot read robot file ({exc.__class__.__name__})"
+            ) from None
     else:
         data = default_robot_dict()
     if overrides:

@@ -20,7 +20,9 @@ def control_samples(
     """Fine time grid (M,) and controls (nu, M) reconstructed from point values ``U`` (nu, P)."""
     g = make_grid(method, degree, intervals, duration)
     if U.shape[1] != g.points:
-        raise ValueError(f"expected {g.points} control samples for {method} N={intervals}, got {U.shape[1]}")
+        raise ValueError(
+            f"expected {g.points} control samples for {method} N={intervals}, got {U.shape[1]}"
+        )
     h = duration / intervals
     ts, us = [], []
     s = np.linspace(0.0, 1.0, sub + 1)
@@ -50,7 +52,11 @@ def integrate_piecewise_linear(
     tau = ca.SX.sym("tau")
     u = p[:nu] + tau * (p[nu : 2 * nu] - p[:nu])
     F = ca.integrator(
-        "sim", "cvodes", {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, u)}, 0.0, 1.0,
+        "sim",
+        "cvodes",
+        {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, u)},
+        0.0,
+        1.0,
         {"abstol": tol, "reltol": tol, "max_num_steps": 500000},
     )
     xs = [np.asarray(x0, float)]

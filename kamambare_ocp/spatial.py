@@ -108,7 +108,10 @@ def zyz_angles(R: Sym) -> Sym:
 
 
 def rotation_log(R: Sym) -> Sym:
-    """A 3-vector that vanishes iff R = I, smooth near I: the vee of (R - R^T)/2 (= sin(angle) axis)."""
+    """The vee of (R - R^T)/2, i.e. sin(angle) * axis: smooth, zero at R = I.
+
+    It is also zero for every half-turn, so it is an orientation residual only near I.
+    """
     return 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
 
 

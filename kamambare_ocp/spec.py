@@ -14,7 +14,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError
-from .robot import Robot, default_robot_dict, format_validation_error, robot_from_dict, _deep_merge
+from .robot import Robot, _deep_merge, default_robot_dict, format_validation_error, robot_from_dict
 
 TranscriptionMethod = Literal["radau", "hermite_simpson", "trapezoidal"]
 ElectricalModel = Literal["full", "quasi_static"]
@@ -36,7 +36,9 @@ class Transcription(_Spec):
     """Direct collocation scheme.  ``radau`` (Legendre-Gauss-Radau, L-stable) is the default."""
 
     method: TranscriptionMethod = "radau"
-    degree: int = Field(default=3, ge=1, le=9, description="collocation points per interval (radau)")
+    degree: int = Field(
+        default=3, ge=1, le=9, description="collocation points per interval (radau)"
+    )
 
 
 class Limits(_Spec):
@@ -70,9 +72,13 @@ class Clearance(_Spec):
     surface: float = Field(default=0.02, ge=0, description="knee/joints above the surface")
     neighbour: float = Field(default=0.06, ge=0, description="between legs")
     corridor: float = Field(
-        default=0.08, gt=0, description="gripper within this distance of its foothold-to-foothold line"
+        default=0.08,
+        gt=0,
+        description="gripper within this distance of its foothold-to-foothold line",
     )
-    max_height: float = Field(default=0.15, gt=0, description="gripper at most this far off the surface")
+    max_height: float = Field(
+        default=0.15, gt=0, description="gripper at most this far off the surface"
+    )
 
 
 class PlatformPose(_Spec):
@@ -204,7 +210,9 @@ def load_problem(path: str | Path) -> Problem:
     try:
         text = p.read_text()
     except OSError as exc:
-        raise InputError(str(p), f"cannot read file ({exc.strerror or exc.__class__.__name__})") from None
+        raise InputError(
+            str(p), f"cannot read file ({exc.strerror or exc.__class__.__name__})"
+        ) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

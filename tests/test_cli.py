@@ -52,20 +52,42 @@ BAD_CASES = [
     ("unknown top key", lambda d: d.update(speed=3), "speed", "unknown key"),
     ("wrong type", lambda d: d["horizon"].update(nodes="many"), "horizon.nodes", "integer"),
     ("missing field", lambda d: d.pop("limits"), "limits", "missing"),
-    ("negative limit", lambda d: d["limits"].update(current_max=-1.0), "limits.current_max",
-     "greater than 0"),
-    ("negative time", lambda d: d["horizon"].update(duration=-60), "horizon.duration",
-     "greater than 0"),
-    ("leg that does not exist", lambda d: d["leg_on_air"]["swing"][0].update(leg=7),
-     "leg_on_air.swing.0.leg", "less than or equal to 4"),
-    ("robot override unknown", lambda d: d.update(robot={"motor": {"colour": 1}}),
-     "robot.motor.colour", "unknown key"),
-    ("robot override negative", lambda d: d.update(robot={"motor": {"resistance": -2}}),
-     "robot.motor.resistance", "greater than 0"),
+    (
+        "negative limit",
+        lambda d: d["limits"].update(current_max=-1.0),
+        "limits.current_max",
+        "greater than 0",
+    ),
+    (
+        "negative time",
+        lambda d: d["horizon"].update(duration=-60),
+        "horizon.duration",
+        "greater than 0",
+    ),
+    (
+        "leg that does not exist",
+        lambda d: d["leg_on_air"]["swing"][0].update(leg=7),
+        "leg_on_air.swing.0.leg",
+        "less than or equal to 4",
+    ),
+    (
+        "robot override unknown",
+        lambda d: d.update(robot={"motor": {"colour": 1}}),
+        "robot.motor.colour",
+        "unknown key",
+    ),
+    (
+        "robot override negative",
+        lambda d: d.update(robot={"motor": {"resistance": -2}}),
+        "robot.motor.resistance",
+        "greater than 0",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("label", "mutate", "field", "reason"), BAD_CASES, ids=[c[0] for c in BAD_CASES])
+@pytest.mark.parametrize(
+    ("label", "mutate", "field", "reason"), BAD_CASES, ids=[c[0] for c in BAD_CASES]
+)
 def test_bad_input_names_field(tmp_path: Path, capsys, label, mutate, field, reason) -> None:  # noqa: ANN001
     d = _leg_dict()
     mutate(d)
@@ -98,8 +120,9 @@ def test_missing_file(tmp_path: Path, capsys) -> None:  # noqa: ANN001
 def test_unreachable_foothold(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     d = _leg_dict()
     d["leg_on_air"]["swing"][0]["target"] = [-0.5, 0.9]
-    code, _, err = _run(["solve", str(_write(tmp_path, d)), "--quiet", "--out", str(tmp_path)],
-                        capsys)
+    code, _, err = _run(
+        ["solve", str(_write(tmp_path, d)), "--quiet", "--out", str(tmp_path)], capsys
+    )
     assert code == EXIT_BAD_INPUT
     assert "leg_on_air.swing.0.target" in err and "reaches only" in err
 
@@ -108,8 +131,9 @@ def test_infeasible_limit_refused_before_solving(tmp_path: Path, capsys) -> None
     d = _leg_dict()
     d["limits"]["current_max"] = 0.05
     d["horizon"]["nodes"] = 4
-    code, _, err = _run(["solve", str(_write(tmp_path, d)), "--quiet", "--out", str(tmp_path)],
-                        capsys)
+    code, _, err = _run(
+        ["solve", str(_write(tmp_path, d)), "--quiet", "--out", str(tmp_path)], capsys
+    )
     assert code == EXIT_BAD_INPUT
     assert "limits.current_max" in err and "cannot hold" in err
 
@@ -135,24 +159,52 @@ def test_solve_writes_complete_results(solved: Path) -> None:
     s = json.loads((d / "summary.json").read_text())
     assert s["success"] and s["status"] == "Solve_Succeeded"
     assert s["max_constraint_violation"] < 1e-6
-    for key in ("iterations", "construction_time_s", "solve_time_s", "objective", "energies_J",
-                "motors", "collocation_error_estimate", "verification", "package_version",
-                "problem", "robot", "units", "baseline"):
+    for key in (
+        "iterations",
+        "construction_time_s",
+        "solve_time_s",
+        "objective",
+        "energies_J",
+        "motors",
+        "collocation_error_estimate",
+        "verification",
+        "package_version",
+        "problem",
+        "robot",
+        "units",
+        "baseline",
+    ):
         assert key in s
     assert s["robot"]["motor"]["gear_ratio"] == 300.0
     header = (d / "trajectory.csv").read_text().splitlines()[0].split(",")
-    for col in ("time", "leg2_theta1", "leg2_theta1_rate", "leg2_theta1_acc", "leg2_theta1_torque",
-                "leg2_theta1_current", "leg2_theta1_voltage", "leg2_tip_x", "leg4_tip_z"):
+    for col in (
+        "time",
+        "leg2_theta1",
+        "leg2_theta1_rate",
+        "leg2_theta1_acc",
+        "leg2_theta1_torque",
+        "leg2_theta1_current",
+        "leg2_theta1_voltage",
+        "leg2_tip_x",
+        "leg4_tip_z",
+    ):
         assert col in header
-    for fig in ("joint_space.png", "joint_torques.png", "gripper_path.png", "currents.png",
-                "voltages.png", "singularities.png"):
+    for fig in (
+        "joint_space.png",
+        "joint_torques.png",
+        "gripper_path.png",
+        "currents.png",
+        "voltages.png",
+        "singularities.png",
+    ):
         assert (d / fig).stat().st_size > 1000
 
 
 def test_existing_result_needs_force(solved: Path, capsys) -> None:  # noqa: ANN001
     before = (solved / "res" / "leg_on_air" / "summary.json").read_text()
-    code, _, err = _run(["solve", str(solved / "small.yaml"), "--out", str(solved / "res"),
-                         "--quiet"], capsys)
+    code, _, err = _run(
+        ["solve", str(solved / "small.yaml"), "--out", str(solved / "res"), "--quiet"], capsys
+    )
     assert code == EXIT_BAD_INPUT and "--force" in err
     assert (solved / "res" / "leg_on_air" / "summary.json").read_text() == before
 
@@ -160,8 +212,9 @@ def test_existing_result_needs_force(solved: Path, capsys) -> None:  # noqa: ANN
 def test_failed_solve_never_overwrites(solved: Path, capsys) -> None:  # noqa: ANN001
     good = (solved / "res" / "leg_on_air" / "summary.json").read_text()
     prob = _small(solved, solver={"max_iter": 2})
-    code, out, err = _run(["solve", str(prob), "--out", str(solved / "res"), "--quiet", "--force"],
-                          capsys)
+    code, out, err = _run(
+        ["solve", str(prob), "--out", str(solved / "res"), "--quiet", "--force"], capsys
+    )
     assert code == EXIT_SOLVER_FAILED
     assert "Maximum_Iterations_Exceeded" in err
     assert (solved / "res" / "leg_on_air" / "summary.json").read_text() == good
@@ -170,8 +223,7 @@ def test_failed_solve_never_overwrites(solved: Path, capsys) -> None:  # noqa: A
 
 
 def test_verify_command(solved: Path, capsys) -> None:  # noqa: ANN001
-    code, out, _ = _run(["verify", str(solved / "res" / "leg_on_air"), "--tolerance", "10"],
-                        capsys)
+    code, out, _ = _run(["verify", str(solved / "res" / "leg_on_air"), "--tolerance", "10"], capsys)
     assert code == EXIT_OK
     rep = json.loads(out)
     assert rep["max_joint_drift"] >= 0.0
@@ -182,15 +234,20 @@ def test_verify_command(solved: Path, capsys) -> None:  # noqa: ANN001
 
 
 def test_help_states_exit_codes() -> None:
-    out = subprocess.run([sys.executable, "-m", "kamambare_ocp.cli", "solve", "--help"],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "kamambare_ocp.cli", "solve", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "exit codes" in out and "2 bad input" in out and "3 solver failure" in out
 
 
 def test_console_script_no_traceback(tmp_path: Path) -> None:
     p = tmp_path / "x.yaml"
     p.write_text("- just\n- a list\n")
-    r = subprocess.run([sys.executable, "-m", "kamambare_ocp.cli", "solve", str(p)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "kamambare_ocp.cli", "solve", str(p)], capture_output=True, text=True
+    )
     assert r.returncode == EXIT_BAD_INPUT
     assert "Traceback" not in r.stderr and "YAML mapping" in r.stderr

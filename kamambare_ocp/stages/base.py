@@ -66,7 +66,9 @@ class StageOCP(ABC):
         return {}
 
 
-def simulate_columns(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
+def simulate_columns(
+    problem: Problem, robot: Robot, columns: dict[str, np.ndarray]
+) -> dict[str, Any]:
     """Forward-simulate saved voltages of a stage through an independent integrator.
 
     Dispatches on ``problem.stage``; returns the simulated columns and drift measures.

@@ -41,7 +41,9 @@ def power_function(drive: JointDrive, n: int) -> ca.Function:
     V, i, qd, qdd = (ca.SX.sym(k, n) for k in ("V", "i", "qd", "qdd"))
     p = drive.powers(V, i, qd, qdd)
     names = list(p)
-    return ca.Function("powers", [V, i, qd, qdd], [p[k] for k in names], ["V", "i", "qd", "qdd"], names)
+    return ca.Function(
+        "powers", [V, i, qd, qdd], [p[k] for k in names], ["V", "i", "qd", "qdd"], names
+    )
 
 
 def energy_terms(
