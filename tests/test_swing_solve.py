@@ -1,0 +1,105 @@
+"""Every solved swing is checked: status, constraints, defects, forward simulation; plus the
+electrical models agree, the optimum beats the quintic baseline, and the friction smoothing
+width does not matter once small.  Small N keeps this fast; full size is in benchmarks/."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kamambare_ocp.results import solve_problem
+from kamambare_ocp.spec import load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = load_problem(ROOT / "problems" / "leg_on_air.yaml")
+
+
+def small(nodes: int = 8, **changes):  # noqa: ANN003, ANN201
+    ov = {"horizon": {"nodes": nodes}, "solver": {"print_level": 0}}
+    ov.update(changes)
+    return BASE.with_overrides(**ov)
+
+
+@pytest.fixture(scope="module")
+def quasi():  # noqa: ANN201
+    return solve_problem(small(electrical_model="quasi_static"))
+
+
+@pytest.fixture(scope="module")
+def full():  # noqa: ANN201
+    return solve_problem(small(electrical_model="full"))
+
+
+def _check(res) -> None:  # noqa: ANN001
+    s = res.summary
+    assert s["success"], s["status"]
+    assert s["status"] == "Solve_Succeeded"
+    assert s["max_constraint_violation"] < 1e-6
+    assert s["max_scaled_defect"] < 1e-6
+    for m in s["motors"].values():
+        assert m["max_abs_current"] <= m["current_limit"] + 1e-6
+        assert m["max_abs_voltage"] <= m["voltage_limit"] + 1e-6
+    v = s["verification"]
+    assert v is not None and np.isfinite(v["max_joint_drift"])
+    c = res.columns
+    # clinging pose at both ends: tip on the surface at the footholds, at rest
+    spec = res.problem.leg_on_air
+    for sw in spec.swing:
+        for idx, foot in ((0, sw.start), (-1, sw.target)):
+            tip = [c[f"leg{sw.leg}_tip_{a}"][idx] for a in "xyz"]
+            assert np.allclose(tip, [foot[0], foot[1], 0.0], atol=1e-6)
+        for j in range(1, 5):
+            assert abs(c[f"leg{sw.leg}_theta{j}_rate"][-1]) < 1e-6
+        # every gripper stays on or above the surface and lifts off mid-swing
+        z = c[f"leg{sw.leg}_tip_z"]
+        assert z.min() > -1e-7 and z.max() > 0.02
+
+
+def test_quasi_static_solve_is_checked(quasi) -> None:  # noqa: ANN001
+    _check(quasi)
+
+
+def test_full_model_solve_is_checked(full) -> None:  # noqa: ANN001
+    _check(full)
+
+
+def test_electrical_models_agree(quasi, full) -> None:  # noqa: ANN001
+    a, b = quasi.objective, full.objective
+    assert abs(a - b) / b < 0.02, (a, b)
+
+
+def test_optimum_beats_quintic_baseline(full) -> None:  # noqa: ANN001
+    s = full.summary
+    assert s["baseline"]["kind"] == "quintic joint trajectory"
+    assert s["objective"] < s["baseline"]["objective"]
+    assert s["saving_vs_baseline"]["saving_percent"] > 0
+
+
+def test_friction_smoothing_width_does_not_matter(quasi) -> None:  # noqa: ANN001
+    narrow = solve_problem(
+        small(electrical_model="quasi_static", robot={"friction": {"sign_width": 1e-4}}),
+        verify=False,
+    )
+    assert narrow.success
+    assert abs(narrow.objective - quasi.objective) / quasi.objective < 5e-3
+
+
+def test_energy_terms_are_consistent(full) -> None:  # noqa: ANN001
+    e = full.summary["energies_J"]
+    assert e["copper"] > 0 and e["gear_loss"] >= -1e-9 and e["friction"] >= -1e-9
+    assert abs(full.summary["objective"] - e["copper"]) < 1e-6 * max(1.0, e["copper"])
+    # power balance of the motor: electrical = copper + losses + rotor + link + magnetic
+    rhs = (e["copper"] + e["gear_loss"] + e["friction"] + e["rotor_kinetic"] + e["link"]
+           + e["magnetic_change"])
+    assert abs(e["electrical"] - rhs) < 0.02 * e["copper"]
+
+
+def test_multistart_reports_spread() -> None:
+    res = solve_problem(small(6, electrical_model="quasi_static",
+                              multistart={"runs": 2, "seed": 1}), verify=False)
+    ms = res.summary["multistart"]
+    assert ms["runs"] == 3 and ms["converged"] >= 1
+    assert res.objective == pytest.approx(ms["best_J"])
+    assert ms["best_J"] <= ms["median_J"] <= ms["worst_J"]
