@@ -110,6 +110,28 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_cycle(args: argparse.Namespace) -> int:
+    """Solve the stages of a trot cycle in turn."""
+    from .cycle import run_cycle
+
+    ov = _overrides(args)
+    log = (
+        (lambda m: None)
+        if args.quiet
+        else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
+    )
+    summary = run_cycle(args.cycle, args.out, overrides=ov or None, force=args.force, log=log)
+    for st in summary["stages"]:
+        obj = st["objective_J"]
+        print(f"{st['name']:<16} {st['status']:<28} objective {obj:.6g} J  -> {st['directory']}")
+    copper = summary["energies_J"].get("copper", 0.0)
+    print(f"cycle          {summary['total_duration_s']:.0f} s, copper {copper:.6g} J")
+    if not summary["success"]:
+        _err("a stage did not converge; the cycle stopped there")
+        return EXIT_SOLVER_FAILED
+    return EXIT_OK
+
+
 def cmd_verify(args: argparse.Namespace) -> int:
     """Re-simulate saved voltages and report the drift."""
     from .results import verify_result
