@@ -192,6 +192,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no solver progress")
     s.set_defaults(func=cmd_solve)
+    c = sub.add_parser(
+        "cycle",
+        help="solve the stages of a trot cycle (Fig. 13)",
+        epilog=EPILOG,
+        formatter_class=FMT,
+    )
+    c.add_argument("cycle", help="cycle file, e.g. problems/trot_cycle.yaml")
+    c.add_argument("--out", default="results", help="results root (default: results)")
+    c.add_argument("--nodes", type=int, help="number of collocation intervals N (every stage)")
+    c.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
+    c.add_argument("--degree", type=int, help="Radau collocation degree")
+    c.add_argument("--electrical", choices=["full", "quasi_static"])
+    c.add_argument(
+        "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
+    )
+    c.add_argument("--multistart", type=int)
+    c.add_argument("--force", action="store_true", help="replace existing results")
+    c.add_argument("--quiet", action="store_true", help="no solver progress")
+    c.set_defaults(func=cmd_cycle)
     v = sub.add_parser(
         "verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT
     )
