@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from .robot import Robot
-from .spatial import dh_modified, homog, hz, inv_homog, position, rotation, tx, tz
+from .spatial import dh_modified, homog, hz, inv_homog, position, rotation, tz
 
 JOINT_NAMES = ("theta1", "theta2", "theta3", "theta4")
 
@@ -199,14 +199,8 @@ class LegKinematics:
 def hip_position_in_platform(robot: Robot, leg: int) -> np.ndarray:
     """Hip ``E_l`` in {P}, m (3,)."""
     g = math.radians(robot.platform.corner_angle_deg[leg])
-    L1 = robot.L["L1"]
+    L1 = robot.length(robot.platform_row.a_prev)  # the hip -> centre distance of Table 1
     return np.array([L1 * math.cos(g), L1 * math.sin(g), 0.0])
 
 
-def platform_frame(robot: Robot, leg: int) -> ca.DM:
-    """``^P T_{P_l}`` of a leg (constant)."""
-    k = LegKinematics(robot, leg)
-    return k.T_P_Pl
-
-
-__all__ = ["JOINT_NAMES", "LegKinematics", "hip_position_in_platform", "platform_frame", "tx"]
+__all__ = ["JOINT_NAMES", "LegKinematics", "hip_position_in_platform"]
