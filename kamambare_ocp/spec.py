@@ -134,12 +134,34 @@ class LegOnAir(_Spec):
 
 
 class PushingStage(_Spec):
-    """The "pushing stage": two diagonal legs cling, the platform moves (closed chain)."""
+    """The "pushing stage": two diagonal legs cling, the platform moves (closed chain).
+
+    The closed chain has mobility 2 (docs/closed_chain.md): the platform stays parallel to the
+    surface and moves on the coupler surface of a four-bar; the optimiser chooses its path.  The
+    start is ``start`` with yaw ``start_yaw_deg``; the end is ``target`` with yaw
+    ``target_yaw_deg`` (derived from the footholds when omitted), both at rest.
+    """
 
     clinging: dict[int, tuple[float, float]] = Field(description="footholds of the two legs")
     start: tuple[float, float, float] = Field(description="platform centre P(0) in {O}, m")
     target: tuple[float, float, float] = Field(description="platform centre P(1) in {O}, m")
     start_yaw_deg: float = Field(description="platform yaw at P(0), deg")
+    target_yaw_deg: float | None = Field(
+        default=None, description="platform yaw at P(1), deg (None: derived from the footholds)"
+    )
+    foothold_yaw_deg: dict[int, float] = Field(
+        default_factory=dict,
+        description="yaw of each clinging gripper's frame about the surface normal, deg "
+        "(missing legs: 0, the paper's ^O R_A = I)",
+    )
+    locked: dict[int, tuple[float, float, float, float]] = Field(
+        default_factory=dict,
+        description="joint angles theta1..theta4 (rad) of the legs in the air, locked to the "
+        "platform (missing: derived, the tip locked_lift above its next foothold at the target)",
+    )
+    locked_lift: float = Field(
+        default=0.05, gt=0, description="m, tip height of a derived locked leg at the target"
+    )
     passive_joints: tuple[int, ...] = (1,)
     torque_split: Literal["optimal", "pseudo_inverse"] = "optimal"
     clearance: Clearance = Clearance()
@@ -153,6 +175,29 @@ class PushingStage(_Spec):
         if legs not in ([1, 3], [2, 4]):
             raise ValueError(f"needs a diagonal pair (1 and 3, or 2 and 4), got {legs}")
         return v
+
+    @field_validator("passive_joints")
+    @classmethod
+    def _joints(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(j not in (1, 2, 3, 4) for j in v) or len(set(v)) != len(v):
+            raise ValueError(f"joints are 1..4, each at most once, got {list(v)}")
+        if len(v) > 2:
+            raise ValueError("at most 2 passive joints per leg (the chain needs 2 driven DOF)")
+        return tuple(sorted(v))
+
+    @model_validator(mode="after")
+    def _legs(self) -> PushingStage:
+        pair = sorted(self.clinging)
+        air = [1, 2, 3, 4]
+        for k in pair:
+            air.remove(k)
+        for k in self.locked:
+            if k not in air:
+                raise ValueError(f"locked: leg {k} is not one of the legs in the air {air}")
+        for k in self.foothold_yaw_deg:
+            if k not in pair:
+                raise ValueError(f"foothold_yaw_deg: leg {k} is not clinging {pair}")
+        return self
 
 
 class Problem(_Spec):

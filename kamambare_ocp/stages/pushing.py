@@ -1,0 +1,903 @@
+"""The "pushing stage": two diagonal legs cling and move the platform (closed chain).
+
+Model (docs/closed_chain.md): the spanning tree of :mod:`kamambare_ocp.closed_chain` (root at
+the first clinging leg's gripper, the platform with the two locked legs in the air, the second
+clinging leg cut at its gripper) with the 6-D weld of the cut gripper as loop closure.
+
+Variables per point of the time grid (``n_d`` = 6 driven joints, the two hip joints theta1 are
+passive, section 5 condition 3):
+
+* states ``q`` (8), ``qd`` (8) and, with the full electrical model, the currents ``i`` (n_d);
+* algebraic: ``qdd`` (8), the constraint wrench ``lambda`` (6, the surface on the cut gripper at
+  its gripping point, {O} axes), the velocity correction ``gamma`` (6), the currents in the
+  quasi-static model, and the multiplier ``w`` (8) of the minimum-norm split when
+  ``torque_split: pseudo_inverse``;
+* controls: the voltages ``V`` (n_d).
+
+Dynamics (GGL / Posa-style stabilised index-2 form, solved by Radau collocation)::
+
+    q'  = qd + J_c(q)^T gamma
+    qd' = qdd
+    L i' = V - R i - k_e n qd                                   (driven joints)
+    0   = RNEA(q, qd, qdd; lambda) - tau_joint(i, qd, qdd)      (8, tau = M qdd + b - J_c^T lambda)
+    0   = Phi(q),  0 = J_c(q) qd                                 (path equalities, every point)
+
+with ``tau_joint = n k_t i - tau_gear - tau_friction - n^2 J_m qdd`` at the driven joints and
+``-tau_friction - n^2 J_m qdd`` at the passive ones (unpowered motor: no current, no gear-mesh
+loss, the joint friction of eq. 60 and the reflected rotor inertia remain).  At the first point
+(not a collocation point) the acceleration-level closure ``J_c qdd + Jdot qd = 0`` and
+``gamma = 0`` are imposed instead.  Boundary conditions fix only the two independent
+coordinates of the mobility-2 chain: ``N^T (q - q_ref) = 0`` and ``N^T qd = 0`` at both ends
+(``N`` an orthonormal basis of ker J_c at the reference configuration); with the path
+equalities this is "at rest in the configuration" without redundant (LICQ-breaking) rows.
+
+Torque split: ``optimal`` leaves the 6 currents free (4 internal-force directions);
+``pseudo_inverse`` adds ``tau_a = S w``, ``J_c w = 0`` -- the KKT conditions of the paper's
+minimum-norm actuator torques (eq. 64 with the pseudo-inverse).  :meth:`PushingOCP.baseline`
+evaluates that split along the optimised path and reports what the optimal split saves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..closed_chain import ROOT, ClosedChain, min_norm_split
+from ..errors import InputError, UnreachableError
+from ..kinematics import LegKinematics
+from ..motor import JointDrive
+from ..paper_example import swing_footholds
+from ..robot import Robot
+from ..singularity import ROTATED_EULER_FRAME
+from ..spatial import zyz_angles
+from ..spec import Problem, PushingStage
+from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
+from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
+from .base import StageOCP
+from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
+
+QD_MAX = 1.0  # rad/s, generous bound on joint rates (the stage moves 0.39 m in 40 s)
+QDD_MAX = 20.0  # rad/s^2
+QD_SCALE = 0.02
+QDD_SCALE = 0.005
+LAMBDA_SCALE = np.array([50.0, 50.0, 50.0, 10.0, 10.0, 10.0])
+LAMBDA_MAX = 1e4
+COST_SCALE = 1000.0  # J
+BAUMGARTE = 5.0  # 1/s, simulation only
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+# ------------------------------------------------------------------------------ derivations
+def derive_target_yaw(
+    robot: Robot,
+    footholds: dict[int, np.ndarray],
+    target: np.ndarray,
+    start_yaw: float,
+    foothold_yaw: dict[int, float] | None = None,
+) -> float:
+    """Platform yaw (rad) at ``target`` for which both clinging legs reach their footholds.
+
+    The first leg's hip is ``rho(h)`` from its foothold and ``L1`` from the centre: two
+    candidates; the one where both legs' clinging IK holds, nearest to ``start_yaw``, is kept.
+    """
+    legs = sorted(footholds)
+    rho = foothold_radius(robot, float(target[2]))
+    L1 = robot.L["L1"]
+    A = np.asarray(footholds[legs[0]], float)[:2]
+    P = np.asarray(target, float)[:2]
+    d = float(np.linalg.norm(P - A))
+    a = (rho**2 - L1**2 + d**2) / (2 * d)
+    hh2 = rho**2 - a**2
+    if hh2 < 0:
+        raise UnreachableError("pushing_stage.target", "the first leg cannot reach the target")
+    best = None
+    for sgn in (1.0, -1.0):
+        m = A + a * (P - A) / d
+        perp = np.array([-(P - A)[1], (P - A)[0]]) / d
+        E = m + sgn * math.sqrt(hh2) * perp
+        e = hip_in_world(robot, legs[0], PlanarPose(np.zeros(3), 0.0))[:2]
+        yaw = _wrap(math.atan2(E[1] - P[1], E[0] - P[0]) - math.atan2(e[1], e[0]))
+        pose = PlanarPose(np.asarray(target, float), yaw)
+        try:
+            for leg in legs:
+                clinging_pose_ik(robot, leg, pose, footholds[leg], gripper_yaw=0.0, tol=1e-6)
+        except UnreachableError:
+            continue
+        dist = abs(_wrap(yaw - start_yaw))
+        if best is None or dist < best[0]:
+            best = (dist, yaw)
+    if best is None:
+        raise UnreachableError("pushing_stage.target", "no platform yaw lets both legs cling")
+    return best[1]
+
+
+def derive_foothold_yaw(
+    robot: Robot,
+    footholds: dict[int, np.ndarray],
+    start: np.ndarray,
+    start_yaw: float,
+    target: np.ndarray,
+    target_yaw: float,
+) -> dict[int, float]:
+    """Gripper-frame yaw (rad) of each clinging foothold that centres its tibia roll theta4.
+
+    The paper's ``^O R_A = I`` (eqs. 2-4) is kept for the first leg (frame {O} sits at its
+    foothold).  For the second leg it makes theta4 pass through +-180 deg in the paper's
+    example (from -127.8 deg to -206.2 deg, outside the joint range); a gripper can grasp at
+    any yaw about the normal, so the yaw is chosen that puts theta4 symmetric about 0 between
+    the start and the target configuration (the change of theta4 is the short way round,
+    which is what the continuous coupler motion does: checked in the tests).
+    """
+    legs = sorted(footholds)
+    out = {legs[0]: 0.0}
+    for leg in legs[1:]:
+        q0 = clinging_pose_ik(
+            robot, leg, PlanarPose(start, start_yaw), footholds[leg], gripper_yaw=0.0
+        )
+        q1 = clinging_pose_ik(
+            robot, leg, PlanarPose(target, target_yaw), footholds[leg], gripper_yaw=0.0
+        )
+        t0 = q0[3]
+        t1 = t0 + _wrap(q1[3] - t0)
+        # theta4 = yaw0 - gripper_yaw: a gripper yaw c shifts theta4 by -c
+        out[leg] = _wrap(0.5 * (t0 + t1))
+    return out
+
+
+def lift_leg(robot: Robot, leg: int, pose: PlanarPose, q: np.ndarray, lift: float) -> np.ndarray:
+    """Raise a clinging leg's tip ``lift`` m off the surface, the tibia kept normal (theta3 =
+    -theta2), theta1 and theta4 kept (Newton on theta2)."""
+    kin = LegKinematics(robot, leg)
+    T = pose.matrix()
+    qq = np.array(q, float)
+    for _ in range(50):
+        z = float((T[:3, :3] @ np.array(kin.fk_air(qq)[1]).ravel() + T[:3, 3])[2])
+        h = 1e-7
+        q2 = qq.copy()
+        q2[1] += h
+        q2[2] -= h
+        z2 = float((T[:3, :3] @ np.array(kin.fk_air(q2)[1]).ravel() + T[:3, 3])[2])
+        step = (lift - z) / ((z2 - z) / h)
+        qq[1] += step
+        qq[2] -= step
+        if abs(step) < 1e-14:
+            break
+    return qq
+
+
+def derive_locked(
+    robot: Robot, clinging: list[int], target: np.ndarray, target_yaw: float, lift: float
+) -> dict[int, np.ndarray]:
+    """Locked angles of the legs in the air: at the end pose their tips are ``lift`` above the
+    footholds the swing stage starts from (paper_example.swing_footholds), tibia normal,
+    theta4 = 0."""
+    air = [k for k in (1, 2, 3, 4) if k not in clinging]
+    pose = PlanarPose(np.asarray(target, float), target_yaw)
+    out = {}
+    for leg in air:
+        foot, _ = swing_footholds(robot, leg, pose)
+        q = clinging_pose_ik(robot, leg, pose, foot, theta4=0.0)
+        out[leg] = lift_leg(robot, leg, pose, q, lift)
+    return out
+
+
+# ------------------------------------------------------------------------------ set-up
+@dataclass
+class PushingSetup:
+    """Everything resolved from the problem file before the NLP is built."""
+
+    problem: Problem
+    robot: Robot
+    spec: PushingStage
+    chain: ClosedChain
+    footholds: dict[int, np.ndarray]
+    foothold_yaw: dict[int, float]
+    locked: dict[int, np.ndarray]
+    yaw_start: float
+    yaw_target: float
+    q_start: np.ndarray
+    q_target: np.ndarray
+    drive: JointDrive
+    driven: np.ndarray
+    passive: np.ndarray
+    joint_names: list[str]
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def motor_names(self) -> list[str]:
+        return [self.joint_names[k] for k in self.driven]
+
+
+def setup_pushing(problem: Problem, robot: Robot | None = None) -> PushingSetup:
+    """Resolve footholds, end configurations, locked legs and the closed-chain model."""
+    robot = robot or problem.resolved_robot()
+    spec = problem.pushing_stage
+    if spec is None:
+        raise InputError("pushing_stage", "missing section")
+    legs = sorted(spec.clinging)
+    footholds = {k: np.array([*spec.clinging[k], 0.0]) for k in legs}
+    start, target = np.array(spec.start), np.array(spec.target)
+    y0 = math.radians(spec.start_yaw_deg)
+    if spec.target_yaw_deg is None:
+        y1 = derive_target_yaw(robot, footholds, target, y0)
+    else:
+        y1 = math.radians(spec.target_yaw_deg)
+    if spec.foothold_yaw_deg:
+        fy = {k: math.radians(spec.foothold_yaw_deg.get(k, 0.0)) for k in legs}
+    else:
+        fy = {k: 0.0 for k in legs}
+    if spec.locked:
+        locked = {k: np.array(v, float) for k, v in spec.locked.items()}
+    else:
+        locked = derive_locked(robot, legs, target, y1, spec.locked_lift)
+    q_ends = []
+    for name, P, yaw in (("start", start, y0), ("target", target, y1)):
+        pose = PlanarPose(P, yaw)
+        q_leg = {
+            k: clinging_pose_ik(
+                robot, k, pose, footholds[k], gripper_yaw=fy[k], field=f"pushing_stage.{name}"
+            )
+            for k in legs
+        }
+        q_ends.append(np.r_[q_leg[legs[0]], q_leg[legs[1]]])
+    cc = ClosedChain(robot, footholds, locked, fy)
+    q_start = cc.project(q_ends[0])
+    q_target = cc.project(q_ends[1])
+    passive = np.array(sorted(4 * k + (j - 1) for k in (0, 1) for j in spec.passive_joints))
+    driven = np.array([k for k in range(8) if k not in passive])
+    return PushingSetup(
+        problem,
+        robot,
+        spec,
+        cc,
+        footholds,
+        fy,
+        locked,
+        y0,
+        y1,
+        q_start,
+        q_target,
+        JointDrive.from_robot(robot),
+        driven,
+        passive,
+        cc.joint_names,
+    )
+
+
+def _selection(idx: np.ndarray, n: int = 8) -> np.ndarray:
+    S = np.zeros((len(idx), n))
+    S[np.arange(len(idx)), idx] = 1.0
+    return S
+
+
+# ------------------------------------------------------------------------------ the OCP
+class PushingOCP(StageOCP):
+    """The pushing-stage OCP built from a :class:`Problem` with ``stage: pushing_stage``."""
+
+    def __init__(self, problem: Problem) -> None:
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.setup = setup_pushing(problem)
+        self.robot = self.setup.robot
+        self.full = problem.electrical_model == "full"
+        self.pinv = self.setup.spec.torque_split == "pseudo_inverse"
+        self._best: Solution | None = None
+        self.dae, self.boundary, self.layout = self._build_dae()
+        tr = problem.transcription
+        self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+        self.nlp = CollocationNLP(
+            self.dae,
+            self.boundary,
+            self.grid,
+            cost_scale=COST_SCALE,
+            solver_options={
+                "max_iter": problem.solver.max_iter,
+                "tol": problem.solver.tol,
+                "print_level": problem.solver.print_level,
+                "linear_solver": problem.solver.linear_solver,
+            },
+        )
+        self.build_time = time.perf_counter() - t0
+
+    @property
+    def n_joints(self) -> int:
+        return 8
+
+    def motors(self) -> list[str]:
+        """Names of the driven motors, ``leg<l>_theta<j>``."""
+        return self.setup.motor_names
+
+    # ------------------------------------------------------------------ torques
+    def joint_torques(self, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
+        """Torques the drives deliver to the links (8,): motor torque at the driven joints,
+        only friction and rotor inertia at the passive ones."""
+        st = self.setup
+        drv = st.drive
+        out = []
+        for k in range(8):
+            if k in st.passive:
+                out.append(-drv.friction_torque(qd[k]) - drv.reflected_inertia() * qdd[k])
+            else:
+                r = int(np.where(st.driven == k)[0][0])
+                out.append(drv.link_torque(i[r], qd[k], qdd[k]))
+        return ca.vertcat(*out)
+
+    # ------------------------------------------------------------------ the DAE
+    def _build_dae(self) -> tuple[DAE, Boundary, dict[str, slice]]:
+        st = self.setup
+        cc = st.chain
+        rb = st.robot
+        drv = st.drive
+        m = rb.motor
+        nd = len(st.driven)
+        lim = self.problem.limits
+        q, qd, qdd = (ca.SX.sym(k, 8) for k in ("q", "qd", "qdd"))
+        lam, gam = ca.SX.sym("lambda", 6), ca.SX.sym("gamma", 6)
+        i = ca.SX.sym("i", nd)
+        V = ca.SX.sym("V", nd)
+        w = ca.SX.sym("w", 8)
+        s = ca.SX.sym("s")
+        J = cc.constraint_jacobian(q)
+        tau_rb, _, _ = cc.rnea_expr(q, qd, qdd, lam)
+        dyn = tau_rb - self.joint_torques(i, qd, qdd)
+        qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
+        emf = drv.back_emf(qd_d)
+        names = st.joint_names
+        mot = st.motor_names
+        if self.full:
+            x = ca.vertcat(q, qd, i)
+            z_parts = [qdd, lam, gam]
+            rhs = ca.vertcat(qd + J.T @ gam, qdd, V - m.resistance * i - emf)
+            mass = np.r_[np.ones(16), np.full(nd, m.inductance)]
+            alg = [dyn]
+            alg_scale = [np.ones(8)]
+            x_names = names + [f"{n}_rate" for n in names] + [f"{n}_current" for n in mot]
+        else:
+            x = ca.vertcat(q, qd)
+            z_parts = [qdd, lam, gam, i]
+            rhs = ca.vertcat(qd + J.T @ gam, qdd)
+            mass = np.ones(16)
+            alg = [dyn, V - m.resistance * i - emf]
+            alg_scale = [np.ones(8), np.ones(nd)]
+            x_names = names + [f"{n}_rate" for n in names]
+        z_names = [f"{n}_acc" for n in names] + [f"lambda_{k}" for k in range(6)]
+        z_names += [f"gamma_{k}" for k in range(6)]
+        if not self.full:
+            z_names += [f"{n}_current" for n in mot]
+        if self.pinv:
+            tau_a = ca.vertcat(*[self.joint_torques(i, qd, qdd)[int(k)] for k in st.driven])
+            alg += [J @ w, tau_a - ca.DM(_selection(st.driven)) @ w]
+            alg_scale += [np.full(6, 1.0), np.ones(nd)]
+            z_parts.append(w)
+            z_names += [f"w_{k}" for k in range(8)]
+        z = ca.vertcat(*z_parts)
+        u_names = [f"{n}_voltage" for n in mot]
+        # ---- path constraints
+        path, plb, pub, psc = [], [], [], []
+
+        def add(expr: ca.SX, lb: float | np.ndarray, ub: float | np.ndarray, scale) -> None:
+            n = expr.numel()
+            path.append(expr)
+            plb.append(np.broadcast_to(lb, (n,)))
+            pub.append(np.broadcast_to(ub, (n,)))
+            psc.append(np.broadcast_to(scale, (n,)))
+
+        add(cc.closure(q), 0.0, 0.0, 1e-3)
+        add(J @ qd, 0.0, 0.0, 1e-3)
+        cl = st.spec.clearance
+        pts = cc.points(q)
+        # the gripper joints sit L5 above the surface by construction; the knees, joints 2,
+        # hips and the platform centre must clear the surface
+        for k, name in enumerate(cc.point_names):
+            if "gripper_joint" in name:
+                continue
+            add(pts[2, k], cl.surface, np.inf, 0.05)
+        T_P = cc.kinematics(q)[0]
+        for leg, ql in st.locked.items():
+            kin = LegKinematics(rb, leg)
+            outs = kin.fk_air(ca.DM(ql))
+            for p in outs[1:]:  # tip, gripper joint, knee, joint 2, hip (in {P})
+                pw = T_P[:3, :3] @ ca.DM(np.array(p, float)) + T_P[:3, 3]
+                add(pw[2], cl.surface, np.inf, 0.05)
+        if self.problem.singularity_margin is not None:
+            from ..singularity import clinging_leg_singularity_margin_function
+
+            for k, leg in enumerate(cc.legs):
+                f = clinging_leg_singularity_margin_function(rb, leg)
+                mg = self.problem.singularity_margin
+                add(f(q[4 * k : 4 * k + 4]), mg, np.inf, max(mg, 1e-3))
+        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
+        args, argn = [x, z, V, s], ["x", "z", "u", "s"]
+        ode = ca.Function("ode", args, [rhs], argn, ["rhs"])
+        algf = ca.Function("alg", args, [ca.vertcat(*alg)], argn, ["res"])
+        pathf = ca.Function("path", args, [ca.vertcat(*path)], argn, ["h"])
+        costf = ca.Function("cost", args, [cost], argn, ["l"])
+        # ---- bounds and scales
+        jl = np.array(rb.joint_limits.as_list() * 2)
+        I, Vm = lim.current_max, lim.voltage_max
+        nz = z.numel()
+        z_lb, z_ub = np.full(nz, -np.inf), np.full(nz, np.inf)
+        z_lb[:8], z_ub[:8] = -QDD_MAX, QDD_MAX
+        z_lb[8:14], z_ub[8:14] = -LAMBDA_MAX, LAMBDA_MAX
+        z_scale = np.r_[np.full(8, QDD_SCALE), LAMBDA_SCALE, np.full(6, 1e-3)]
+        if self.full:
+            x_lb = np.r_[jl[:, 0], np.full(8, -QD_MAX), np.full(nd, -I)]
+            x_ub = np.r_[jl[:, 1], np.full(8, QD_MAX), np.full(nd, I)]
+            x_scale = np.r_[np.ones(8), np.full(8, QD_SCALE), np.ones(nd)]
+            ode_scale = np.r_[
+                np.full(8, QD_SCALE), np.full(8, QDD_SCALE), np.full(nd, m.resistance)
+            ]
+        else:
+            x_lb = np.r_[jl[:, 0], np.full(8, -QD_MAX)]
+            x_ub = np.r_[jl[:, 1], np.full(8, QD_MAX)]
+            x_scale = np.r_[np.ones(8), np.full(8, QD_SCALE)]
+            ode_scale = np.r_[np.full(8, QD_SCALE), np.full(8, QDD_SCALE)]
+            z_lb[20 : 20 + nd], z_ub[20 : 20 + nd] = -I, I
+            z_scale = np.r_[z_scale, np.ones(nd)]
+        if self.pinv:
+            z_scale = np.r_[z_scale, np.full(8, 10.0)]
+        dae = DAE(
+            tuple(x_names),
+            tuple(z_names),
+            tuple(u_names),
+            ode,
+            algf,
+            pathf,
+            costf,
+            mass,
+            x_lb,
+            x_ub,
+            z_lb,
+            z_ub,
+            np.full(nd, -Vm),
+            np.full(nd, Vm),
+            np.concatenate(plb),
+            np.concatenate(pub),
+            x_scale,
+            z_scale,
+            np.full(nd, 5.0),
+            ode_scale,
+            np.concatenate(alg_scale),
+            np.concatenate(psc),
+        )
+        # ---- boundary conditions
+        nx = x.numel()
+        xs, zs, us = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("u", nd)
+        N0 = cc.tangent_basis(st.q_start)
+        Nf = cc.tangent_basis(st.q_target)
+        q0, qd0 = xs[:8], xs[8:16]
+        init = [
+            ca.DM(N0.T) @ (q0 - ca.DM(st.q_start)),
+            ca.DM(N0.T) @ qd0 / QD_SCALE,
+            (cc.constraint_jacobian(q0) @ zs[:8] + cc.jdot_qd(q0, qd0)) / QDD_SCALE,
+            zs[14:20] / 1e-3,
+        ]
+        if self.full:
+            init.append(
+                us
+                - m.resistance * xs[16:]
+                - drv.back_emf(ca.vertcat(*[qd0[int(k)] for k in st.driven]))
+            )
+        initial = ca.Function("initial", [xs, zs, us], [ca.vertcat(*init)])
+        term = ca.vertcat(
+            ca.DM(Nf.T) @ (xs[:8] - ca.DM(st.q_target)), ca.DM(Nf.T) @ xs[8:16] / QD_SCALE
+        )
+        terminal = ca.Function("terminal", [xs, zs, us], [term])
+        bnd = Boundary(
+            np.full(nx, np.nan), initial, np.ones(initial.size1_out(0)), terminal, np.ones(4)
+        )
+        layout = {"nd": nd}
+        return dae, bnd, layout
+
+    # ------------------------------------------------------------------ reference path
+    def coupler_path(self, sigma: np.ndarray) -> dict[str, np.ndarray]:
+        """The deterministic path: the coupler curve at constant leg angles theta2, theta3
+        (constant platform height), parameterised by the root leg's theta4, ``sigma`` in [0, 1]
+        from the start to the target value (linear).  Returns ``q, dq, ddq`` (8, n) with
+        derivatives with respect to sigma, from the closure (``J_c dq = 0``,
+        ``J_c ddq + Jdot(dq) dq = 0``)."""
+        st = self.setup
+        cc = st.chain
+        q0, q1 = st.q_start, st.q_target
+        k4 = ROOT[4]
+        fixed_idx = [ROOT[2], ROOT[3], 5, 6, k4]
+        fixed = np.zeros(8, bool)
+        fixed[fixed_idx] = True
+        E = _selection(np.array(fixed_idx))
+        order = np.argsort(sigma)
+        qs = np.zeros((8, len(sigma)))
+        dqs = np.zeros_like(qs)
+        ddqs = np.zeros_like(qs)
+        q = q0.copy()
+        d4 = q1[k4] - q0[k4]
+        done = 0.0
+        for idx in order:
+            sg = float(sigma[idx])
+            # march in small steps so that Newton follows the branch
+            nsteps = max(1, int(math.ceil(abs(sg - done) / 0.02)))
+            for a in np.linspace(done, sg, nsteps + 1)[1:]:
+                qt = q.copy()
+                qt[fixed_idx] = q0[fixed_idx] + a * (q1[fixed_idx] - q0[fixed_idx])
+                q = cc.project(qt, fixed=fixed)
+            done = sg
+            J = np.array(cc.constraint_jacobian(q), float)
+            K = np.vstack([J, E])
+            e = np.zeros(len(fixed_idx))
+            e[:] = q1[fixed_idx] - q0[fixed_idx]
+            e[-1] = d4
+            dq = np.linalg.lstsq(K, np.r_[np.zeros(6), e], rcond=None)[0]
+            jd = np.array(cc.jdot_qd(q, dq), float).ravel()
+            ddq = np.linalg.lstsq(K, np.r_[-jd, np.zeros(len(fixed_idx))], rcond=None)[0]
+            qs[:, idx], dqs[:, idx], ddqs[:, idx] = q, dq, ddq
+        return {"q": qs, "dq": dqs, "ddq": ddqs}
+
+    def reference_motion(
+        self, t: np.ndarray, perturb: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """Coupler path timed by a rest-to-rest quintic; ``perturb`` (8,) adds
+        ``perturb sin(pi s)`` to the joint angles, re-projected onto the closure."""
+        T = self.problem.horizon.duration
+        s = np.clip(t / T, 0.0, 1.0)
+        sig, dsig, ddsig = quintic(s)
+        path = self.coupler_path(sig)
+        q = path["q"]
+        qd = path["dq"] * dsig / T
+        qdd = path["ddq"] * (dsig / T) ** 2 + path["dq"] * ddsig / T**2
+        if perturb is not None and np.any(perturb):
+            cc = self.setup.chain
+            bump = smooth_bump(s)
+            qp = np.array([cc.project(q[:, k] + perturb * bump[k]) for k in range(len(t))]).T
+            qdp = np.gradient(qp, t, axis=1)
+            for k in range(len(t)):
+                N = cc.tangent_basis(qp[:, k])
+                qdp[:, k] = N @ (N.T @ qdp[:, k])
+            qdp[:, 0] = qdp[:, -1] = 0.0
+            qddp = np.gradient(qdp, t, axis=1)
+            q, qd, qdd = qp, qdp, qddp
+        return {"q": q, "qd": qd, "qdd": qdd}
+
+    def split_torques(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The minimum-norm split along a motion: link torques of the driven joints, the
+        constraint wrench and the multiplier ``w``, and the currents that deliver the torques
+        (inverse motor model with the inductance neglected)."""
+        st = self.setup
+        cc = st.chain
+        drv = st.drive
+        m = st.robot.motor
+        P = q.shape[1]
+        nd = len(st.driven)
+        tau_a = np.zeros((nd, P))
+        lam = np.zeros((6, P))
+        w = np.zeros((8, P))
+        fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qd))))
+        tp_all = -fr - drv.reflected_inertia() * qdd
+        for k in range(P):
+            M = np.array(cc.mass_matrix(q[:, k]), float)
+            b = np.array(cc.bias(q[:, k], qd[:, k]), float).ravel()
+            J = np.array(cc.constraint_jacobian(q[:, k]), float)
+            tp = np.zeros(8)
+            tp[st.passive] = tp_all[st.passive, k]
+            tau_a[:, k], lam[:, k], w[:, k] = min_norm_split(M, b, J, qdd[:, k], tp, st.driven)
+        qd_d, qdd_d = qd[st.driven], qdd[st.driven]
+        req = tau_a + fr[st.driven] + drv.reflected_inertia() * qdd_d
+        kn = m.gear_ratio * m.torque_constant
+        i = req / kn
+        for _ in range(50):  # fixed point on the gear-mesh loss
+            gl = np.array(ca.evalf(drv.gear_loss_torque(ca.DM(i), ca.DM(qd_d))))
+            i = (req + gl) / kn
+        return {"tau_a": tau_a, "lambda": lam, "w": w, "i": i}
+
+    def initial_guess(self, perturb: np.ndarray | None = None) -> Guess:
+        """Coupler-curve path at constant height, quintic timing, minimum-norm currents."""
+        t = self.grid.t
+        ref = self.reference_motion(t, perturb)
+        q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
+        sp = self.split_torques(q, qd, qdd)
+        m = self.robot.motor
+        i = sp["i"]
+        V = m.resistance * i + m.emf_constant * m.gear_ratio * qd[self.setup.driven]
+        z = [qdd, sp["lambda"], np.zeros((6, len(t)))]
+        if self.full:
+            x = np.vstack([q, qd, i])
+        else:
+            x = np.vstack([q, qd])
+            z.append(i)
+        if self.pinv:
+            z.append(sp["w"])
+        return Guess(x, np.vstack(z), V)
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, guess: Guess | None = None) -> Solution:
+        """Solve once from ``guess`` (default: :meth:`initial_guess`)."""
+        sol = self.nlp.solve(guess if guess is not None else self.initial_guess())
+        if sol.success and (self._best is None or sol.objective < self._best.objective):
+            self._best = sol
+        return sol
+
+    def split(self, sol: Solution) -> dict[str, np.ndarray]:
+        """Named arrays ``q, qd, qdd`` (8, P), ``i, V`` (6, P), ``lambda, gamma`` (6, P)."""
+        nd = self.layout["nd"]
+        out = {
+            "q": sol.x[:8],
+            "qd": sol.x[8:16],
+            "qdd": sol.z[:8],
+            "lambda": sol.z[8:14],
+            "gamma": sol.z[14:20],
+            "V": sol.u,
+        }
+        out["i"] = sol.x[16 : 16 + nd] if self.full else sol.z[20 : 20 + nd]
+        if self.pinv:
+            out["w"] = sol.z[-8:]
+        return out
+
+    # ------------------------------------------------------------------ results
+    def columns(self, sol: Solution) -> dict[str, np.ndarray]:
+        """``time`` (s); per joint angle, rate, acc, torque on the link, current and voltage
+        (0 at the passive joints); the platform centre (m), yaw (rad) and Z-Y-Z Euler angles in
+        the rotated surface frame of Fig. 8(b) (``platform_phi/theta/psi``, rad, regular for a
+        parallel platform); the surface wrench on each clinging gripper at its gripping point
+        ({O} axes, N and N m) and the loop-closure position residual (m)."""
+        sp = self.split(sol)
+        return pushing_columns(
+            self.setup, self.grid.t, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"], sp["lambda"]
+        )
+
+    def energies(self, sol: Solution) -> dict[str, float]:
+        """Energy terms (J) of the driven motors (:func:`energy_terms`), the magnetic energy
+        change, the friction and rotor-inertia work at the passive joints, and the change of
+        the robot's kinetic and potential energy."""
+        sp = self.split(sol)
+        return pushing_energies(
+            self.setup, self.grid, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"]
+        )
+
+    def baseline(self, sol: Solution | None = None) -> dict[str, Any]:
+        """The paper's minimum-norm (pseudo-inverse) torque split along the optimised path.
+
+        Uses ``sol``, else the best successful solve so far, else the initial-guess path.
+        Currents by the inverse motor model, voltages ``R i + L di/dt + k_e n qd`` (di/dt by
+        finite differences on the grid); energies with the NLP's quadrature weights, so the
+        objective compares one to one with the optimum's.
+        """
+        st = self.setup
+        sol = sol if sol is not None else self._best
+        if sol is not None:
+            sp = self.split(sol)
+            q, qd, qdd = sp["q"], sp["qd"], sp["qdd"]
+            kind = "pseudo-inverse (minimum-norm) torque split along the optimised path"
+        else:
+            ref = self.reference_motion(self.grid.t)
+            q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
+            kind = "pseudo-inverse torque split along the initial-guess coupler path"
+        spl = self.split_torques(q, qd, qdd)
+        i = spl["i"]
+        m = st.robot.motor
+        t = self.grid.t
+        di = np.gradient(i, t, axis=1)
+        V = m.resistance * i + m.inductance * di + m.emf_constant * m.gear_ratio * qd[st.driven]
+        w = quadrature_weights(self.grid)
+        e = energy_terms(st.drive, w, V, i, qd[st.driven], qdd[st.driven])
+        obj = {
+            "copper": e["copper"],
+            "copper_friction": e["copper_friction"],
+            "electrical": e["electrical"],
+            "electrical_no_regen": e["electrical_positive"],
+        }[self.problem.objective]
+        lim = self.problem.limits
+        out: dict[str, Any] = {
+            "kind": kind,
+            "objective": obj,
+            "energies": e,
+            "max_abs_current": float(np.abs(i).max()),
+            "max_abs_voltage": float(np.abs(V).max()),
+            "within_limits": bool(
+                np.abs(i).max() <= lim.current_max + 1e-9
+                and np.abs(V).max() <= lim.voltage_max + 1e-9
+            ),
+        }
+        if sol is not None:
+            out["optimum_objective"] = sol.objective
+            out["saving_percent"] = 100.0 * (obj - sol.objective) / obj if obj else None
+        return out
+
+
+# ------------------------------------------------------------------------------ shared helpers
+def pushing_columns(
+    st: PushingSetup,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    i: np.ndarray,
+    V: np.ndarray,
+    lam: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Trajectory columns of a pushing-stage motion (see :meth:`PushingOCP.columns`)."""
+    cc = st.chain
+    P = q.shape[1]
+    idf = cc.inverse_dynamics.map(P)
+    tau, w_root, w_other = (np.array(v, float) for v in idf(q, qd, qdd, lam))
+    cols: dict[str, np.ndarray] = {"time": np.asarray(t, float).copy()}
+    cur = np.zeros((8, P))
+    vol = np.zeros((8, P))
+    cur[st.driven] = i
+    vol[st.driven] = V
+    for r, name in enumerate(st.joint_names):
+        cols[name] = q[r]
+        cols[f"{name}_rate"] = qd[r]
+        cols[f"{name}_acc"] = qdd[r]
+        cols[f"{name}_torque"] = tau[r]
+        cols[f"{name}_current"] = cur[r]
+        cols[f"{name}_voltage"] = vol[r]
+    pos = np.zeros((3, P))
+    yaw = np.zeros(P)
+    eul = np.zeros((3, P))
+    res = np.zeros(P)
+    Rref = ROTATED_EULER_FRAME
+    for k in range(P):
+        T = np.array(cc.kinematics(q[:, k])[0], float)
+        pos[:, k] = T[:3, 3]
+        yaw[k] = math.atan2(T[1, 0], T[0, 0])
+        eul[:, k] = np.array(zyz_angles(ca.DM(Rref.T @ T[:3, :3])), float).ravel()
+        res[k] = float(np.linalg.norm(np.array(cc.closure(q[:, k]), float).ravel()[:3]))
+    for a, row in zip("xyz", pos, strict=True):
+        cols[f"platform_{a}"] = row
+    cols["platform_yaw"] = np.unwrap(yaw)
+    for a, row in zip(("phi", "theta", "psi"), eul, strict=True):
+        cols[f"platform_{a}"] = np.unwrap(row) if a != "theta" else row
+    for leg, wr in ((cc.root_leg, w_root), (cc.other_leg, w_other)):
+        for a, row in zip(("fx", "fy", "fz", "mx", "my", "mz"), wr, strict=True):
+            cols[f"leg{leg}_wrench_{a}"] = row
+    cols["closure_residual"] = res
+    return cols
+
+
+def pushing_energies(
+    st: PushingSetup,
+    grid,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    i: np.ndarray,  # noqa: ANN001
+    V: np.ndarray,
+) -> dict[str, float]:
+    """Energy terms (J) of a pushing-stage motion on the NLP grid."""
+    w = quadrature_weights(grid)
+    drv = st.drive
+    e = energy_terms(drv, w, V, i, qd[st.driven], qdd[st.driven])
+    L = st.robot.motor.inductance
+    e["magnetic_change"] = float(0.5 * L * (i[:, -1] ** 2 - i[:, 0] ** 2).sum())
+    qp, qddp = qd[st.passive], qdd[st.passive]
+    fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qp))))
+    e["passive_friction"] = float((fr * qp).sum(axis=0) @ w)
+    e["passive_rotor_kinetic"] = float((drv.reflected_inertia() * qddp * qp).sum(axis=0) @ w)
+    k0, p0 = (float(v) for v in st.chain.energy(q[:, 0], qd[:, 0]))
+    k1, p1 = (float(v) for v in st.chain.energy(q[:, -1], qd[:, -1]))
+    e["kinetic_change"] = k1 - k0
+    e["potential_change"] = p1 - p0
+    return e
+
+
+def closed_chain_ode(st: PushingSetup, full: bool, alpha: float = BAUMGARTE) -> ca.Function:
+    """``(x, V) -> xdot`` of the closed chain driven by the motor voltages.
+
+    Independent of the collocation: the KKT forward dynamics of :class:`ClosedChain` with the
+    reflected rotor inertia as armature and Baumgarte stabilisation ``alpha`` (1/s) of the
+    position and velocity closure.  ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static).
+    """
+    cc = ClosedChain(
+        st.robot, st.footholds, st.locked, st.foothold_yaw, armature=st.drive.reflected_inertia()
+    )
+    drv = st.drive
+    nd = len(st.driven)
+    q, qd, V = ca.SX.sym("q", 8), ca.SX.sym("qd", 8), ca.SX.sym("V", nd)
+    qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
+    i = ca.SX.sym("i", nd) if full else drv.quasi_static_current(V, qd_d)
+    tau = []
+    for k in range(8):
+        if k in st.passive:
+            tau.append(-drv.friction_torque(qd[k]))
+        else:
+            r = int(np.where(st.driven == k)[0][0])
+            tau.append(
+                drv.gear_torque(i[r])
+                - drv.gear_loss_torque(i[r], qd[k])
+                - drv.friction_torque(qd[k])
+            )
+    qdd, _ = cc.kkt(q, qd, ca.vertcat(*tau), alpha)
+    if full:
+        x = ca.vertcat(q, qd, i)
+        xdot = ca.vertcat(qd, qdd, drv.current_rate(V, i, qd_d))
+    else:
+        x = ca.vertcat(q, qd)
+        xdot = ca.vertcat(qd, qdd)
+    return ca.Function("closed_chain_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
+
+
+def simulate_pushing(
+    problem: Problem, robot: Robot, columns: dict[str, np.ndarray]
+) -> dict[str, Any]:
+    """Re-simulate the saved voltages (piecewise linear in time) with CVODES on the index-1
+    KKT dynamics with Baumgarte stabilisation.
+
+    Returns the simulated joint angles (8, P) and the drift from the saved motion: largest joint
+    error (rad), platform-centre error (m), loop-closure position residual (m) along the
+    simulation, and the errors at the end.
+    """
+    st = setup_pushing(problem, robot)
+    full = problem.electrical_model == "full"
+    f = closed_chain_ode(st, full)
+    names = st.joint_names
+    mot = st.motor_names
+    t = np.asarray(columns["time"], float)
+    V = np.array([columns[f"{k}_voltage"] for k in mot])
+    q_saved = np.array([columns[k] for k in names])
+    qd_saved = np.array([columns[f"{k}_rate"] for k in names])
+    i_saved = np.array([columns[f"{k}_current"] for k in mot])
+    nd = len(mot)
+    x = ca.SX.sym("x", f.size1_in(0))
+    p = ca.SX.sym("p", 2 * nd + 1)
+    tau = ca.SX.sym("tau")
+    Vt = p[:nd] + tau * (p[nd : 2 * nd] - p[:nd])
+    ode = {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, Vt)}
+    F = ca.integrator(
+        "sim_pushing",
+        "cvodes",
+        ode,
+        0.0,
+        1.0,
+        {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 200000},
+    )
+    q0 = st.chain.project(q_saved[:, 0])
+    x0 = np.r_[q0, qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q0, qd_saved[:, 0]]
+    xs = [x0]
+    for k in range(len(t) - 1):
+        r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], t[k + 1] - t[k]])
+        xs.append(np.array(r["xf"], float).ravel())
+    X = np.array(xs).T
+    q_sim = X[:8]
+    cc = st.chain
+    P_sim = np.array(
+        [np.array(cc.kinematics(q_sim[:, k])[0], float)[:3, 3] for k in range(len(t))]
+    ).T
+    P_saved = np.array([columns[f"platform_{a}"] for a in "xyz"])
+    clos = np.array(
+        [
+            np.linalg.norm(np.array(cc.closure(q_sim[:, k]), float).ravel()[:3])
+            for k in range(len(t))
+        ]
+    )
+    return {
+        "time": t,
+        "q_sim": q_sim,
+        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
+        "max_platform_drift": float(np.linalg.norm(P_sim - P_saved, axis=0).max()),
+        "max_closure_residual": float(clos.max()),
+        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
+        "final_platform_error": float(np.linalg.norm(P_sim[:, -1] - P_saved[:, -1])),
+    }
+
+
+__all__ = [
+    "PushingOCP",
+    "PushingSetup",
+    "closed_chain_ode",
+    "derive_foothold_yaw",
+    "derive_locked",
+    "derive_target_yaw",
+    "lift_leg",
+    "pushing_columns",
+    "pushing_energies",
+    "setup_pushing",
+    "simulate_pushing",
+]
