@@ -282,7 +282,7 @@ def _selection(idx: np.ndarray, n: int = 8) -> np.ndarray:
 class PushingOCP(StageOCP):
     """The pushing-stage OCP built from a :class:`Problem` with ``stage: pushing_stage``."""
 
-    def __init__(self, problem: Problem) -> None:
+    def __init__(self, problem: Problem, ipopt_options: dict[str, Any] | None = None) -> None:
         t0 = time.perf_counter()
         self.problem = problem
         self.setup = setup_pushing(problem)
@@ -303,6 +303,7 @@ class PushingOCP(StageOCP):
                 "tol": problem.solver.tol,
                 "print_level": problem.solver.print_level,
                 "linear_solver": problem.solver.linear_solver,
+                **(ipopt_options or {}),
             },
         )
         self.build_time = time.perf_counter() - t0
