@@ -290,6 +290,7 @@ class PushingOCP(StageOCP):
         self.full = problem.electrical_model == "full"
         self.pinv = self.setup.spec.torque_split == "pseudo_inverse"
         self._best: Solution | None = None
+        self._lift: float | None = None
         self.dae, self.boundary, self.layout = self._build_dae()
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
@@ -499,59 +500,143 @@ class PushingOCP(StageOCP):
         return dae, bnd, layout
 
     # ------------------------------------------------------------------ reference path
-    def coupler_path(self, sigma: np.ndarray) -> dict[str, np.ndarray]:
-        """The deterministic path: the coupler curve at constant leg angles theta2, theta3
-        (constant platform height), parameterised by the root leg's theta4, ``sigma`` in [0, 1]
-        from the start to the target value (linear).  Returns ``q, dq, ddq`` (8, n) with
-        derivatives with respect to sigma, from the closure (``J_c dq = 0``,
-        ``J_c ddq + Jdot(dq) dq = 0``)."""
+    #: ``"lifted"`` (default): the coupler path with the platform raised to the height of least
+    #: holding loss in the middle of the stage; ``"constant_height"``: the plain coupler curve.
+    guess_strategy = "lifted"
+    #: fraction of t_f over which the lifted guess rises (and, at the end, comes down)
+    LIFT_RAMP = 0.15
+
+    def _march(self, t: np.ndarray, c: np.ndarray, cd: np.ndarray, cdd: np.ndarray) -> dict:
+        """Joint motion with the root leg's (theta2, theta3, theta4) prescribed as ``c, cd, cdd``
+        (3, n): the other coordinates by Newton
+        projection onto the closure (marched in small steps to stay on the branch), the rates
+        and accelerations from ``[J_c; E] qd = [0; cd]`` and
+        ``[J_c; E] qdd = [-Jdot qd; cdd]``."""
         st = self.setup
         cc = st.chain
-        q0, q1 = st.q_start, st.q_target
-        k4 = ROOT[4]
-        fixed_idx = [ROOT[2], ROOT[3], 5, 6, k4]
+        idx = [ROOT[2], ROOT[3], ROOT[4]]
         fixed = np.zeros(8, bool)
-        fixed[fixed_idx] = True
-        E = _selection(np.array(fixed_idx))
-        order = np.argsort(sigma)
-        qs = np.zeros((8, len(sigma)))
-        dqs = np.zeros_like(qs)
-        ddqs = np.zeros_like(qs)
-        q = q0.copy()
-        d4 = q1[k4] - q0[k4]
-        done = 0.0
-        for idx in order:
-            sg = float(sigma[idx])
-            # march in small steps so that Newton follows the branch
-            nsteps = max(1, int(math.ceil(abs(sg - done) / 0.02)))
-            for a in np.linspace(done, sg, nsteps + 1)[1:]:
+        fixed[idx] = True
+        E = _selection(np.array(idx))
+        n = len(t)
+        qs, qds, qdds = (np.zeros((8, n)) for _ in range(3))
+        q = st.q_start.copy()
+        c_prev = q[idx].copy()
+        for k in range(n):
+            steps = max(1, int(math.ceil(np.abs(c[:, k] - c_prev).max() / 0.02)))
+            for a in np.linspace(0.0, 1.0, steps + 1)[1:]:
                 qt = q.copy()
-                qt[fixed_idx] = q0[fixed_idx] + a * (q1[fixed_idx] - q0[fixed_idx])
+                qt[idx] = c_prev + a * (c[:, k] - c_prev)
                 q = cc.project(qt, fixed=fixed)
-            done = sg
+            c_prev = c[:, k].copy()
             J = np.array(cc.constraint_jacobian(q), float)
             K = np.vstack([J, E])
-            e = np.zeros(len(fixed_idx))
-            e[:] = q1[fixed_idx] - q0[fixed_idx]
-            e[-1] = d4
-            dq = np.linalg.lstsq(K, np.r_[np.zeros(6), e], rcond=None)[0]
-            jd = np.array(cc.jdot_qd(q, dq), float).ravel()
-            ddq = np.linalg.lstsq(K, np.r_[-jd, np.zeros(len(fixed_idx))], rcond=None)[0]
-            qs[:, idx], dqs[:, idx], ddqs[:, idx] = q, dq, ddq
-        return {"q": qs, "dq": dqs, "ddq": ddqs}
+            qd = np.linalg.lstsq(K, np.r_[np.zeros(6), cd[:, k]], rcond=None)[0]
+            jd = np.array(cc.jdot_qd(q, qd), float).ravel()
+            qdd = np.linalg.lstsq(K, np.r_[-jd, cdd[:, k]], rcond=None)[0]
+            qs[:, k], qds[:, k], qdds[:, k] = q, qd, qdd
+        return {"q": qs, "qd": qds, "qdd": qdds}
+
+    def _theta2(self, h: np.ndarray) -> np.ndarray:
+        """theta2 of a clinging leg (knee-outside branch) at platform height h."""
+        L = self.robot.L
+        s2 = (L["L4"] + L["L5"] - h) / L["L3"]
+        return np.arctan2(s2, np.sqrt(np.clip(1 - s2**2, 0.0, 1.0)))
+
+    def _fixed_coordinates(self, t: np.ndarray, lift: float | None) -> tuple[np.ndarray, ...]:
+        T = self.problem.horizon.duration
+        st = self.setup
+        q0, q1 = st.q_start, st.q_target
+        sig, dsig, ddsig = quintic(np.clip(t / T, 0.0, 1.0))
+        dsig, ddsig = dsig / T, ddsig / T**2
+        h0 = float(self.setup.spec.start[2])
+        h1 = float(self.setup.spec.target[2])
+        h = h0 + (h1 - h0) * sig
+        hd = (h1 - h0) * dsig
+        hdd = (h1 - h0) * ddsig
+        if lift is not None:
+            Tr = self.LIFT_RAMP * T
+            up, dup, ddup = quintic(np.clip(t / Tr, 0.0, 1.0))
+            dn, ddn, dddn = quintic(np.clip((T - t) / Tr, 0.0, 1.0))
+            r = up * dn
+            rd = dup / Tr * dn - up * ddn / Tr
+            rdd = ddup / Tr**2 * dn - 2 * dup * ddn / Tr**2 + up * dddn / Tr**2
+            b, bd, bdd = h, hd, hdd
+            h = b * (1 - r) + lift * r
+            hd = bd * (1 - r) + (lift - b) * rd
+            hdd = bdd * (1 - r) - 2 * bd * rd + (lift - b) * rdd
+        # theta2(h) and its derivatives by central differences in h
+        eps = 1e-6
+        th = self._theta2(h)
+        d1 = (self._theta2(h + eps) - self._theta2(h - eps)) / (2 * eps)
+        d2 = (self._theta2(h + eps) - 2 * th + self._theta2(h - eps)) / eps**2
+        th_d = d1 * hd
+        th_dd = d2 * hd**2 + d1 * hdd
+        k4 = ROOT[4]
+        c = np.vstack([th, -th, q0[k4] + (q1[k4] - q0[k4]) * sig])
+        cd = np.vstack([th_d, -th_d, (q1[k4] - q0[k4]) * dsig])
+        cdd = np.vstack([th_dd, -th_dd, (q1[k4] - q0[k4]) * ddsig])
+        return c, cd, cdd
+
+    def holding_heights(self, heights: np.ndarray | None = None) -> list[float]:
+        """Platform heights (m) sorted by their static holding copper loss (minimum-norm split)
+        half-way along the crank, from a scan that avoids |theta2| < 5 deg (coxa aligned with
+        the femur, a singular pose, Fig. 6) and poses outside the joint or current limits."""
+        st = self.setup
+        L = self.robot.L
+        h0 = float(st.spec.start[2])
+        if heights is None:
+            heights = np.linspace(h0, L["L4"] + L["L5"] + 0.9 * L["L3"], 25)
+        found = []
+        T = self.problem.horizon.duration
+        for h in heights:
+            if abs(self._theta2(np.array(h))) < math.radians(5.0):
+                continue
+            try:
+                c, _, _ = self._fixed_coordinates(np.array([0.0, 0.5 * T]), float(h))
+                m = self._march(np.array([0.0, 0.5 * T]), c, np.zeros_like(c), np.zeros_like(c))
+            except RuntimeError:
+                continue
+            q = m["q"][:, -1:]
+            jl = np.array(self.robot.joint_limits.as_list() * 2)
+            if np.any(q[:, 0] < jl[:, 0]) or np.any(q[:, 0] > jl[:, 1]):
+                continue
+            i = self.split_torques(q, np.zeros_like(q), np.zeros_like(q))["i"]
+            if np.abs(i).max() > self.problem.limits.current_max:
+                continue
+            found.append((float((i**2).sum()), float(h)))
+        return [h for _, h in sorted(found)]
+
+    def coupler_path(self, t: np.ndarray, lift: float | None = None) -> dict[str, np.ndarray]:
+        """The coupler path: leg 1's theta4 from its start to its target value by a quintic in
+        time; the platform height constant (``lift`` None) or raised to ``lift`` (m) within the
+        first and last ``LIFT_RAMP`` of t_f.  Returns ``q, qd, qdd`` (8, n)."""
+        c, cd, cdd = self._fixed_coordinates(t, lift)
+        return self._march(t, c, cd, cdd)
 
     def reference_motion(
         self, t: np.ndarray, perturb: np.ndarray | None = None
     ) -> dict[str, np.ndarray]:
-        """Coupler path timed by a rest-to-rest quintic; ``perturb`` (8,) adds
+        """The guess path (:attr:`guess_strategy`); ``perturb`` (8,) adds
         ``perturb sin(pi s)`` to the joint angles, re-projected onto the closure."""
         T = self.problem.horizon.duration
         s = np.clip(t / T, 0.0, 1.0)
-        sig, dsig, ddsig = quintic(s)
-        path = self.coupler_path(sig)
-        q = path["q"]
-        qd = path["dq"] * dsig / T
-        qdd = path["ddq"] * (dsig / T) ** 2 + path["dq"] * ddsig / T**2
+        ref = None
+        if self.guess_strategy == "lifted":
+            if self._lift is None:
+                # the best holding height through which the whole path can be assembled
+                self._lift = float(self.setup.spec.start[2])
+                for h in self.holding_heights()[:6]:
+                    try:
+                        self.coupler_path(np.linspace(0.0, T, 41), h)
+                    except RuntimeError:
+                        continue
+                    self._lift = h
+                    break
+            ref = self.coupler_path(t, self._lift)
+        if ref is None:
+            ref = self.coupler_path(t, None)
+        q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
         if perturb is not None and np.any(perturb):
             cc = self.setup.chain
             bump = smooth_bump(s)
