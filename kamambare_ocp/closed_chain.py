@@ -21,7 +21,7 @@ straight into the surface; it is added back when the reaction at its gripping po
 
 Loop closure: the tip frame of leg a equals its foothold frame (a 6-D weld),
 
-    ``Phi(q) = [p_A(q) - A_a ; vee_skew(R_target^T R_A(q))] = 0``   (3 position + 3 orientation),
+    ``Phi(q) = [p_A(q) - A_a ; vee_skew(R_A(q) R_target^T)] = 0``   (3 position + 3 orientation),
 
 with the constraint Jacobian ``J_c(q)`` (6 x 8) of the tip twist ``[v_A; omega]`` in {O} axes
 (linear first), so that the conjugate multiplier ``lambda = [f; n]`` is the wrench the surface
@@ -282,12 +282,13 @@ class ClosedChain:
 
     @cached_property
     def closure(self) -> ca.Function:
-        """``q -> Phi (6)``: tip position error (m) and ``vee((R_t^T R - R^T R_t) / 2)``."""
+        """``q -> Phi (6)``: tip position error (m) and ``vee((R R_t^T - R_t R^T) / 2)`` ({O} axes,
+        so that ``dPhi/dt = J_c qd`` on the manifold: consistent Baumgarte terms)."""
         q = ca.SX.sym("q", 8)
         T = self._frames(q)[-1]
         Rt = ca.DM(self.T_O_target[:3, :3])
         r = ca.vertcat(
-            position(T) - ca.DM(self.T_O_target[:3, 3]), rotation_log(Rt.T @ rotation(T))
+            position(T) - ca.DM(self.T_O_target[:3, 3]), rotation_log(rotation(T) @ Rt.T)
         )
         return ca.Function("closure", [q], [r], ["q"], ["phi"])
 
