@@ -291,6 +291,7 @@ class PushingOCP(StageOCP):
         self.pinv = self.setup.spec.torque_split == "pseudo_inverse"
         self._best: Solution | None = None
         self._lift: float | None = None
+        self._last: Solution | None = None
         self.dae, self.boundary, self.layout = self._build_dae()
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
@@ -395,20 +396,18 @@ class PushingOCP(StageOCP):
         add(cc.closure(q), 0.0, 0.0, 1e-3)
         add(J @ qd, 0.0, 0.0, 1e-3)
         cl = st.spec.clearance
-        pts = cc.points(q)
-        # the gripper joints sit L5 above the surface by construction; the knees, joints 2,
-        # hips and the platform centre must clear the surface
-        for k, name in enumerate(cc.point_names):
-            if "gripper_joint" in name:
-                continue
-            add(pts[2, k], cl.surface, np.inf, 0.05)
-        T_P = cc.kinematics(q)[0]
+        # Clearances.  On the closure manifold the platform is parallel to the surface, so every
+        # point's height is the platform height plus a constant: the knees of the clinging legs
+        # stay L4 + L5 up, their hips and joints 2 at the platform height, each point of a
+        # locked leg at a fixed offset.  One row (the lowest point) keeps them all clear;
+        # separate rows would be duplicates and break LICQ when active.
+        offsets = [0.0]
         for leg, ql in st.locked.items():
-            kin = LegKinematics(rb, leg)
-            outs = kin.fk_air(ca.DM(ql))
-            for p in outs[1:]:  # tip, gripper joint, knee, joint 2, hip (in {P})
-                pw = T_P[:3, :3] @ ca.DM(np.array(p, float)) + T_P[:3, 3]
-                add(pw[2], cl.surface, np.inf, 0.05)
+            outs = LegKinematics(rb, leg).fk_air(ca.DM(ql))
+            offsets += [float(np.array(p_, float).ravel()[2]) for p_ in outs[1:]]
+        self.lowest_offset = min(offsets)
+        T_P = cc.kinematics(q)[0]
+        add(T_P[2, 3] + self.lowest_offset, cl.surface, np.inf, 0.05)
         if self.problem.singularity_margin is not None:
             from ..singularity import clinging_leg_singularity_margin_function
 
@@ -706,6 +705,7 @@ class PushingOCP(StageOCP):
     def solve(self, guess: Guess | None = None) -> Solution:
         """Solve once from ``guess`` (default: :meth:`initial_guess`)."""
         sol = self.nlp.solve(guess if guess is not None else self.initial_guess())
+        self._last = sol
         if sol.success and (self._best is None or sol.objective < self._best.objective):
             self._best = sol
         return sol
@@ -750,13 +750,14 @@ class PushingOCP(StageOCP):
     def baseline(self, sol: Solution | None = None) -> dict[str, Any]:
         """The paper's minimum-norm (pseudo-inverse) torque split along the optimised path.
 
-        Uses ``sol``, else the best successful solve so far, else the initial-guess path.
+        Uses ``sol``, else the best successful solve so far, else the last solve, else the
+        initial-guess path.
         Currents by the inverse motor model, voltages ``R i + L di/dt + k_e n qd`` (di/dt by
         finite differences on the grid); energies with the NLP's quadrature weights, so the
         objective compares one to one with the optimum's.
         """
         st = self.setup
-        sol = sol if sol is not None else self._best
+        sol = sol if sol is not None else (self._best or self._last)
         if sol is not None:
             sp = self.split(sol)
             q, qd, qdd = sp["q"], sp["qd"], sp["qdd"]
