@@ -3,16 +3,49 @@
 The platform stands still (held by the clinging legs).  Each swinging leg leaves its foothold
 in the clinging pose and reaches the next one in the clinging pose with zero velocity.
 
-Per joint: angle ``q`` (rad), rate ``qd`` (rad/s), motor current ``i`` (A); control: motor
-voltage ``V`` (V); algebraic: joint acceleration ``qdd`` (rad/s^2), and the current too in the
-quasi-static electrical model.  The rigid-body dynamics enter as an implicit inverse-dynamics
-residual (RNEA), which avoids inverting the mass matrix:
+Model (unchanged physics)
+-------------------------
+Per motor: current ``i`` (A), voltage ``V`` (V); per moving joint: angle ``q`` (rad), rate ``qd``
+(rad/s), acceleration ``qdd`` (rad/s^2).  The rigid-body dynamics enter as an implicit
+inverse-dynamics residual (RNEA), which avoids inverting the mass matrix:
 
-    ``RNEA(q, qd, qdd) - [n k_t i - tau_gear - tau_friction - n^2 J_m qdd] = 0``.
+    ``RNEA(q, qd, qdd) - [n k_t i - tau_gear - tau_friction - n^2 J_m qdd] = 0``,
+
+the armature as ``L di/dt = V - R i - k_e n qd`` (``full``) or ``0 = V - R i - k_e n qd``
+(``quasi_static``); the objective is the copper loss ``int sum R i^2``; ``|i| <= I_max``,
+``|V| <= V_max``, joint limits; path constraints (tip lift profile, surface clearance, a
+corridor around the foothold chord, a ceiling, outward-of-hip points) and node-only
+neighbour-leg distances.
+
+Formulation (what changed against the first version, and why)
+-------------------------------------------------------------
+1. **theta4 eliminated.**  The gripper angle is held at ``phi`` (section 5), which the first
+   version imposed by bounds ``q4 = phi, qd4 = qdd4 = 0``: 3 variables per leg and point that
+   were fixed, and defect rows of fixed variables only (structurally zero Jacobian rows, which
+   Ipopt meets with ``delta_c`` regularisation).  They are now constants inside the RNEA and the
+   kinematics (exact: the bounds held them there anyway).  Motor 4 keeps its current and
+   voltage: it still holds the gravity torque about the tibia axis, and its copper loss counts.
+2. **Quasi-static model: the current is eliminated**, ``i = (V - k_e n qd) / R`` substituted
+   (exact); ``|i| <= I_max`` becomes a linear path constraint.
+3. **Constraint screening with verification.**  Of the 100 neighbour distances per node (both
+   legs) and of the geometric path rows, only those within a margin of activity along the
+   initial guess are put in the NLP (typically a handful).  After the solve *every* row is
+   checked at every node/point of the solution; if one is violated it is added and the NLP is
+   re-solved from the solution, so the result satisfies the complete problem.  The redundant
+   mid-tibia clearance (the midpoint of knee and gripper joint, both already constrained) is
+   dropped.  This removes ~90 % of the inequality constraints (16 120 -> ~1 500 at N = 100).
+4. **Derivatives assembled per point** (see :class:`~kamambare_ocp.transcription.CollocationNLP`):
+   construction 13.5 s -> ~0.3 s at N = 100.
+
+The remaining difficulty is the friction model itself, see :data:`SOLVE_OPTIONS` and the module
+notes in ``docs`` / the final report: the sign smoothing ``tanh(qd / w)`` with ``w = 1e-3`` rad/s
+makes Coulomb and gear friction nearly discontinuous, and the optimum *uses* that region
+(friction-assisted hold, a loaded joint creeping at ~3 w).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -33,10 +66,25 @@ from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
-QD_MAX = 3.0  # rad/s, generous bound on joint rates
+QD_MAX = 3.0  # rad/s, generous bound on joint rates (no-load speed at 12 V: 1.71 rad/s)
 QDD_MAX = 100.0  # rad/s^2
+Q_SCALE = 1.0
 QD_SCALE = 0.05
 QDD_SCALE = 0.01
+I_SCALE = 1.0
+V_SCALE = 5.0
+COST_SCALE = 10.0  # J
+#: path rows kept when their smallest slack along the guess is below this (in row units, m)
+SCREEN_MARGIN = 0.05
+#: neighbour pairs kept when their distance along the guess is below clearance + this, m
+NEIGHBOUR_MARGIN = 0.08
+#: current-limit rows (quasi-static model) kept when the guess comes this close to I_max, A
+CURRENT_MARGIN = 1.0
+#: a dropped row counts as violated at the solution beyond this (its own units)
+SCREEN_TOL = 1e-7
+
+#: Ipopt options of the swing (merged over the problem's solver settings).
+SOLVE_OPTIONS: dict[str, Any] = {}
 
 
 @dataclass
@@ -118,6 +166,18 @@ def _leg_points(kin: LegKinematics, q: ca.SX, T_O_P: np.ndarray) -> dict[str, ca
 COLLISION_POINTS = ("knee", "mid_tibia", "gripper_joint", "tip", "mid_femur")
 
 
+@dataclass(frozen=True)
+class _Row:
+    """One candidate path row: bounds, scale, name and kind (``geometry``: m, screenable;
+    ``current``: A, screenable; ``singularity``: always kept)."""
+
+    lb: float
+    ub: float
+    scale: float
+    name: str
+    kind: str = "geometry"
+
+
 class LegSwingOCP(StageOCP):
     """The swing OCP built from a :class:`Problem` with ``stage: leg_on_air``.
 
@@ -125,221 +185,339 @@ class LegSwingOCP(StageOCP):
     ----------
     problem
         The validated problem.
+    screen
+        Put only the path rows and neighbour pairs that are near activity along the initial
+        guess in the NLP (verified after the solve, see the module docstring).  ``False``: all.
     """
 
-    def __init__(self, problem: Problem) -> None:
+    def __init__(self, problem: Problem, *, screen: bool = True) -> None:
         t0 = time.perf_counter()
         self.problem = problem
         self.setup = setup_swing(problem)
         self.robot = self.setup.robot
         self.full = problem.electrical_model == "full"
         self.guess_strategy = "rest"
-        self.dae, self.boundary, self.names = self._build_dae()
+        self.screen = screen
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
-        self.nlp = CollocationNLP(
-            self.dae,
-            self.boundary,
-            self.grid,
-            cost_scale=10.0,
-            solver_options={
-                "max_iter": problem.solver.max_iter,
-                "tol": problem.solver.tol,
-                "print_level": problem.solver.print_level,
-                "linear_solver": problem.solver.linear_solver,
-            },
-        )
+        self._symbols()
+        self._catalogue()
+        self._guess_cache: Guess | None = None
+        if screen:
+            g = self.initial_guess()
+            rows, pairs = self._screen(g)
+        else:
+            rows, pairs = list(range(len(self._rows))), list(range(len(self._pairs)))
+        self._build(rows, pairs)
         self.build_time = time.perf_counter() - t0
 
-    # ------------------------------------------------------------------------- the model
+    # ------------------------------------------------------------------------- sizes, names
     @property
     def n_joints(self) -> int:
         return 4 * len(self.setup.legs)
 
-    def _build_dae(self) -> tuple[DAE, Boundary, dict[str, list[str]]]:
+    @property
+    def n_moving(self) -> int:
+        """Joints with states (theta1..theta3 of each leg)."""
+        return 3 * len(self.setup.legs)
+
+    def motors(self) -> list[str]:
+        """Motor names, ``leg<l>_theta<j>``."""
+        return list(self.names["joints"])
+
+    @property
+    def phi(self) -> float:
+        return math.radians(self.setup.spec.gripper_angle_deg)
+
+    def _moving_index(self) -> np.ndarray:
+        """Rows of the full joint vector (4 per leg) that carry states."""
+        return np.array([4 * k + j for k in range(len(self.setup.legs)) for j in range(3)])
+
+    # ------------------------------------------------------------------------- the model
+    def _symbols(self) -> None:
+        """Point symbols and the model expressions shared by the DAE and the guesses."""
         st = self.setup
-        rb = st.robot
         drv = st.drive
-        m = rb.motor
+        m = st.robot.motor
         nL = len(st.legs)
-        n = 4 * nL
-        q = ca.SX.sym("q", n)
-        qd = ca.SX.sym("qd", n)
-        qdd = ca.SX.sym("qdd", n)
-        i = ca.SX.sym("i", n)
-        V = ca.SX.sym("V", n)
-        s = ca.SX.sym("s")
-        T_O_P = st.pose.matrix()
-        jn = [f"leg{lm.leg}_{j}" for lm in st.legs for j in JOINT_NAMES]
-        # dynamics residuals
+        n, nm = 4 * nL, 3 * nL
+        self.q = ca.SX.sym("q", nm)
+        self.qd = ca.SX.sym("qd", nm)
+        self.qdd = ca.SX.sym("qdd", nm)
+        self.i = ca.SX.sym("i", n)
+        self.V = ca.SX.sym("V", n)
+        self.s = ca.SX.sym("s")
+        phi = self.phi
+
+        def full4(v: ca.SX, k: int, fill: float) -> ca.SX:
+            return ca.vertcat(v[3 * k : 3 * k + 3], fill)
+
+        self.q4 = ca.vertcat(*[full4(self.q, k, phi) for k in range(nL)])
+        self.qd4 = ca.vertcat(*[full4(self.qd, k, 0.0) for k in range(nL)])
+        self.qdd4 = ca.vertcat(*[full4(self.qdd, k, 0.0) for k in range(nL)])
+        if self.full:
+            i_expr = self.i
+        else:
+            i_expr = drv.quasi_static_current(self.V, self.qd4)
+        self.i_expr = i_expr
         res = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
-            tau = lm.dyn.inverse_dynamics(q[sl], qd[sl], qdd[sl], ca.DM(st.gravity_P))
-            res.append(tau - drv.link_torque(i[sl], qd[sl], qdd[sl]))
-        dyn_res = ca.vertcat(*res)
-        if self.full:
-            x = ca.vertcat(q, qd, i)
-            z = qdd
-            xdot_rhs = ca.vertcat(qd, qdd, V - m.resistance * i - drv.back_emf(qd))
-            mass = np.r_[np.ones(2 * n), np.full(n, m.inductance)]
-            alg = dyn_res
-            alg_scale = np.ones(n)
-            x_names = [f"{j}" for j in jn] + [f"{j}_rate" for j in jn] + [f"{j}_current" for j in jn]
-            z_names = [f"{j}_acc" for j in jn]
-        else:
-            x = ca.vertcat(q, qd)
-            z = ca.vertcat(qdd, i)
-            xdot_rhs = ca.vertcat(qd, qdd)
-            mass = np.ones(2 * n)
-            alg = ca.vertcat(dyn_res, V - m.resistance * i - drv.back_emf(qd))
-            alg_scale = np.ones(2 * n)
-            x_names = [f"{j}" for j in jn] + [f"{j}_rate" for j in jn]
-            z_names = [f"{j}_acc" for j in jn] + [f"{j}_current" for j in jn]
-        u_names = [f"{j}_voltage" for j in jn]
-        # path constraints: clearances (tip lift profile, other points above the surface,
-        # every point on the outer side of its hip so no link crosses the platform)
-        cl = st.spec.clearance
-        path, plb, pub, psc = [], [], [], []
-
-        def add(expr: ca.SX, lb: float, ub: float, scale: float) -> None:
-            path.append(expr)
-            plb.append(lb)
-            pub.append(ub)
-            psc.append(scale)
-
-        node_path, nlb, nub, nsc = [], [], [], []
-        sym_points = {}
+            tau = lm.dyn.inverse_dynamics(self.q4[sl], self.qd4[sl], self.qdd4[sl],
+                                          ca.DM(st.gravity_P))
+            res.append(tau - drv.link_torque(i_expr[sl], self.qd4[sl], self.qdd4[sl]))
+        self.dyn_res = ca.vertcat(*res)
+        self.emf = drv.back_emf(self.qd4)
+        jn = [f"leg{lm.leg}_{j}" for lm in st.legs for j in JOINT_NAMES]
+        jm = [f"leg{lm.leg}_{j}" for lm in st.legs for j in JOINT_NAMES[:3]]
+        self.names = {"joints": jn, "moving": jm}
+        T_O_P = st.pose.matrix()
+        self.points = {}
         for k, lm in enumerate(st.legs):
-            sl = slice(4 * k, 4 * k + 4)
-            pts = _leg_points(lm.kin, q[sl], T_O_P)
-            sym_points[lm.leg] = pts["O"]
+            self.points[lm.leg] = _leg_points(lm.kin, self.q4[4 * k : 4 * k + 4], T_O_P)
+        clinging_pts = {}
+        for leg, qc in st.clinging_q.items():
+            kin = LegKinematics(st.robot, leg)
+            pts = _leg_points(kin, ca.DM(qc), T_O_P)["O"]
+            clinging_pts[leg] = {k2: np.array(ca.evalf(v)).ravel() for k2, v in pts.items()}
+        self.clinging_points = clinging_pts
+        del m
+
+    def _catalogue(self) -> None:
+        """Every candidate path row and neighbour pair (expressions, bounds, scales)."""
+        st = self.setup
+        rb = st.robot
+        cl = st.spec.clearance
+        s = self.s
+        exprs: list[ca.SX] = []
+        rows: list[_Row] = []
+
+        def add(expr: ca.SX, lb: float, ub: float, scale: float, name: str, kind: str = "geometry") -> None:
+            exprs.append(expr)
+            rows.append(_Row(lb, ub, scale, name, kind))
+
+        for lm in st.legs:
+            pts = self.points[lm.leg]
+            O, Pp = pts["O"], pts["P"]
+            tag = f"leg{lm.leg}"
             # the gripper lifts off: at least a parabola in time of height tip_height
-            add(pts["O"]["tip"][2] - cl.tip_height * 4 * s * (1 - s), 0.0, np.inf, 0.05)
-            # every other joint stays clear of the surface
-            for name in ("gripper_joint", "knee", "mid_tibia"):
-                add(pts["O"][name][2], cl.surface, np.inf, 0.05)
+            add(O["tip"][2] - cl.tip_height * 4 * s * (1 - s), 0.0, np.inf, 0.05, f"{tag}_lift")
+            # the gripper joint and the knee stay clear of the surface (the mid-tibia point of the
+            # first version is their midpoint: implied, dropped)
+            for name in ("gripper_joint", "knee"):
+                add(O[name][2], cl.surface, np.inf, 0.05, f"{tag}_{name}_clearance")
             # corridor: the gripper stays near the line between its footholds and the surface
             chord = lm.target - lm.start
             length = float(np.linalg.norm(chord[:2]))
             c_dir = np.array([chord[0], chord[1], 0.0]) / length
             n_dir = np.array([-c_dir[1], c_dir[0], 0.0])
-            rel = pts["O"]["tip"] - ca.DM(lm.start)
-            add(ca.dot(rel, ca.DM(n_dir)), -cl.corridor, cl.corridor, 0.05)
-            add(ca.dot(rel, ca.DM(c_dir)), -cl.corridor, length + cl.corridor, 0.05)
-            add(pts["O"]["tip"][2], -np.inf, cl.max_height, 0.05)
-            # every point on the outer side of its hip: no link crosses the platform (the coxa
-            # is kept out of the platform square by the theta1 range)
-            out_dir = pts["P"]["joint2"] - pts["P"]["hip"]
+            rel = O["tip"] - ca.DM(lm.start)
+            add(ca.dot(rel, ca.DM(n_dir)), -cl.corridor, cl.corridor, 0.05, f"{tag}_corridor_normal")
+            add(ca.dot(rel, ca.DM(c_dir)), -cl.corridor, length + cl.corridor, 0.05,
+                f"{tag}_corridor_along")
+            add(O["tip"][2], -np.inf, cl.max_height, 0.05, f"{tag}_ceiling")
+            # every point on the outer side of its hip: no link crosses the platform
+            out_dir = Pp["joint2"] - Pp["hip"]
             for name in ("knee", "gripper_joint", "tip"):
-                add(ca.dot(pts["P"][name] - pts["P"]["hip"], out_dir) / rb.L["L2"], 0.0, np.inf,
-                    0.05)
-        # singularity margin (optional)
+                add(ca.dot(Pp[name] - Pp["hip"], out_dir) / rb.L["L2"], 0.0, np.inf, 0.05,
+                    f"{tag}_{name}_outward")
+        if not self.full:
+            # quasi-static: the current is an expression of V and qd, its bound a path row
+            I = self.problem.limits.current_max
+            for r, nm_ in enumerate(self.names["joints"]):
+                add(self.i_expr[r], -I, I, 1.0, f"{nm_}_current_limit", "current")
         if self.problem.singularity_margin is not None:
             from ..singularity import leg_singularity_margin_function
 
             for k, lm in enumerate(st.legs):
                 f = leg_singularity_margin_function(rb, lm.leg)
                 m_ = self.problem.singularity_margin
-                add(f(q[4 * k : 4 * k + 4]), m_, np.inf, max(m_, 1e-3))
+                add(f(self.q4[4 * k : 4 * k + 4]), m_, np.inf, max(m_, 1e-3),
+                    f"leg{lm.leg}_singularity_margin", "singularity")
+        self._row_exprs = exprs
+        self._rows = rows
         # neighbour clearance, at the nodes (squared distances)
         d2 = cl.neighbour**2
-        clinging_pts = {}
-        for leg, qc in st.clinging_q.items():
-            kin = LegKinematics(rb, leg)
-            pts = _leg_points(kin, ca.DM(qc), T_O_P)["O"]
-            clinging_pts[leg] = {k2: np.array(ca.evalf(v)).ravel() for k2, v in pts.items()}
+        pairs: list[ca.SX] = []
+        pair_names: list[str] = []
         swinging = [lm.leg for lm in st.legs]
         for lm in st.legs:
             for other in ADJACENT[lm.leg]:
                 for a in COLLISION_POINTS:
-                    pa = sym_points[lm.leg][a]
-                    if other in clinging_pts:
+                    pa = self.points[lm.leg]["O"][a]
+                    if other in self.clinging_points:
                         for b in COLLISION_POINTS:
-                            pb = ca.DM(clinging_pts[other][b])
-                            node_path.append(ca.sumsqr(pa - pb) - d2)
+                            pb = ca.DM(self.clinging_points[other][b])
+                            pairs.append(ca.sumsqr(pa - pb) - d2)
+                            pair_names.append(f"leg{lm.leg}_{a}-leg{other}_{b}")
                     elif other in swinging and other > lm.leg:
                         for b in COLLISION_POINTS:
-                            node_path.append(ca.sumsqr(pa - sym_points[other][b]) - d2)
-        nlb = [0.0] * len(node_path)
-        nub = [np.inf] * len(node_path)
-        nsc = [0.01] * len(node_path)
-        cost = objective_integrand(self.problem.objective, drv, V, i, qd)
+                            pairs.append(ca.sumsqr(pa - self.points[other]["O"][b]) - d2)
+                            pair_names.append(f"leg{lm.leg}_{a}-leg{other}_{b}")
+        self._pairs = pairs
+        self._pair_names = pair_names
+        self._all_rows_fn = ca.Function(
+            "all_rows", [self.q, self.qd, self.V, self.s], [ca.vertcat(*exprs)]
+        )
+        self._all_pairs_fn = ca.Function("all_pairs", [self.q], [ca.vertcat(*pairs)]) if pairs else None
+
+    def _eval_rows(self, q: np.ndarray, qd: np.ndarray, V: np.ndarray, S: np.ndarray) -> np.ndarray:
+        """Every candidate path row at points (moving-joint arrays), (n_rows, P)."""
+        f = self._all_rows_fn.map(q.shape[1])
+        return np.array(f(q, qd, V, S[None, :]))
+
+    def _eval_pairs(self, q: np.ndarray) -> np.ndarray:
+        if self._all_pairs_fn is None:
+            return np.zeros((0, q.shape[1]))
+        return np.array(self._all_pairs_fn.map(q.shape[1])(q))
+
+    def _screen(self, guess: Guess) -> tuple[list[int], list[int]]:
+        """Rows and pairs near activity along a guess (see the module docstring, item 3)."""
+        q, qd = guess.x[: self.n_moving], guess.x[self.n_moving : 2 * self.n_moving]
+        S = self.grid.t / self.grid.duration
+        vals = self._eval_rows(q, qd, guess.u, S)
+        rows = []
+        for r, row in enumerate(self._rows):
+            slack = np.minimum(vals[r] - row.lb, row.ub - vals[r]).min()
+            margin = SCREEN_MARGIN if row.kind == "geometry" else CURRENT_MARGIN
+            if row.kind == "singularity" or slack < margin:
+                rows.append(r)
+        nodes = self.grid.node_indices
+        d = self.setup.spec.clearance.neighbour
+        pv = self._eval_pairs(q[:, nodes])
+        dist = np.sqrt(np.maximum(pv + d**2, 0.0)).min(axis=1) if pv.size else np.zeros(0)
+        pairs = [k for k in range(len(dist)) if dist[k] < d + NEIGHBOUR_MARGIN]
+        return rows, pairs
+
+    def _violations(self, sol: Solution) -> tuple[list[int], list[int]]:
+        """Rows and pairs (of the complete problem) that a solution violates."""
+        nm = self.n_moving
+        q, qd = sol.x[:nm], sol.x[nm : 2 * nm]
+        S = self.grid.t / self.grid.duration
+        vals = self._eval_rows(q, qd, sol.u, S)
+        bad_rows = []
+        for r, row in enumerate(self._rows):
+            v = np.maximum(row.lb - vals[r], vals[r] - row.ub).max()
+            if v > SCREEN_TOL:
+                bad_rows.append(r)
+        nodes = self.grid.node_indices
+        pv = self._eval_pairs(q[:, nodes])
+        bad_pairs = [k for k in range(pv.shape[0]) if pv[k].min() < -SCREEN_TOL]
+        return bad_rows, bad_pairs
+
+    def _build(self, rows: list[int], pairs: list[int]) -> None:
+        """The DAE and NLP with the selected path rows and neighbour pairs."""
+        st = self.setup
+        rb = st.robot
+        drv = st.drive
+        m = rb.motor
+        nL = len(st.legs)
+        n, nm = 4 * nL, 3 * nL
+        self._sel_rows, self._sel_pairs = list(rows), list(pairs)
+        q, qd, qdd, i, V, s = self.q, self.qd, self.qdd, self.i, self.V, self.s
+        jn, jm = self.names["joints"], self.names["moving"]
+        if self.full:
+            x = ca.vertcat(q, qd, i)
+            z = qdd
+            xdot_rhs = ca.vertcat(qd, qdd, V - m.resistance * i - self.emf)
+            mass = np.r_[np.ones(2 * nm), np.full(n, m.inductance)]
+            x_names = jm + [f"{j}_rate" for j in jm] + [f"{j}_current" for j in jn]
+        else:
+            x = ca.vertcat(q, qd)
+            z = qdd
+            xdot_rhs = ca.vertcat(qd, qdd)
+            mass = np.ones(2 * nm)
+            x_names = jm + [f"{j}_rate" for j in jm]
+        z_names = [f"{j}_acc" for j in jm]
+        u_names = [f"{j}_voltage" for j in jn]
+        alg = self.dyn_res
+        alg_scale = np.ones(n)
+        sel = [self._row_exprs[r] for r in rows]
+        path = ca.vertcat(*sel) if sel else ca.SX(0, 1)
+        plb = np.array([self._rows[r].lb for r in rows])
+        pub = np.array([self._rows[r].ub for r in rows])
+        psc = np.array([self._rows[r].scale for r in rows])
+        cost = objective_integrand(self.problem.objective, drv, V, self.i_expr, self.qd4)
         args = [x, z, V, s]
         argn = ["x", "z", "u", "s"]
         ode = ca.Function("ode", args, [xdot_rhs], argn, ["rhs"])
         algf = ca.Function("alg", args, [alg], argn, ["res"])
-        pathf = ca.Function("path", args, [ca.vertcat(*path)], argn, ["h"])
+        pathf = ca.Function("path", args, [path], argn, ["h"])
         costf = ca.Function("cost", args, [cost], argn, ["l"])
-        nodef = (
-            ca.Function("node_path", args, [ca.vertcat(*node_path)], argn, ["h"])
-            if node_path
-            else None
-        )
+        nodef = None
+        if pairs:
+            nodef = ca.Function("node_path", args, [ca.vertcat(*[self._pairs[k] for k in pairs])],
+                                argn, ["h"])
         lim = self.problem.limits
-        jl = np.array(rb.joint_limits.as_list() * nL)
+        jl = np.array(rb.joint_limits.as_list() * nL)[self._moving_index()]
         q_lb, q_ub = jl[:, 0], jl[:, 1]
-        # the gripper angle phi = theta4 is held during the swing ("the orientation of the
-        # gripper is the same all the time and it is phi = 0", section 5); left free it would be
-        # a direction of zero cost (no gravity torque about the tibia axis)
-        phi = math.radians(st.spec.gripper_angle_deg)
-        hold = np.zeros(n, dtype=bool)
-        hold[3::4] = True
-        q_lb = np.where(hold, phi, q_lb)
-        q_ub = np.where(hold, phi, q_ub)
-        rate_max = np.where(hold, 0.0, QD_MAX)
         I, Vm = lim.current_max, lim.voltage_max
         if self.full:
-            x_lb = np.r_[q_lb, -rate_max, -I * np.ones(n)]
-            x_ub = np.r_[q_ub, rate_max, I * np.ones(n)]
-            x_scale = np.r_[np.ones(n), 0.05 * np.ones(n), np.ones(n)]
-            ode_scale = np.r_[0.05 * np.ones(n), 0.01 * np.ones(n), m.resistance * np.ones(n)]
-            z_lb, z_ub = -QDD_MAX * (~hold), QDD_MAX * (~hold)
-            z_scale = 0.01 * np.ones(n)
+            x_lb = np.r_[q_lb, np.full(nm, -QD_MAX), np.full(n, -I)]
+            x_ub = np.r_[q_ub, np.full(nm, QD_MAX), np.full(n, I)]
+            x_scale = np.r_[np.full(nm, Q_SCALE), np.full(nm, QD_SCALE), np.full(n, I_SCALE)]
+            ode_scale = np.r_[np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE),
+                              np.full(n, m.resistance)]
         else:
-            x_lb = np.r_[q_lb, -rate_max]
-            x_ub = np.r_[q_ub, rate_max]
-            x_scale = np.r_[np.ones(n), QD_SCALE * np.ones(n)]
-            ode_scale = np.r_[QD_SCALE * np.ones(n), QDD_SCALE * np.ones(n)]
-            z_lb = np.r_[-QDD_MAX * (~hold), -I * np.ones(n)]
-            z_ub = np.r_[QDD_MAX * (~hold), I * np.ones(n)]
-            z_scale = np.r_[QDD_SCALE * np.ones(n), np.ones(n)]
+            x_lb = np.r_[q_lb, np.full(nm, -QD_MAX)]
+            x_ub = np.r_[q_ub, np.full(nm, QD_MAX)]
+            x_scale = np.r_[np.full(nm, Q_SCALE), np.full(nm, QD_SCALE)]
+            ode_scale = np.r_[np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE)]
+        z_lb, z_ub = np.full(nm, -QDD_MAX), np.full(nm, QDD_MAX)
+        z_scale = np.full(nm, QDD_SCALE)
         dae = DAE(
             tuple(x_names), tuple(z_names), tuple(u_names), ode, algf, pathf, costf, mass,
             x_lb, x_ub, z_lb, z_ub, -Vm * np.ones(n), Vm * np.ones(n),
-            np.array(plb), np.array(pub), x_scale, z_scale, 5.0 * np.ones(n), ode_scale,
-            alg_scale, np.array(psc),
-            node_path=nodef, node_path_lb=np.array(nlb), node_path_ub=np.array(nub),
-            node_path_scale=np.array(nsc),
+            plb, pub, x_scale, z_scale, np.full(n, V_SCALE), ode_scale, alg_scale, psc,
+            node_path=nodef,
+            node_path_lb=np.zeros(len(pairs)) if pairs else None,
+            node_path_ub=np.full(len(pairs), np.inf) if pairs else None,
+            node_path_scale=np.full(len(pairs), 0.01) if pairs else None,
         )
         # boundary conditions: start at rest at the start foothold; end at rest at the target
-        q0 = np.concatenate([lm.q_start for lm in st.legs])
-        qf = np.concatenate([lm.q_target for lm in st.legs])
+        mi = self._moving_index()
+        q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
+        qf = np.concatenate([lm.q_target for lm in st.legs])[mi]
         nxx = len(x_names)
         x0_fixed = np.full(nxx, np.nan)
-        x0_fixed[:n] = q0
-        x0_fixed[n : 2 * n] = 0.0
+        x0_fixed[:nm] = q0
+        x0_fixed[nm : 2 * nm] = 0.0
         xs, zs, us = ca.SX.sym("x", nxx), ca.SX.sym("z", len(z_names)), ca.SX.sym("u", n)
         initial = None
         iscale = None
         if self.full:
-            # electrical steady state at t = 0: di/dt(0) = 0
-            i0 = xs[2 * n : 3 * n]
-            initial = ca.Function(
-                "initial", [xs, zs, us],
-                [us - m.resistance * i0 - drv.back_emf(xs[n : 2 * n])],
-            )
-            iscale = np.ones(n)
+            # electrical steady state at t = 0 (di/dt(0) = 0; qd(0) = 0 so V(0) = R i(0))
+            initial = ca.Function("initial", [xs, zs, us], [us - m.resistance * xs[2 * nm :]])
+            iscale = np.full(n, m.resistance)
         terminal = ca.Function(
-            "terminal", [xs, zs, us], [ca.vertcat(xs[:n] - ca.DM(qf), xs[n : 2 * n])]
+            "terminal", [xs, zs, us], [ca.vertcat(xs[:nm] - ca.DM(qf), xs[nm : 2 * nm])]
         )
-        bnd = Boundary(x0_fixed, initial, iscale, terminal, np.r_[np.ones(n), 0.05 * np.ones(n)])
-        names = {"joints": jn}
-        return dae, bnd, names
+        bnd = Boundary(x0_fixed, initial, iscale, terminal, np.r_[np.ones(nm), QD_SCALE * np.ones(nm)])
+        self.dae, self.boundary = dae, bnd
+        pr = self.problem.solver
+        opts = {
+            "max_iter": pr.max_iter,
+            "tol": pr.tol,
+            "print_level": pr.print_level,
+            "linear_solver": pr.linear_solver,
+        }
+        opts.update(SOLVE_OPTIONS)
+        self.nlp = CollocationNLP(dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts)
+
+    # ------------------------------------------------------------------------- full <-> moving
+    def _to_state(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, i: np.ndarray,
+                  V: np.ndarray) -> Guess:
+        """A guess from full joint arrays (4 per leg)."""
+        mi = self._moving_index()
+        if self.full:
+            x = np.vstack([q[mi], qd[mi], i])
+        else:
+            x = np.vstack([q[mi], qd[mi]])
+        return Guess(x, qdd[mi], V)
 
     # ------------------------------------------------------------------------- guesses
     def reference_motion(self, t: np.ndarray, perturb: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """The deterministic initial guess: tip on the straight chord between the footholds, the
+        """A deterministic reference: tip on the straight chord between the footholds, the
         tibia normal to the surface (so the tip lifts as the chord passes inside the foothold
         circle), timed by a rest-to-rest quintic; joint angles by inverse kinematics.
 
@@ -359,7 +537,6 @@ class LegSwingOCP(StageOCP):
                 return qq
 
             Q = np.array([q_of(v) for v in sig]).T
-            # unwrap theta1 continuity
             Q = np.unwrap(Q, axis=1)
             dQ = np.array([(q_of(v + eps) - q_of(v - eps)) / (2 * eps) for v in sig]).T
             ddQ = np.array([(q_of(v + eps) - 2 * q_of(v) + q_of(v - eps)) / eps**2 for v in sig]).T
@@ -379,19 +556,23 @@ class LegSwingOCP(StageOCP):
             qdds.append(ddQ_t)
         return {"q": np.vstack(qs), "qd": np.vstack(qds), "qdd": np.vstack(qdds)}
 
-    def currents_for(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Motor currents (A) that produce a joint motion (inverse dynamics + motor model)."""
+    def link_torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques on the links (RNEA), N m, (n, P)."""
         st = self.setup
-        drv = st.drive
-        m = st.robot.motor
         P = q.shape[1]
         tau = np.zeros_like(q)
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
             f = lm.dyn.inverse_dynamics.map(P)
             tau[sl] = np.array(f(q[sl], qd[sl], qdd[sl], ca.repmat(ca.DM(st.gravity_P), 1, P)))
+        return tau
+
+    def currents_for(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Motor currents (A) that produce a joint motion (inverse dynamics + motor model)."""
+        drv = self.setup.drive
+        m = self.setup.robot.motor
         req = (
-            tau
+            self.link_torques(q, qd, qdd)
             + drv.reflected_inertia() * qdd
             + np.array(ca.evalf(drv.friction_torque(ca.DM(qd))))
         )
@@ -405,54 +586,60 @@ class LegSwingOCP(StageOCP):
     def rest_pose(self, seeds: int = 8) -> np.ndarray:
         """The holding pose of least copper loss that satisfies every posture constraint.
 
-        A small NLP in the joint angles (4 per swinging leg): minimise ``sum R i^2`` with the
-        currents that hold the legs still against gravity, subject to the joint limits and to
-        the path and neighbour constraints at mid-swing.  Solved from the start, target and
-        mid-chord poses and ``seeds`` deterministic random poses; the best is returned, (n,).
+        A small NLP in the joint angles (theta1..3 per swinging leg, theta4 = phi): minimise
+        ``sum R i^2`` with the currents that hold the legs still against gravity, subject to the
+        joint limits and to every path row and neighbour distance at mid-swing.  Solved from the
+        start, target and mid-chord poses and ``seeds`` deterministic random poses; the best is
+        returned as the full joint vector (n,).
         """
         st = self.setup
-        n = self.n_joints
         m = st.robot.motor
-        q = ca.SX.sym("q", n)
+        nm = self.n_moving
+        mi = self._moving_index()
+        q = self.q
         taus = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
-            taus.append(lm.dyn.inverse_dynamics(q[sl], ca.SX.zeros(4), ca.SX.zeros(4),
+            taus.append(lm.dyn.inverse_dynamics(self.q4[sl], ca.SX.zeros(4), ca.SX.zeros(4),
                                                 ca.DM(st.gravity_P)))
         tau = ca.vertcat(*taus)
         i = tau / (m.gear_ratio * m.torque_constant)
         J = ca.sumsqr(i) * m.resistance
-        nx = self.dae.nx
-        x = ca.vertcat(q, ca.SX.zeros(nx - n))
-        if self.full:
-            x = ca.vertcat(q, ca.SX.zeros(n), i)
-        zz = ca.SX.zeros(self.dae.nz)
-        uu = ca.SX.zeros(self.dae.nu)
-        g = [self.dae.path(x, zz, uu, 0.5) / ca.DM(self.dae.path_scale)]
-        lbg = [self.dae.path_lb / self.dae.path_scale]
-        ubg = [self.dae.path_ub / self.dae.path_scale]
-        if self.dae.node_path is not None:
-            g.append(self.dae.node_path(x, zz, uu, 0.5) / ca.DM(self.dae.node_path_scale))
-            lbg.append(self.dae.node_path_lb / self.dae.node_path_scale)
-            ubg.append(self.dae.node_path_ub / self.dae.node_path_scale)
-        solver = ca.nlpsol("rest", "ipopt", {"x": q, "f": J, "g": ca.vertcat(*g)},
+        g, lbg, ubg = [], [], []
+        geo = [r for r, row in enumerate(self._rows) if row.kind != "current"]
+        if geo:
+            g.append(ca.vertcat(*[self._row_exprs[r] for r in geo]))
+            lbg.append([self._rows[r].lb for r in geo])
+            ubg.append([self._rows[r].ub for r in geo])
+        if self._pairs:
+            g.append(ca.vertcat(*self._pairs))
+            lbg.append(np.zeros(len(self._pairs)))
+            ubg.append(np.full(len(self._pairs), np.inf))
+        gg = ca.substitute(ca.vertcat(*g), self.s, 0.5) if g else ca.SX(0, 1)
+        # the path rows of the quasi-static model depend on V and qd: hold still, V = R i
+        gg = ca.substitute(gg, ca.vertcat(self.qd, self.V), ca.vertcat(ca.SX.zeros(nm), m.resistance * i))
+        solver = ca.nlpsol("rest", "ipopt", {"x": q, "f": J, "g": gg},
                            {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
                                                            "max_iter": 300, "tol": 1e-10}})
-        lbx, ubx = self.dae.x_lb[:n], self.dae.x_ub[:n]
-        q0 = np.concatenate([lm.q_start for lm in st.legs])
-        qf = np.concatenate([lm.q_target for lm in st.legs])
-        mid = self.reference_motion(np.array([0.5 * self.problem.horizon.duration]))["q"][:, 0]
+        jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[mi]
+        lbx, ubx = jl[:, 0], jl[:, 1]
+        q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
+        qf = np.concatenate([lm.q_target for lm in st.legs])[mi]
+        mid = self.reference_motion(np.array([0.5 * self.problem.horizon.duration]))["q"][mi, 0]
         rng = np.random.default_rng(12345)
         starts = [mid, q0, qf] + [rng.uniform(lbx, ubx) for _ in range(seeds)]
+        glb = np.concatenate([np.asarray(v, float) for v in lbg]) if lbg else np.zeros(0)
+        gub = np.concatenate([np.asarray(v, float) for v in ubg]) if ubg else np.zeros(0)
         best = (np.inf, mid)
-        glb, gub = np.concatenate(lbg), np.concatenate(ubg)
         for s0 in starts:
             r = solver(x0=s0, lbx=lbx, ubx=ubx, lbg=glb, ubg=gub)
             gv = np.array(r["g"]).ravel()
             viol = max(np.max(glb - gv, initial=0), np.max(gv - gub, initial=0))
             if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0]:
                 best = (float(r["f"]), np.array(r["x"]).ravel())
-        return best[1]
+        out = np.full(self.n_joints, self.phi)
+        out[mi] = best[1]
+        return out
 
     def rest_motion(self, t: np.ndarray, q_rest: np.ndarray, move: float = 0.1) -> dict[str, np.ndarray]:
         """Joint-space guess: start -> rest pose in ``move * t_f``, hold, rest -> target."""
@@ -471,51 +658,86 @@ class LegSwingOCP(StageOCP):
         qdd = (qr - q0) * dda1 / Tm**2 + (qf - qr) * dda2 / Tm**2
         return {"q": q, "qd": qd, "qdd": qdd}
 
+    def guess_from_motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Guess:
+        """A consistent guess from a joint motion (full joint arrays): currents by inverse
+        dynamics, voltages from the armature equation (inductance neglected)."""
+        i = self.currents_for(q, qd, qdd)
+        m = self.setup.robot.motor
+        V = m.resistance * i + m.emf_constant * m.gear_ratio * qd
+        return self._to_state(q, qd, qdd, i, V)
+
     def initial_guess(self, perturb: np.ndarray | None = None) -> Guess:
-        """A consistent guess on the grid from :meth:`reference_motion`."""
+        """A consistent guess on the grid (default: rest-pose motion, see :meth:`rest_motion`)."""
+        if perturb is None and self._guess_cache is not None:
+            return self._guess_cache
         t = self.grid.t
         if self.guess_strategy == "rest":
             qr = self.rest_pose()
             if perturb is not None:
-                qr = np.clip(qr + perturb, self.dae.x_lb[: self.n_joints],
-                             self.dae.x_ub[: self.n_joints])
+                jl = np.array(self.robot.joint_limits.as_list() * len(self.setup.legs))
+                qr = np.clip(qr + perturb, jl[:, 0], jl[:, 1])
+                qr[3::4] = self.phi
             ref = self.rest_motion(t, qr)
         else:
             ref = self.reference_motion(t, perturb)
-        q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
-        i = self.currents_for(q, qd, qdd)
-        m = self.setup.robot.motor
-        V = m.resistance * i + m.emf_constant * m.gear_ratio * qd
-        if self.full:
-            x = np.vstack([q, qd, i])
-            z = qdd
-        else:
-            x = np.vstack([q, qd])
-            z = np.vstack([qdd, i])
-        return Guess(x, z, V)
+        g = self.guess_from_motion(ref["q"], ref["qd"], ref["qdd"])
+        if perturb is None:
+            self._guess_cache = g
+        return g
 
     # ------------------------------------------------------------------------- solving
     def solve(self, guess: Guess | None = None) -> Solution:
-        """Solve once from ``guess`` (default: :meth:`initial_guess`)."""
-        return self.nlp.solve(guess if guess is not None else self.initial_guess())
+        """Solve from ``guess`` (default: :meth:`initial_guess`).
 
-    def split(self, sol: Solution) -> dict[str, np.ndarray]:
-        """Named arrays ``q, qd, qdd, i, V`` (n, P) from a solution."""
-        n = self.n_joints
+        With screening on, the solution is checked against every path row and neighbour pair;
+        violated ones are added and the NLP re-solved from the solution (at most 3 rounds).
+        ``iterations`` and ``solve_time`` of the result add up every round.
+        """
+        g = guess if guess is not None else self.initial_guess()
+        sol = self.nlp.solve(g)
+        rounds = [(sol.iterations, sol.solve_time, len(self._sel_rows), len(self._sel_pairs))]
+        for _ in range(3):
+            if not self.screen:
+                break
+            bad_rows, bad_pairs = self._violations(sol)
+            new_rows = sorted(set(self._sel_rows) | set(bad_rows))
+            new_pairs = sorted(set(self._sel_pairs) | set(bad_pairs))
+            if new_rows == self._sel_rows and new_pairs == self._sel_pairs:
+                break
+            self._build(new_rows, new_pairs)
+            sol = self.nlp.solve(Guess(sol.x, sol.z, sol.u))
+            rounds.append((sol.iterations, sol.solve_time, len(new_rows), len(new_pairs)))
+        if len(rounds) > 1:
+            stats = dict(sol.stats)
+            stats["screening_rounds"] = len(rounds)
+            sol = dataclasses.replace(
+                sol,
+                iterations=sum(r[0] for r in rounds),
+                solve_time=sum(r[1] for r in rounds),
+                stats=stats,
+            )
+        return sol
+
+    def split(self, sol: Solution | Guess) -> dict[str, np.ndarray]:
+        """Named arrays ``q, qd, qdd, i, V`` (n, P), 4 joints per leg (theta4 = phi held)."""
+        n, nm = self.n_joints, self.n_moving
+        mi = self._moving_index()
+        P = sol.x.shape[1]
+        q = np.full((n, P), self.phi)
+        qd = np.zeros((n, P))
+        qdd = np.zeros((n, P))
+        q[mi] = sol.x[:nm]
+        qd[mi] = sol.x[nm : 2 * nm]
+        qdd[mi] = sol.z[:nm]
+        V = sol.u
         if self.full:
-            q, qd, i = sol.x[:n], sol.x[n : 2 * n], sol.x[2 * n :]
-            qdd = sol.z
+            i = sol.x[2 * nm :]
         else:
-            q, qd = sol.x[:n], sol.x[n:]
-            qdd, i = sol.z[:n], sol.z[n:]
-        return {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": sol.u}
-
+            m = self.robot.motor
+            i = (V - m.emf_constant * m.gear_ratio * qd) / m.resistance
+        return {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
 
     # ------------------------------------------------------------------------- results
-    def motors(self) -> list[str]:
-        """Motor names, ``leg<l>_theta<j>``."""
-        return list(self.names["joints"])
-
     def _tip_positions(self, q: np.ndarray) -> dict[int, np.ndarray]:
         T = self.setup.pose.matrix()
         out = {}
@@ -524,17 +746,6 @@ class LegSwingOCP(StageOCP):
             tip = np.array(f(q[4 * k : 4 * k + 4])[1])
             out[lm.leg] = T[:3, :3] @ tip + T[:3, 3:4]
         return out
-
-    def link_torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Joint torques on the links (RNEA), N m, (n, P)."""
-        st = self.setup
-        P = q.shape[1]
-        tau = np.zeros_like(q)
-        for k, lm in enumerate(st.legs):
-            sl = slice(4 * k, 4 * k + 4)
-            f = lm.dyn.inverse_dynamics.map(P)
-            tau[sl] = np.array(f(q[sl], qd[sl], qdd[sl], ca.repmat(ca.DM(st.gravity_P), 1, P)))
-        return tau
 
     def columns(self, sol: Solution) -> dict[str, np.ndarray]:
         """``time`` (s) and per motor: angle (rad), rate (rad/s), acc (rad/s^2), torque (N m),
@@ -610,7 +821,6 @@ def explicit_leg_dynamics(robot: Robot, legs: list[int], gravity_P: np.ndarray, 
     ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static, ``i = (V - k_e n qd) / R``).
     """
     drv = JointDrive.from_robot(robot)
-    m = robot.motor
     n = 4 * len(legs)
     q, qd, V = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("V", n)
     i = ca.SX.sym("i", n) if full else drv.quasi_static_current(V, qd)
@@ -652,15 +862,20 @@ def simulate_swing(problem: Problem, robot: Robot, columns: dict[str, np.ndarray
     qd_saved = np.array([columns[f"{k}_rate"] for k in names])
     i_saved = np.array([columns[f"{k}_current"] for k in names])
     n = len(names)
-    from ..simulate import control_samples, integrate_piecewise_linear
-
-    tr = problem.transcription
-    t_fine, V_fine = control_samples(tr.method, tr.degree, problem.horizon.nodes,
-                                     problem.horizon.duration, V)
+    x = ca.SX.sym("x", f.size1_in(0))
+    p = ca.SX.sym("p", 2 * n + 1)  # V_a, V_b, dt
+    tau = ca.SX.sym("tau")
+    Vt = p[:n] + tau * (p[n : 2 * n] - p[:n])
+    ode = {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, Vt)}
+    F = ca.integrator("sim", "cvodes", ode, 0.0, 1.0, {"abstol": 1e-10, "reltol": 1e-10,
+                                                        "max_num_steps": 200000})
     x0 = np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q_saved[:, 0], qd_saved[:, 0]]
-    X_fine = integrate_piecewise_linear(f, x0, t_fine, V_fine)
-    # back to the saved points
-    X = np.array([np.interp(t, t_fine, row) for row in X_fine])
+    xs = [x0]
+    for k in range(len(t) - 1):
+        dt = t[k + 1] - t[k]
+        r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], dt])
+        xs.append(np.array(r["xf"]).ravel())
+    X = np.array(xs).T
     q_sim = X[:n]
     T = pose.matrix()
     tip_err = 0.0
