@@ -305,6 +305,8 @@ class PushingOCP(StageOCP):
                 "tol": problem.solver.tol,
                 "print_level": problem.solver.print_level,
                 "linear_solver": problem.solver.linear_solver,
+                # "acceptable" must still mean feasible (Ipopt's default allows 1e-2)
+                "acceptable_constr_viol_tol": 1e-7,
                 **(ipopt_options or {}),
             },
         )
@@ -499,9 +501,9 @@ class PushingOCP(StageOCP):
         return dae, bnd, layout
 
     # ------------------------------------------------------------------ reference path
-    #: ``"lifted"`` (default): the coupler path with the platform raised to the height of least
-    #: holding loss in the middle of the stage; ``"constant_height"``: the plain coupler curve.
-    guess_strategy = "lifted"
+    #: ``"constant_height"`` (default): the plain coupler curve; ``"lifted"``: the coupler path
+    #: with the platform raised to the height of least holding loss in the middle of the stage.
+    guess_strategy = "constant_height"
     #: fraction of t_f over which the lifted guess rises (and, at the end, comes down)
     LIFT_RAMP = 0.15
 
