@@ -914,14 +914,17 @@ def closed_chain_ode(st: PushingSetup, full: bool, alpha: float = BAUMGARTE) -> 
 
 
 def simulate_pushing(
-    problem: Problem, robot: Robot, columns: dict[str, np.ndarray]
+    problem: Problem, robot: Robot, columns: dict[str, np.ndarray], until: float | None = None
 ) -> dict[str, Any]:
     """Re-simulate the saved voltages (piecewise linear in time) with CVODES on the index-1
     KKT dynamics with Baumgarte stabilisation.
 
     Returns the simulated joint angles (8, P) and the drift from the saved motion: largest joint
     error (rad), platform-centre error (m), loop-closure position residual (m) along the
-    simulation, and the errors at the end.
+    simulation, and the errors at the end.  ``until`` (s) stops the simulation early.  The
+    chain with passive hip joints is open-loop unstable in parts of the workspace, so the drift
+    over a whole stage measures that instability as much as the collocation error; an
+    integration failure ends the simulation and is reported as ``failed_at`` (s).
     """
     st = setup_pushing(problem, robot)
     full = problem.electrical_model == "full"
@@ -945,15 +948,26 @@ def simulate_pushing(
         ode,
         0.0,
         1.0,
-        {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 200000},
+        {"abstol": 1e-9, "reltol": 1e-9, "max_num_steps": 20000},
     )
     q0 = st.chain.project(q_saved[:, 0])
     x0 = np.r_[q0, qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q0, qd_saved[:, 0]]
     xs = [x0]
+    failed_at = None
     for k in range(len(t) - 1):
-        r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], t[k + 1] - t[k]])
+        if until is not None and t[k] >= until - 1e-12:
+            break
+        try:
+            r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], t[k + 1] - t[k]])
+        except RuntimeError:
+            failed_at = float(t[k])
+            break
         xs.append(np.array(r["xf"], float).ravel())
     X = np.array(xs).T
+    n = X.shape[1]
+    t = t[:n]
+    q_saved = q_saved[:, :n]
+    columns = {k: np.asarray(v)[:n] for k, v in columns.items()}
     q_sim = X[:8]
     cc = st.chain
     P_sim = np.array(
@@ -974,6 +988,8 @@ def simulate_pushing(
         "max_closure_residual": float(clos.max()),
         "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
         "final_platform_error": float(np.linalg.norm(P_sim[:, -1] - P_saved[:, -1])),
+        "simulated_until": float(t[-1]),
+        "failed_at": failed_at,
     }
 
 

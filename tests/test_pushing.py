@@ -1,0 +1,288 @@
+"""The pushing stage (kamambare_ocp.stages.pushing): problem file, geometry, guess and small
+solves with their re-simulation.
+
+The small solves use N = 10 and 20 intervals of the paper's case with a smooth drive model: the
+gear efficiency set to 1 and the Coulomb joint friction to 0 (viscous friction, reflected rotor
+inertia and the full electrical model stay).  With the |i| sgn(qd) gear-mesh loss and the
+tanh-smoothed Coulomb friction the NLP is rough (kinks at i = 0 and qd = 0) and Ipopt needs
+hundreds of iterations (docs/closed_chain.md, "Convergence"); the tests check the formulation,
+not that roughness.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kamambare_ocp.closed_chain import TREE_ORDER
+from kamambare_ocp.errors import UnreachableError
+from kamambare_ocp.paper_example import P0, P1, pushing_geometry
+from kamambare_ocp.spec import load_problem
+from kamambare_ocp.stages.base import make_ocp, simulate_columns
+from kamambare_ocp.stages.pushing import (
+    PushingOCP,
+    derive_foothold_yaw,
+    derive_locked,
+    derive_target_yaw,
+    pushing_columns,
+    pushing_energies,
+    setup_pushing,
+    simulate_pushing,
+)
+
+PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
+SMALL = {
+    "robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}},
+    "solver": {"print_level": 0, "max_iter": 400},
+}
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem(PROBLEM)
+
+
+@pytest.fixture(scope="module")
+def geometry(robot):
+    return pushing_geometry(robot)
+
+
+# ------------------------------------------------------------------------------ problem file
+def test_yaml_is_the_papers_case(problem):
+    """Table 3 "Movement of the Platform" and section 5."""
+    assert problem.stage == "pushing_stage"
+    assert problem.horizon.nodes == 100
+    assert problem.horizon.duration == 40.0
+    assert problem.limits.current_max == 3.5
+    assert problem.limits.voltage_max == 12.0
+    ps = problem.pushing_stage
+    assert sorted(ps.clinging) == [1, 3]
+    assert ps.clinging[1] == (0.0, 0.0)
+    np.testing.assert_array_equal(ps.start, P0)
+    np.testing.assert_array_equal(ps.target, P1)
+    assert ps.passive_joints == (1,)
+    assert sorted(ps.locked) == [2, 4]
+
+
+def test_yaml_equals_derivation(robot, problem, geometry):
+    """Every derived number of the problem file equals its derivation."""
+    ps = problem.pushing_stage
+    np.testing.assert_allclose(ps.clinging[3], geometry.footholds[3][:2], atol=1e-12)
+    assert ps.start_yaw_deg == pytest.approx(math.degrees(geometry.yaw_start), abs=1e-12)
+    assert ps.target_yaw_deg == pytest.approx(math.degrees(geometry.yaw_target), abs=1e-12)
+    fh = {k: np.array([*v, 0.0]) for k, v in ps.clinging.items()}
+    y1 = derive_target_yaw(robot, fh, P1, geometry.yaw_start)
+    assert y1 == pytest.approx(geometry.yaw_target, abs=1e-9)
+    fy = derive_foothold_yaw(robot, fh, P0, geometry.yaw_start, P1, geometry.yaw_target)
+    for k, v in ps.foothold_yaw_deg.items():
+        assert v == pytest.approx(math.degrees(fy[k]), abs=1e-9)
+    locked = derive_locked(robot, [1, 3], P1, geometry.yaw_target, ps.locked_lift)
+    for k, v in ps.locked.items():
+        np.testing.assert_allclose(v, locked[k], atol=1e-9)
+
+
+def test_setup_matches_geometry(problem, geometry):
+    """The end configurations from the problem file equal paper_example's, except leg 3's
+    tibia roll, shifted by its gripper yaw into the joint range."""
+    st = setup_pushing(problem)
+    for q, ref in ((st.q_start, geometry.q_start), (st.q_target, geometry.q_target)):
+        np.testing.assert_allclose(q[:4], ref[1], atol=1e-9)
+        np.testing.assert_allclose(q[4:7], ref[3][:3], atol=1e-9)
+        shift = math.radians(problem.pushing_stage.foothold_yaw_deg[3])
+        d = (q[7] - (ref[3][3] - shift) + math.pi) % (2 * math.pi) - math.pi
+        assert abs(d) < 1e-9
+        assert abs(q[7]) < math.radians(40.0)
+    cc = st.chain
+    for q, P, yaw in ((st.q_start, P0, geometry.yaw_start), (st.q_target, P1, geometry.yaw_target)):
+        assert np.abs(np.array(cc.closure(q))).max() < 1e-12
+        pos, y = cc.platform_pose(q)
+        np.testing.assert_allclose(pos, P, atol=1e-9)
+        assert y == pytest.approx(yaw, abs=1e-9)
+
+
+def test_straight_line_is_not_a_coupler_path(robot, problem):
+    """The mid-point of the straight line P(0) -> P(1) at constant height cannot be reached
+    by the closed chain with the platform parallel (mobility 2: a coupler curve)."""
+    fh = {k: np.array([*v, 0.0]) for k, v in problem.pushing_stage.clinging.items()}
+    with pytest.raises(UnreachableError):
+        derive_target_yaw(robot, fh, 0.5 * (P0 + P1), 0.0)
+
+
+def test_guess_paths(problem):
+    """Both guess paths close the loop, start and end at rest in the end configurations, and
+    leg 3's tibia roll goes the short way round inside its range."""
+    ocp = PushingOCP(problem.with_overrides(horizon={"nodes": 6}, **SMALL))
+    cc = ocp.setup.chain
+    t = ocp.grid.t
+    for strategy in ("constant_height", "lifted"):
+        ocp.guess_strategy = strategy
+        ref = ocp.reference_motion(t)
+        q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
+        for k in range(len(t)):
+            assert np.abs(np.array(cc.closure(q[:, k]))).max() < 1e-11
+            J = np.array(cc.constraint_jacobian(q[:, k]))
+            assert np.abs(J @ qd[:, k]).max() < 1e-10
+            jd = np.array(cc.jdot_qd(q[:, k], qd[:, k])).ravel()
+            assert np.abs(J @ qdd[:, k] + jd).max() < 1e-9
+        np.testing.assert_allclose(q[:, 0], ocp.setup.q_start, atol=1e-12)
+        np.testing.assert_allclose(q[:, -1], ocp.setup.q_target, atol=1e-9)
+        assert np.abs(qd[:, [0, -1]]).max() < 1e-12
+        assert np.all(np.abs(np.diff(q[7])) < 0.5)
+        assert np.abs(q[7]).max() < math.pi
+        z = [np.array(cc.kinematics(q[:, k])[0])[2, 3] for k in range(len(t))]
+        if strategy == "constant_height":
+            np.testing.assert_allclose(z, 0.231, atol=1e-9)
+        else:
+            assert max(z) > 0.3
+
+
+# ------------------------------------------------------------------------------ small solves
+@pytest.fixture(scope="module")
+def solved(problem):
+    p = problem.with_overrides(horizon={"nodes": 10}, **SMALL)
+    ocp = make_ocp(p)
+    sol = ocp.solve()
+    return p, ocp, sol, ocp.columns(sol)
+
+
+def test_solve_status_and_constraints(solved):
+    p, ocp, sol, cols = solved
+    assert sol.success, sol.status
+    assert sol.max_constraint_violation < 1e-6
+    assert cols["closure_residual"].max() < 1e-8
+    lim = p.limits
+    for m in ocp.motors():
+        assert np.abs(cols[f"{m}_current"]).max() <= lim.current_max + 1e-6
+        assert np.abs(cols[f"{m}_voltage"]).max() <= lim.voltage_max + 1e-6
+    jl = ocp.robot.joint_limits.as_list()
+    for name in ocp.setup.joint_names:
+        lo, hi = jl[int(name[-1]) - 1]
+        assert lo - 1e-7 <= cols[name].min() and cols[name].max() <= hi + 1e-7
+    # at rest at both ends, in the end configurations
+    q = np.array([cols[n] for n in ocp.setup.joint_names])
+    np.testing.assert_allclose(q[:, 0], ocp.setup.q_start, atol=1e-7)
+    np.testing.assert_allclose(q[:, -1], ocp.setup.q_target, atol=1e-7)
+    rates = np.array([cols[f"{n}_rate"] for n in ocp.setup.joint_names])
+    assert np.abs(rates[:, [0, -1]]).max() < 1e-7
+    # the paper's average speed along y: 0.39 m in 40 s
+    v = (cols["platform_y"][-1] - cols["platform_y"][0]) / cols["time"][-1]
+    assert v == pytest.approx(0.39 / 40.0, abs=1e-8)
+    # the platform stays parallel (rotated-frame Euler theta = pi/2, far from singular)
+    np.testing.assert_allclose(cols["platform_theta"], math.pi / 2, atol=1e-8)
+
+
+def test_passive_joints_carry_no_motor_torque(solved):
+    """theta1 of both legs: no current, no voltage; the link torque is only the joint
+    friction and the rotor inertia of the unpowered motor."""
+    _, ocp, _, cols = solved
+    drv = ocp.setup.drive
+    for leg in (1, 3):
+        n = f"leg{leg}_theta1"
+        assert n not in ocp.motors()
+        assert np.all(cols[f"{n}_current"] == 0.0)
+        assert np.all(cols[f"{n}_voltage"] == 0.0)
+        qd, qdd = cols[f"{n}_rate"], cols[f"{n}_acc"]
+        fr = np.array([float(drv.friction_torque(v)) for v in qd])
+        np.testing.assert_allclose(
+            cols[f"{n}_torque"], -fr - drv.reflected_inertia() * qdd, atol=1e-7
+        )
+
+
+def test_wrench_columns_balance_gravity_at_rest(solved):
+    """At the start of the guess (at rest, zero acceleration) the two gripper wrenches carry
+    the robot's weight and its moment about the origin."""
+    _, ocp, _, _ = solved
+    cols = _guess_columns(ocp)
+    rb = ocp.robot
+    m = sum(b.mass for b in ocp.setup.chain.chain.bodies) + rb.links["L5"].mass
+    g = np.array(rb.gravity())
+    f = np.array([cols[f"leg1_wrench_f{a}"][0] + cols[f"leg3_wrench_f{a}"][0] for a in "xyz"])
+    np.testing.assert_allclose(f + m * g, 0.0, atol=1e-9)
+    # moments about O: the gripper wrenches at A1 = O and A3, gravity at the centre of mass
+    w1 = np.array([cols[f"leg1_wrench_{a}"][0] for a in ("fx", "fy", "fz", "mx", "my", "mz")])
+    w3 = np.array([cols[f"leg3_wrench_{a}"][0] for a in ("fx", "fy", "fz", "mx", "my", "mz")])
+    A3 = ocp.setup.footholds[3]
+    q0 = ocp.setup.q_start
+    c5 = np.array([0.0, 0.0, rb.L["L5"] / 2])  # the welded gripper of leg 1
+    n = w1[3:] + w3[3:] + np.cross(A3, w3[:3])
+    com = _tree_com(ocp.setup.chain, q0)
+    n += np.cross(com, (m - rb.links["L5"].mass) * g) + np.cross(c5, rb.links["L5"].mass * g)
+    np.testing.assert_allclose(n, 0.0, atol=1e-9)
+
+
+def test_optimal_split_beats_pseudo_inverse(solved):
+    _, ocp, sol, _ = solved
+    b = ocp.baseline()
+    assert b["objective"] >= sol.objective * (1 - 1e-6)
+    assert b["saving_percent"] >= -1e-4
+    e = ocp.energies(sol)
+    assert e["copper"] == pytest.approx(sol.objective, rel=1e-9)
+
+
+def test_simulation_of_the_solution_keeps_the_closure(solved):
+    """Re-simulating the optimum's voltages (CVODES, Baumgarte) keeps the loop closed.  Its
+    drift from the optimum is large at N = 10 (the velocity correction gamma of the GGL form
+    is O(h^k) and large on 4 s intervals); docs/closed_chain.md reports it against N."""
+    p, ocp, _, cols = solved
+    sim = simulate_columns(p, ocp.robot, cols)
+    assert sim["max_closure_residual"] < 1e-6
+    assert sim["simulated_until"] > 0.0
+
+
+def _tree_com(cc, q: np.ndarray) -> np.ndarray:
+    """Centre of mass of the tree's bodies in {O} (from the tree frames)."""
+    import casadi as ca
+
+    from kamambare_ocp.dynamics import forward_kinematics_chain
+
+    fr = forward_kinematics_chain(cc.chain, ca.DM(q[TREE_ORDER]))
+    tot, mc = 0.0, np.zeros(3)
+    for body, T in zip(cc.chain.bodies, fr[:-1], strict=True):
+        Tw = cc.T_O_G @ np.array(ca.evalf(T), float)
+        mc += body.mass * (Tw[:3, :3] @ body.com + Tw[:3, 3])
+        tot += body.mass
+    return mc / tot
+
+
+def _guess_columns(ocp: PushingOCP) -> dict[str, np.ndarray]:
+    g = ocp.initial_guess()
+    sp = ocp.split(g)
+    return pushing_columns(
+        ocp.setup, ocp.grid.t, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"], sp["lambda"]
+    )
+
+
+def test_simulation_follows_a_consistent_motion_and_converges(problem):
+    """The guess is a dynamically consistent motion (inverse dynamics along the coupler path,
+    minimum-norm currents): re-simulating its voltages over the first quarter of the stage
+    stays on it, closer with finer grids (the voltages are piecewise linear between points).
+    Over the whole 40 s the open-loop chain with passive hips drifts (docs/closed_chain.md)."""
+    drift = []
+    for n in (10, 20):
+        p = problem.with_overrides(horizon={"nodes": n}, **SMALL)
+        ocp = PushingOCP(p)
+        sim = simulate_pushing(p, ocp.robot, _guess_columns(ocp), until=10.0)
+        assert sim["failed_at"] is None
+        assert sim["max_closure_residual"] < 1e-8
+        drift.append(sim["max_platform_drift"])
+    assert drift[0] < 1e-3
+    assert drift[1] < 0.5 * drift[0]
+
+
+def test_pseudo_inverse_constraints_equal_min_norm_split(problem):
+    """The KKT form of the minimum-norm split in the DAE (tau_a = S w, J_c w = 0) holds on the
+    guess built by closed_chain.min_norm_split, and the baseline of that path equals its cost."""
+    p = problem.with_overrides(
+        horizon={"nodes": 4}, pushing_stage={"torque_split": "pseudo_inverse"}, **SMALL
+    )
+    ocp = PushingOCP(p)
+    g = ocp.initial_guess()
+    for k in range(g.x.shape[1]):
+        r = np.array(ocp.dae.alg(g.x[:, k], g.z[:, k], g.u[:, k], 0.0)).ravel()
+        assert np.abs(r).max() < 1e-10
+    sp = ocp.split(g)
+    e = pushing_energies(ocp.setup, ocp.grid, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"])
+    assert ocp.baseline()["objective"] == pytest.approx(e["copper"], rel=1e-9)
