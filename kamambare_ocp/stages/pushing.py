@@ -307,6 +307,11 @@ class PushingOCP(StageOCP):
                 "linear_solver": problem.solver.linear_solver,
                 # "acceptable" must still mean feasible (Ipopt's default allows 1e-2)
                 "acceptable_constr_viol_tol": 1e-7,
+                # the KKT systems of this NLP are badly conditioned: with MUMPS's default pivot
+                # tolerance (1e-6) Ipopt regularises every step and creeps or stops with
+                # Error_In_Step_Computation; 1e-4 turned a 400-iteration failure into 56
+                # iterations (N = 20, smooth drive) and made the full drive converge at N = 10
+                **({"mumps_pivtol": 1e-4} if problem.solver.linear_solver == "mumps" else {}),
                 **(ipopt_options or {}),
             },
         )
