@@ -3,44 +3,63 @@
 The platform stands still (held by the clinging legs).  Each swinging leg leaves its foothold
 in the clinging pose and reaches the next one in the clinging pose with zero velocity.
 
-Model (unchanged physics)
--------------------------
+Model
+-----
 Per motor: current ``i`` (A), voltage ``V`` (V); per moving joint: angle ``q`` (rad), rate ``qd``
 (rad/s), acceleration ``qdd`` (rad/s^2).  The rigid-body dynamics enter as an implicit
 inverse-dynamics residual (RNEA), which avoids inverting the mass matrix:
 
     ``RNEA(q, qd, qdd) - [n k_t i - tau_gear - tau_friction - n^2 J_m qdd] = 0``,
+    ``tau_gear = (1 - eta) n k_t |i| sgn(qd)``,  ``tau_friction = c sgn(qd) + b qd``,
 
 the armature as ``L di/dt = V - R i - k_e n qd`` (``full``) or ``0 = V - R i - k_e n qd``
 (``quasi_static``); the objective is the copper loss ``int sum R i^2``; ``|i| <= I_max``,
 ``|V| <= V_max``, joint limits; path constraints (tip lift profile, surface clearance, a
 corridor around the foothold chord, a ceiling, outward-of-hip points) and node-only
-neighbour-leg distances.
+neighbour-leg distances.  theta4 is held at ``phi`` (section 5).
 
-Formulation (what changed against the first version, and why)
--------------------------------------------------------------
-1. **theta4 eliminated.**  The gripper angle is held at ``phi`` (section 5), which the first
-   version imposed by bounds ``q4 = phi, qd4 = qdd4 = 0``: 3 variables per leg and point that
-   were fixed, and defect rows of fixed variables only (structurally zero Jacobian rows, which
-   Ipopt meets with ``delta_c`` regularisation).  They are now constants inside the RNEA and the
-   kinematics (exact: the bounds held them there anyway).  Motor 4 keeps its current and
-   voltage: it still holds the gravity torque about the tibia axis, and its copper loss counts.
-2. **Quasi-static model: the current is eliminated**, ``i = (V - k_e n qd) / R`` substituted
-   (exact); ``|i| <= I_max`` becomes a linear path constraint.
-3. **Constraint screening with verification.**  Of the 100 neighbour distances per node (both
-   legs) and of the geometric path rows, only those within a margin of activity along the
-   initial guess are put in the NLP (typically a handful).  After the solve *every* row is
-   checked at every node/point of the solution; if one is violated it is added and the NLP is
-   re-solved from the solution, so the result satisfies the complete problem.  The redundant
-   mid-tibia clearance (the midpoint of knee and gripper joint, both already constrained) is
-   dropped.  This removes ~90 % of the inequality constraints (16 120 -> ~1 500 at N = 100).
-4. **Derivatives assembled per point** (see :class:`~kamambare_ocp.transcription.CollocationNLP`):
-   construction 13.5 s -> ~0.3 s at N = 100.
+Formulation (changes against the first version, each measured; see the benchmark)
+-------------------------------------------------------------------------------
+1. **The sign of the friction laws is the set-valued Coulomb sign (``friction="coulomb"``,
+   default), not its smoothing ``tanh(qd / w)``.**  With ``w = 1e-3`` rad/s (the robot file)
+   the smoothing makes Coulomb and gear friction nearly discontinuous against the joint rates
+   of the swing (~1 rad/s), and the optimum *sits in* the smoothing band: a loaded joint
+   creeps at ~3 w so that friction helps hold it (friction-assisted hold, physical), unloaded
+   joints chatter at +-0.5 w.  Ipopt then regularises the Hessian at nearly every iteration and
+   crawls (N = 100, both legs, full model: 1783 iterations, 208 s).  The smoothing is a
+   numerical device; its ``w -> 0`` limit (the one the tests already call physical) is the
+   Coulomb law with stiction: at ``qd = 0`` the friction can take any value in the cone.  It is
+   written exactly, without smoothing, by a per-point *friction mode* ``M`` and a friction-sign
+   variable ``sigma`` (algebraic, one per motor):
 
-The remaining difficulty is the friction model itself, see :data:`SOLVE_OPTIONS` and the module
-notes in ``docs`` / the final report: the sign smoothing ``tanh(qd / w)`` with ``w = 1e-3`` rad/s
-makes Coulomb and gear friction nearly discontinuous, and the optimum *uses* that region
-(friction-assisted hold, a loaded joint creeping at ~3 w).
+   * ``M = +1``: ``qd >= 0``, ``sigma = +1``;  ``M = -1``: ``qd <= 0``, ``sigma = -1``;
+   * ``M = 0`` (stuck): ``qd = 0``, ``-1 <= sigma <= 1``;
+
+   with ``tau_friction = c sigma + b qd`` and ``tau_gear = (1 - eta) n k_t |i| sigma``.  Every
+   mode pattern gives a smooth NLP whose solutions obey Coulomb's law at every point; only the
+   bounds depend on ``M``.  The pattern is found by an active-set iteration on the multipliers
+   (:meth:`LegSwingOCP._update_modes`): a moving joint that stands still and would gain from less
+   friction becomes stuck; a stuck joint on the verge of slipping (``|sigma| = 1``) and pushed
+   that way starts moving.  Each round is a warm-started solve of a smooth NLP (the first from
+   the guess's pattern).  ``|i|`` keeps the model's smoothing (``CURRENT_ABS_EPS``).  theta4
+   (held) is always stuck.  ``friction="smooth"`` solves the tanh model as written.
+2. **theta4 eliminated.**  It was held at ``phi`` by bounds (``q4 = phi, qd4 = qdd4 = 0``): 3
+   fixed variables per leg and point and defect rows with no free variable.  They are now
+   constants inside the RNEA and the kinematics (exact).  Motor 4 keeps its current and voltage:
+   it holds the gravity torque about the tibia axis, and its copper loss counts.
+3. **Quasi-static model: the current is eliminated**, ``i = (V - k_e n qd) / R`` (exact);
+   ``|i| <= I_max`` becomes a linear path row.
+4. **Constraint screening with verification.**  Only the path rows and neighbour pairs near
+   activity along the initial guess enter the NLP; after the solve *every* row is checked at
+   every point (pairs at every node); a violated one is added and the NLP re-solved from the
+   solution, so the result satisfies the complete problem.  The mid-tibia clearance (midpoint of
+   two constrained points) is implied and dropped.  Inequalities at N = 100, both legs:
+   16 120 -> ~1 900.
+5. **Derivatives assembled per point** (:class:`~kamambare_ocp.transcription.CollocationNLP`):
+   construction 13.5 s -> ~0.4 s at N = 100.
+6. **Guess**: the holding pose of least copper loss (with the friction assist of the stuck
+   joints), reached and left by rest-to-rest quintics as fast as 12 V allows
+   (:meth:`LegSwingOCP.transition_time`), currents and friction signs consistent with the model.
 """
 
 from __future__ import annotations
@@ -57,7 +76,7 @@ import numpy as np
 from ..dynamics import LegDynamics
 from ..errors import InputError, UnreachableError
 from ..kinematics import JOINT_NAMES, LegKinematics
-from ..motor import JointDrive
+from ..motor import JointDrive, smooth_abs
 from ..robot import Robot
 from ..spec import LegOnAir, Problem
 from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
@@ -74,17 +93,35 @@ QDD_SCALE = 0.01
 I_SCALE = 1.0
 V_SCALE = 5.0
 COST_SCALE = 10.0  # J
-#: path rows kept when their smallest slack along the guess is below this (in row units, m)
-SCREEN_MARGIN = 0.05
+FRICTION_MODELS = ("coulomb", "smooth")
+#: path rows kept when their smallest slack along the guess is below this (m)
+SCREEN_MARGIN = 0.09
 #: neighbour pairs kept when their distance along the guess is below clearance + this, m
 NEIGHBOUR_MARGIN = 0.08
 #: current-limit rows (quasi-static model) kept when the guess comes this close to I_max, A
 CURRENT_MARGIN = 1.0
 #: a dropped row counts as violated at the solution beyond this (its own units)
 SCREEN_TOL = 1e-7
+#: most solves of one :meth:`LegSwingOCP.solve` (friction-mode and screening rounds)
+MAX_ROUNDS = 8
+#: multiplier threshold of a friction-mode switch (scaled NLP)
+MODE_TOL = 1e-6
+#: fraction of the no-load speed a guess transition may reach
+GUESS_SPEED_FRACTION = 0.7
 
-#: Ipopt options of the swing (merged over the problem's solver settings).
+REST_ASSIST = True
+GUESS_MOVE = None
+#: Ipopt options of the first solve of the swing (over the problem's solver settings)
 SOLVE_OPTIONS: dict[str, Any] = {}
+#: Ipopt options of the warm-started rounds (friction modes, screening)
+WARM_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_strategy": "monotone",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+}
 
 
 @dataclass
@@ -185,17 +222,23 @@ class LegSwingOCP(StageOCP):
     ----------
     problem
         The validated problem.
+    friction
+        ``"coulomb"`` (default): the set-valued friction sign with friction modes (module
+        docstring, item 1); ``"smooth"``: the robot file's ``tanh(qd / sign_width)``.
     screen
-        Put only the path rows and neighbour pairs that are near activity along the initial
-        guess in the NLP (verified after the solve, see the module docstring).  ``False``: all.
+        Put only the path rows and neighbour pairs near activity along the initial guess in the
+        NLP (verified after the solve, item 4).  ``False``: all of them.
     """
 
-    def __init__(self, problem: Problem, *, screen: bool = True) -> None:
+    def __init__(self, problem: Problem, *, friction: str = "coulomb", screen: bool = True) -> None:
         t0 = time.perf_counter()
+        if friction not in FRICTION_MODELS:
+            raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
         self.problem = problem
         self.setup = setup_swing(problem)
         self.robot = self.setup.robot
         self.full = problem.electrical_model == "full"
+        self.friction = friction
         self.guess_strategy = "rest"
         self.screen = screen
         tr = problem.transcription
@@ -203,12 +246,16 @@ class LegSwingOCP(StageOCP):
         self._symbols()
         self._catalogue()
         self._guess_cache: Guess | None = None
+        self._rest_cache: np.ndarray | None = None
+        self.modes: np.ndarray | None = None
+        g = self.initial_guess()
         if screen:
-            g = self.initial_guess()
             rows, pairs = self._screen(g)
         else:
             rows, pairs = list(range(len(self._rows))), list(range(len(self._pairs)))
         self._build(rows, pairs)
+        if self.friction == "coulomb":
+            self._apply_modes(self.modes_of(g))
         self.build_time = time.perf_counter() - t0
 
     # ------------------------------------------------------------------------- sizes, names
@@ -227,6 +274,7 @@ class LegSwingOCP(StageOCP):
 
     @property
     def phi(self) -> float:
+        """The held gripper angle theta4, rad."""
         return math.radians(self.setup.spec.gripper_angle_deg)
 
     def _moving_index(self) -> np.ndarray:
@@ -234,11 +282,21 @@ class LegSwingOCP(StageOCP):
         return np.array([4 * k + j for k in range(len(self.setup.legs)) for j in range(3)])
 
     # ------------------------------------------------------------------------- the model
+    def _link_torque(self, i: ca.SX, qd: ca.SX, qdd: ca.SX, sig: ca.SX | None) -> ca.SX:
+        """Torque delivered to the links; with ``sig`` the friction sign is that variable."""
+        drv = self.setup.drive
+        if sig is None:
+            return drv.link_torque(i, qd, qdd)
+        m = self.robot.motor
+        f = self.robot.friction
+        nk = m.gear_ratio * m.torque_constant
+        return (nk * i - (1 - m.gear_efficiency) * nk * smooth_abs(i) * sig
+                - (f.coulomb * sig + f.viscous * qd) - drv.reflected_inertia() * qdd)
+
     def _symbols(self) -> None:
         """Point symbols and the model expressions shared by the DAE and the guesses."""
         st = self.setup
         drv = st.drive
-        m = st.robot.motor
         nL = len(st.legs)
         n, nm = 4 * nL, 3 * nL
         self.q = ca.SX.sym("q", nm)
@@ -247,6 +305,7 @@ class LegSwingOCP(StageOCP):
         self.i = ca.SX.sym("i", n)
         self.V = ca.SX.sym("V", n)
         self.s = ca.SX.sym("s")
+        self.sig = ca.SX.sym("sigma", n)
         phi = self.phi
 
         def full4(v: ca.SX, k: int, fill: float) -> ca.SX:
@@ -255,17 +314,15 @@ class LegSwingOCP(StageOCP):
         self.q4 = ca.vertcat(*[full4(self.q, k, phi) for k in range(nL)])
         self.qd4 = ca.vertcat(*[full4(self.qd, k, 0.0) for k in range(nL)])
         self.qdd4 = ca.vertcat(*[full4(self.qdd, k, 0.0) for k in range(nL)])
-        if self.full:
-            i_expr = self.i
-        else:
-            i_expr = drv.quasi_static_current(self.V, self.qd4)
-        self.i_expr = i_expr
+        self.i_expr = self.i if self.full else drv.quasi_static_current(self.V, self.qd4)
+        sig = self.sig if self.friction == "coulomb" else None
         res = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
             tau = lm.dyn.inverse_dynamics(self.q4[sl], self.qd4[sl], self.qdd4[sl],
                                           ca.DM(st.gravity_P))
-            res.append(tau - drv.link_torque(i_expr[sl], self.qd4[sl], self.qdd4[sl]))
+            res.append(tau - self._link_torque(self.i_expr[sl], self.qd4[sl], self.qdd4[sl],
+                                               None if sig is None else sig[sl]))
         self.dyn_res = ca.vertcat(*res)
         self.emf = drv.back_emf(self.qd4)
         jn = [f"leg{lm.leg}_{j}" for lm in st.legs for j in JOINT_NAMES]
@@ -281,7 +338,6 @@ class LegSwingOCP(StageOCP):
             pts = _leg_points(kin, ca.DM(qc), T_O_P)["O"]
             clinging_pts[leg] = {k2: np.array(ca.evalf(v)).ravel() for k2, v in pts.items()}
         self.clinging_points = clinging_pts
-        del m
 
     def _catalogue(self) -> None:
         """Every candidate path row and neighbour pair (expressions, bounds, scales)."""
@@ -302,8 +358,8 @@ class LegSwingOCP(StageOCP):
             tag = f"leg{lm.leg}"
             # the gripper lifts off: at least a parabola in time of height tip_height
             add(O["tip"][2] - cl.tip_height * 4 * s * (1 - s), 0.0, np.inf, 0.05, f"{tag}_lift")
-            # the gripper joint and the knee stay clear of the surface (the mid-tibia point of the
-            # first version is their midpoint: implied, dropped)
+            # the gripper joint and the knee stay clear of the surface (the mid-tibia point of
+            # the first version is their midpoint: implied, dropped)
             for name in ("gripper_joint", "knee"):
                 add(O[name][2], cl.surface, np.inf, 0.05, f"{tag}_{name}_clearance")
             # corridor: the gripper stays near the line between its footholds and the surface
@@ -361,6 +417,7 @@ class LegSwingOCP(StageOCP):
         )
         self._all_pairs_fn = ca.Function("all_pairs", [self.q], [ca.vertcat(*pairs)]) if pairs else None
 
+    # ------------------------------------------------------------------------- screening
     def _eval_rows(self, q: np.ndarray, qd: np.ndarray, V: np.ndarray, S: np.ndarray) -> np.ndarray:
         """Every candidate path row at points (moving-joint arrays), (n_rows, P)."""
         f = self._all_rows_fn.map(q.shape[1])
@@ -372,8 +429,9 @@ class LegSwingOCP(StageOCP):
         return np.array(self._all_pairs_fn.map(q.shape[1])(q))
 
     def _screen(self, guess: Guess) -> tuple[list[int], list[int]]:
-        """Rows and pairs near activity along a guess (see the module docstring, item 3)."""
-        q, qd = guess.x[: self.n_moving], guess.x[self.n_moving : 2 * self.n_moving]
+        """Rows and pairs near activity along a guess (module docstring, item 4)."""
+        nm = self.n_moving
+        q, qd = guess.x[:nm], guess.x[nm : 2 * nm]
         S = self.grid.t / self.grid.duration
         vals = self._eval_rows(q, qd, guess.u, S)
         rows = []
@@ -389,22 +447,33 @@ class LegSwingOCP(StageOCP):
         pairs = [k for k in range(len(dist)) if dist[k] < d + NEIGHBOUR_MARGIN]
         return rows, pairs
 
-    def _violations(self, sol: Solution) -> tuple[list[int], list[int]]:
-        """Rows and pairs (of the complete problem) that a solution violates."""
+    def _violations(self, sol: Solution | Guess) -> tuple[list[int], list[int]]:
+        """Rows and pairs of the complete problem that a solution violates."""
         nm = self.n_moving
         q, qd = sol.x[:nm], sol.x[nm : 2 * nm]
         S = self.grid.t / self.grid.duration
         vals = self._eval_rows(q, qd, sol.u, S)
         bad_rows = []
         for r, row in enumerate(self._rows):
-            v = np.maximum(row.lb - vals[r], vals[r] - row.ub).max()
-            if v > SCREEN_TOL:
+            if np.maximum(row.lb - vals[r], vals[r] - row.ub).max() > SCREEN_TOL:
                 bad_rows.append(r)
-        nodes = self.grid.node_indices
-        pv = self._eval_pairs(q[:, nodes])
+        pv = self._eval_pairs(q[:, self.grid.node_indices])
         bad_pairs = [k for k in range(pv.shape[0]) if pv[k].min() < -SCREEN_TOL]
         return bad_rows, bad_pairs
 
+    def check_complete(self, sol: Solution) -> dict[str, float]:
+        """Largest violation of every path row (all points) and neighbour pair (all nodes) of
+        the complete problem, screened or not: ``{"path": ..., "neighbour": ...}``."""
+        nm = self.n_moving
+        S = self.grid.t / self.grid.duration
+        vals = self._eval_rows(sol.x[:nm], sol.x[nm : 2 * nm], sol.u, S)
+        lb = np.array([r.lb for r in self._rows])[:, None]
+        ub = np.array([r.ub for r in self._rows])[:, None]
+        path = float(np.maximum(np.maximum(lb - vals, vals - ub), 0).max(initial=0.0))
+        pv = self._eval_pairs(sol.x[:nm][:, self.grid.node_indices])
+        return {"path": path, "neighbour": float(np.maximum(-pv, 0).max(initial=0.0))}
+
+    # ------------------------------------------------------------------------- the NLP
     def _build(self, rows: list[int], pairs: list[int]) -> None:
         """The DAE and NLP with the selected path rows and neighbour pairs."""
         st = self.setup
@@ -416,22 +485,20 @@ class LegSwingOCP(StageOCP):
         self._sel_rows, self._sel_pairs = list(rows), list(pairs)
         q, qd, qdd, i, V, s = self.q, self.qd, self.qdd, self.i, self.V, self.s
         jn, jm = self.names["joints"], self.names["moving"]
+        coul = self.friction == "coulomb"
         if self.full:
             x = ca.vertcat(q, qd, i)
-            z = qdd
             xdot_rhs = ca.vertcat(qd, qdd, V - m.resistance * i - self.emf)
             mass = np.r_[np.ones(2 * nm), np.full(n, m.inductance)]
             x_names = jm + [f"{j}_rate" for j in jm] + [f"{j}_current" for j in jn]
         else:
             x = ca.vertcat(q, qd)
-            z = qdd
             xdot_rhs = ca.vertcat(qd, qdd)
             mass = np.ones(2 * nm)
             x_names = jm + [f"{j}_rate" for j in jm]
-        z_names = [f"{j}_acc" for j in jm]
+        z = ca.vertcat(qdd, self.sig) if coul else qdd
+        z_names = [f"{j}_acc" for j in jm] + ([f"{j}_friction_sign" for j in jn] if coul else [])
         u_names = [f"{j}_voltage" for j in jn]
-        alg = self.dyn_res
-        alg_scale = np.ones(n)
         sel = [self._row_exprs[r] for r in rows]
         path = ca.vertcat(*sel) if sel else ca.SX(0, 1)
         plb = np.array([self._rows[r].lb for r in rows])
@@ -441,7 +508,7 @@ class LegSwingOCP(StageOCP):
         args = [x, z, V, s]
         argn = ["x", "z", "u", "s"]
         ode = ca.Function("ode", args, [xdot_rhs], argn, ["rhs"])
-        algf = ca.Function("alg", args, [alg], argn, ["res"])
+        algf = ca.Function("alg", args, [self.dyn_res], argn, ["res"])
         pathf = ca.Function("path", args, [path], argn, ["h"])
         costf = ca.Function("cost", args, [cost], argn, ["l"])
         nodef = None
@@ -450,25 +517,27 @@ class LegSwingOCP(StageOCP):
                                 argn, ["h"])
         lim = self.problem.limits
         jl = np.array(rb.joint_limits.as_list() * nL)[self._moving_index()]
-        q_lb, q_ub = jl[:, 0], jl[:, 1]
         I, Vm = lim.current_max, lim.voltage_max
         if self.full:
-            x_lb = np.r_[q_lb, np.full(nm, -QD_MAX), np.full(n, -I)]
-            x_ub = np.r_[q_ub, np.full(nm, QD_MAX), np.full(n, I)]
+            x_lb = np.r_[jl[:, 0], np.full(nm, -QD_MAX), np.full(n, -I)]
+            x_ub = np.r_[jl[:, 1], np.full(nm, QD_MAX), np.full(n, I)]
             x_scale = np.r_[np.full(nm, Q_SCALE), np.full(nm, QD_SCALE), np.full(n, I_SCALE)]
             ode_scale = np.r_[np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE),
                               np.full(n, m.resistance)]
         else:
-            x_lb = np.r_[q_lb, np.full(nm, -QD_MAX)]
-            x_ub = np.r_[q_ub, np.full(nm, QD_MAX)]
+            x_lb = np.r_[jl[:, 0], np.full(nm, -QD_MAX)]
+            x_ub = np.r_[jl[:, 1], np.full(nm, QD_MAX)]
             x_scale = np.r_[np.full(nm, Q_SCALE), np.full(nm, QD_SCALE)]
             ode_scale = np.r_[np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE)]
         z_lb, z_ub = np.full(nm, -QDD_MAX), np.full(nm, QDD_MAX)
         z_scale = np.full(nm, QDD_SCALE)
+        if coul:
+            z_lb, z_ub = np.r_[z_lb, -np.ones(n)], np.r_[z_ub, np.ones(n)]
+            z_scale = np.r_[z_scale, np.ones(n)]
         dae = DAE(
             tuple(x_names), tuple(z_names), tuple(u_names), ode, algf, pathf, costf, mass,
             x_lb, x_ub, z_lb, z_ub, -Vm * np.ones(n), Vm * np.ones(n),
-            plb, pub, x_scale, z_scale, np.full(n, V_SCALE), ode_scale, alg_scale, psc,
+            plb, pub, x_scale, z_scale, np.full(n, V_SCALE), ode_scale, np.ones(n), psc,
             node_path=nodef,
             node_path_lb=np.zeros(len(pairs)) if pairs else None,
             node_path_ub=np.full(len(pairs), np.inf) if pairs else None,
@@ -503,17 +572,76 @@ class LegSwingOCP(StageOCP):
         }
         opts.update(SOLVE_OPTIONS)
         self.nlp = CollocationNLP(dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts)
+        self._base_lbx, self._base_ubx = self.nlp.lbx.copy(), self.nlp.ubx.copy()
+        if self.modes is not None:
+            self._apply_modes(self.modes)
 
-    # ------------------------------------------------------------------------- full <-> moving
-    def _to_state(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, i: np.ndarray,
-                  V: np.ndarray) -> Guess:
-        """A guess from full joint arrays (4 per leg)."""
-        mi = self._moving_index()
-        if self.full:
-            x = np.vstack([q[mi], qd[mi], i])
-        else:
-            x = np.vstack([q[mi], qd[mi]])
-        return Guess(x, qdd[mi], V)
+    # ------------------------------------------------------------------------- friction modes
+    def _layout(self) -> tuple[int, int, np.ndarray, np.ndarray]:
+        d = self.dae
+        nw = d.nx + d.nz + d.nu
+        nm = self.n_moving
+        return nw, self.grid.points, np.arange(nm, 2 * nm), d.nx + nm + self._moving_index()
+
+    def modes_of(self, g: Guess | Solution, tol: float = 1e-9) -> np.ndarray:
+        """Friction modes (n_moving, P) read off a trajectory: the sign of the rate, 0 where
+        the joint stands still."""
+        nm = self.n_moving
+        qd = g.x[nm : 2 * nm]
+        M = np.where(np.abs(qd) > tol, np.sign(qd), 0).astype(int)
+        M[:, 0] = 0
+        return M
+
+    def _apply_modes(self, M: np.ndarray) -> None:
+        """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
+        self.modes = np.asarray(M, int)
+        nw, P, iqd, isg = self._layout()
+        lbx = self._base_lbx.reshape((nw, P), order="F").copy()
+        ubx = self._base_ubx.reshape((nw, P), order="F").copy()
+        pos, neg, still = M > 0, M < 0, M == 0
+        lbx[iqd] = np.where(pos | still, 0.0, lbx[iqd])
+        ubx[iqd] = np.where(neg | still, 0.0, ubx[iqd])
+        lbx[isg] = np.where(pos, 1.0, -1.0)
+        ubx[isg] = np.where(neg, -1.0, 1.0)
+        self.nlp.lbx = lbx.ravel("F")
+        self.nlp.ubx = ubx.ravel("F")
+
+    def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
+        """One active-set step on the friction modes from a solution's bound multipliers.
+
+        A joint in a moving mode that stands still (``qd = 0``) and whose fixed friction sign
+        is pushed towards less friction becomes stuck; a stuck joint on the verge of slipping
+        (``sigma = +-1``) whose rate is pushed in that direction starts moving.  Returns the new
+        modes and the number of changes.
+        """
+        M = self.modes
+        nw, P, iqd, isg = self._layout()
+        lam = sol.lam_x.reshape((nw, P), order="F")
+        lq, ls_ = lam[iqd], lam[isg]
+        nm = self.n_moving
+        qd = sol.x[nm : 2 * nm]
+        sg = sol.z[nm:][self._moving_index()]
+        at0 = np.abs(qd) < 1e-7
+        M2 = M.copy()
+        M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
+        M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
+        M2[(M == 0) & (sg > 1 - 1e-6) & (lq > MODE_TOL)] = 1
+        M2[(M == 0) & (sg < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
+        M2[:, 0] = 0
+        return M2, int((M2 != M).sum())
+
+    def friction_law_violation(self, sol: Solution) -> float:
+        """Largest deviation from Coulomb's law at the points: ``|sigma - sgn(qd)|`` where the
+        joint moves (|qd| > 1e-7 rad/s), ``max(|sigma| - 1, 0)`` where it stands still."""
+        if self.friction != "coulomb":
+            return 0.0
+        nm = self.n_moving
+        qd = sol.x[nm : 2 * nm]
+        sg = sol.z[nm:][self._moving_index()]
+        mov = np.abs(qd) > 1e-7
+        e1 = np.abs(sg - np.sign(qd))[mov].max(initial=0.0)
+        e2 = np.maximum(np.abs(sol.z[nm:]) - 1, 0).max(initial=0.0)
+        return float(max(e1, e2))
 
     # ------------------------------------------------------------------------- guesses
     def reference_motion(self, t: np.ndarray, perturb: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -568,7 +696,8 @@ class LegSwingOCP(StageOCP):
         return tau
 
     def currents_for(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Motor currents (A) that produce a joint motion (inverse dynamics + motor model)."""
+        """Motor currents (A) that produce a joint motion (inverse dynamics + the robot file's
+        smoothed friction model; at rest the friction does not help)."""
         drv = self.setup.drive
         m = self.setup.robot.motor
         req = (
@@ -583,28 +712,70 @@ class LegSwingOCP(StageOCP):
             i = (req + gl) / kn
         return i
 
-    def rest_pose(self, seeds: int = 8) -> np.ndarray:
-        """The holding pose of least copper loss that satisfies every posture constraint.
+    def coulomb_currents(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tol: float = 1e-9
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Currents (A) and friction signs of a joint motion under Coulomb's law with stiction.
 
-        A small NLP in the joint angles (theta1..3 per swinging leg, theta4 = phi): minimise
-        ``sum R i^2`` with the currents that hold the legs still against gravity, subject to the
-        joint limits and to every path row and neighbour distance at mid-swing.  Solved from the
-        start, target and mid-chord poses and ``seeds`` deterministic random poses; the best is
-        returned as the full joint vector (n,).
+        Moving joints: ``sigma = sgn(qd)``; joints at rest: the friction in the cone that needs
+        the least current (it holds the load alone when it can).  ``|i|`` exact (not smoothed).
         """
+        m = self.robot.motor
+        f = self.robot.friction
+        drv = self.setup.drive
+        nk = m.gear_ratio * m.torque_constant
+        a = (1 - m.gear_efficiency) * nk
+        r = self.link_torques(q, qd, qdd) + f.viscous * qd + drv.reflected_inertia() * qdd
+        mov = np.abs(qd) > tol
+        sig = np.where(mov, np.sign(qd), 0.0)
+        # moving: nk i - a |i| sigma = r + c sigma (monotone in i)
+        rp = r + f.coulomb * sig
+        i_mov = rp / (nk - a * sig * np.sign(rp))
+        # at rest: nk i - (a |i| + c) sigma = r, |sigma| <= 1, least |i|
+        held = np.abs(r) <= f.coulomb
+        i_rest = np.where(held, 0.0, np.sign(r) * (np.abs(r) - f.coulomb) / (nk + a))
+        s_rest = np.where(held, -r / f.coulomb if f.coulomb > 0 else 0.0, -np.sign(r))
+        i = np.where(mov, i_mov, i_rest)
+        sig = np.where(mov, sig, s_rest)
+        return i, sig
+
+    def _holding_cost(self) -> ca.SX:
+        """``sum R i^2`` (W) that holds the legs still at the symbolic pose ``q``."""
         st = self.setup
-        m = st.robot.motor
-        nm = self.n_moving
-        mi = self._moving_index()
-        q = self.q
+        m = self.robot.motor
+        f = self.robot.friction
+        nk = m.gear_ratio * m.torque_constant
         taus = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
             taus.append(lm.dyn.inverse_dynamics(self.q4[sl], ca.SX.zeros(4), ca.SX.zeros(4),
                                                 ca.DM(st.gravity_P)))
         tau = ca.vertcat(*taus)
-        i = tau / (m.gear_ratio * m.torque_constant)
-        J = ca.sumsqr(i) * m.resistance
+        if self.friction == "coulomb" and REST_ASSIST:
+            # stuck joints: friction helps up to c + (1 - eta) n k_t |i| (C1 in tau)
+            a = (1 - m.gear_efficiency) * nk
+            excess = ca.fmax(ca.sqrt(tau**2 + 1e-12) - f.coulomb, 0)
+            i = excess / (nk + a)
+        else:
+            i = tau / nk
+        return m.resistance * ca.sumsqr(i)
+
+    def rest_pose(self, seeds: int = 4) -> np.ndarray:
+        """The holding pose of least copper loss that satisfies every posture constraint.
+
+        A small NLP in the joint angles (theta1..3 per swinging leg, theta4 = phi): minimise the
+        copper loss of the currents that hold the legs still against gravity (with the friction
+        assist of stuck joints for ``friction="coulomb"``), subject to the joint limits and to the
+        geometric path rows and neighbour distances at mid-swing.  Solved from the mid-chord,
+        start and target poses and ``seeds`` deterministic random poses; the best is returned as
+        the full joint vector (n,).
+        """
+        if self._rest_cache is not None and seeds == 4:
+            return self._rest_cache.copy()
+        st = self.setup
+        nm = self.n_moving
+        mi = self._moving_index()
+        J = self._holding_cost()
         g, lbg, ubg = [], [], []
         geo = [r for r, row in enumerate(self._rows) if row.kind != "current"]
         if geo:
@@ -616,11 +787,9 @@ class LegSwingOCP(StageOCP):
             lbg.append(np.zeros(len(self._pairs)))
             ubg.append(np.full(len(self._pairs), np.inf))
         gg = ca.substitute(ca.vertcat(*g), self.s, 0.5) if g else ca.SX(0, 1)
-        # the path rows of the quasi-static model depend on V and qd: hold still, V = R i
-        gg = ca.substitute(gg, ca.vertcat(self.qd, self.V), ca.vertcat(ca.SX.zeros(nm), m.resistance * i))
-        solver = ca.nlpsol("rest", "ipopt", {"x": q, "f": J, "g": gg},
+        solver = ca.nlpsol("rest", "ipopt", {"x": self.q, "f": J, "g": gg},
                            {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
-                                                           "max_iter": 300, "tol": 1e-10}})
+                                                           "max_iter": 200, "tol": 1e-10}})
         jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[mi]
         lbx, ubx = jl[:, 0], jl[:, 1]
         q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
@@ -635,39 +804,61 @@ class LegSwingOCP(StageOCP):
             r = solver(x0=s0, lbx=lbx, ubx=ubx, lbg=glb, ubg=gub)
             gv = np.array(r["g"]).ravel()
             viol = max(np.max(glb - gv, initial=0), np.max(gv - gub, initial=0))
-            if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0]:
+            if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0] - 1e-12:
                 best = (float(r["f"]), np.array(r["x"]).ravel())
         out = np.full(self.n_joints, self.phi)
         out[mi] = best[1]
+        if seeds == 4:
+            self._rest_cache = out.copy()
+        del nm
         return out
 
-    def rest_motion(self, t: np.ndarray, q_rest: np.ndarray, move: float = 0.1) -> dict[str, np.ndarray]:
-        """Joint-space guess: start -> rest pose in ``move * t_f``, hold, rest -> target."""
+    def transition_time(self, q_from: np.ndarray, q_to: np.ndarray) -> float:
+        """Duration (s) of a rest-to-rest quintic from ``q_from`` to ``q_to`` (full joint
+        vectors) whose peak rate is :data:`GUESS_SPEED_FRACTION` of the no-load speed at
+        ``V_max``, at least two collocation intervals and at most a fifth of ``t_f``."""
+        m = self.robot.motor
+        w_nl = self.problem.limits.voltage_max / (m.emf_constant * m.gear_ratio)
+        T = 1.875 * float(np.abs(q_to - q_from).max()) / (GUESS_SPEED_FRACTION * w_nl)
+        h = self.grid.duration / self.grid.intervals
+        return float(np.clip(T, 2 * h, 0.2 * self.grid.duration))
+
+    def rest_motion(self, t: np.ndarray, q_rest: np.ndarray, move: float | None = None) -> dict[str, np.ndarray]:
+        """Joint-space guess: start -> rest pose, hold, rest -> target, each move a rest-to-rest
+        quintic of ``move * t_f`` (default: :meth:`transition_time` of each move)."""
         st = self.setup
         T = self.problem.horizon.duration
-        q0 = np.concatenate([lm.q_start for lm in st.legs])[:, None]
-        qf = np.concatenate([lm.q_target for lm in st.legs])[:, None]
-        qr = q_rest[:, None]
-        Tm = move * T
-        s1 = np.clip(t / Tm, 0, 1)
-        s2 = np.clip((t - (T - Tm)) / Tm, 0, 1)
+        q0 = np.concatenate([lm.q_start for lm in st.legs])
+        qf = np.concatenate([lm.q_target for lm in st.legs])
+        T1 = move * T if move is not None else self.transition_time(q0, q_rest)
+        T2 = move * T if move is not None else self.transition_time(q_rest, qf)
+        q0, qf, qr = q0[:, None], qf[:, None], q_rest[:, None]
+        s1 = np.clip(t / T1, 0, 1)
+        s2 = np.clip((t - (T - T2)) / T2, 0, 1)
         a1, da1, dda1 = quintic(s1)
         a2, da2, dda2 = quintic(s2)
         q = q0 + (qr - q0) * a1 + (qf - qr) * a2
-        qd = (qr - q0) * da1 / Tm + (qf - qr) * da2 / Tm
-        qdd = (qr - q0) * dda1 / Tm**2 + (qf - qr) * dda2 / Tm**2
+        qd = (qr - q0) * da1 / T1 + (qf - qr) * da2 / T2
+        qdd = (qr - q0) * dda1 / T1**2 + (qf - qr) * dda2 / T2**2
         return {"q": q, "qd": qd, "qdd": qdd}
 
     def guess_from_motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Guess:
-        """A consistent guess from a joint motion (full joint arrays): currents by inverse
-        dynamics, voltages from the armature equation (inductance neglected)."""
-        i = self.currents_for(q, qd, qdd)
-        m = self.setup.robot.motor
+        """A consistent guess from a joint motion (full joint arrays): currents (and friction
+        signs) from the model, voltages from the armature equation (inductance neglected)."""
+        m = self.robot.motor
+        mi = self._moving_index()
+        if self.friction == "coulomb":
+            i, sig = self.coulomb_currents(q, qd, qdd)
+        else:
+            i, sig = self.currents_for(q, qd, qdd), None
         V = m.resistance * i + m.emf_constant * m.gear_ratio * qd
-        return self._to_state(q, qd, qdd, i, V)
+        x = np.vstack([q[mi], qd[mi], i]) if self.full else np.vstack([q[mi], qd[mi]])
+        z = qdd[mi] if sig is None else np.vstack([qdd[mi], sig])
+        return Guess(x, z, V)
 
     def initial_guess(self, perturb: np.ndarray | None = None) -> Guess:
-        """A consistent guess on the grid (default: rest-pose motion, see :meth:`rest_motion`)."""
+        """A consistent guess on the grid: the rest pose (:meth:`rest_pose`, shifted by
+        ``perturb``) reached and left as fast as the voltage allows (:meth:`rest_motion`)."""
         if perturb is None and self._guess_cache is not None:
             return self._guess_cache
         t = self.grid.t
@@ -677,7 +868,7 @@ class LegSwingOCP(StageOCP):
                 jl = np.array(self.robot.joint_limits.as_list() * len(self.setup.legs))
                 qr = np.clip(qr + perturb, jl[:, 0], jl[:, 1])
                 qr[3::4] = self.phi
-            ref = self.rest_motion(t, qr)
+            ref = self.rest_motion(t, qr, GUESS_MOVE)
         else:
             ref = self.reference_motion(t, perturb)
         g = self.guess_from_motion(ref["q"], ref["qd"], ref["qdd"])
@@ -689,37 +880,67 @@ class LegSwingOCP(StageOCP):
     def solve(self, guess: Guess | None = None) -> Solution:
         """Solve from ``guess`` (default: :meth:`initial_guess`).
 
-        With screening on, the solution is checked against every path row and neighbour pair;
-        violated ones are added and the NLP re-solved from the solution (at most 3 rounds).
-        ``iterations`` and ``solve_time`` of the result add up every round.
+        Rounds (at most :data:`MAX_ROUNDS`): a solve; then, if screening dropped a row or pair
+        that the solution violates, it is added (the NLP rebuilt) and, for ``coulomb``, the
+        friction modes are updated (:meth:`_update_modes`); while anything changed, a
+        warm-started solve from the last solution.  ``iterations`` and ``solve_time`` of the
+        result add up every round; ``stats["rounds"]`` lists them.
         """
         g = guess if guess is not None else self.initial_guess()
+        if self.friction == "coulomb" and guess is not None:
+            self._apply_modes(self.modes_of(g))
+        t0 = time.perf_counter()
         sol = self.nlp.solve(g)
-        rounds = [(sol.iterations, sol.solve_time, len(self._sel_rows), len(self._sel_pairs))]
-        for _ in range(3):
-            if not self.screen:
+        rounds = [self._round_info(sol, 0)]
+        for _ in range(MAX_ROUNDS - 1):
+            rebuilt = False
+            if self.screen:
+                bad_rows, bad_pairs = self._violations(sol)
+                new_rows = sorted(set(self._sel_rows) | set(bad_rows))
+                new_pairs = sorted(set(self._sel_pairs) | set(bad_pairs))
+                if new_rows != self._sel_rows or new_pairs != self._sel_pairs:
+                    self._build(new_rows, new_pairs)
+                    rebuilt = True
+            nch = 0
+            if self.friction == "coulomb" and sol.lam_x is not None:
+                M2, nch = self._update_modes(sol)
+                if nch:
+                    self._apply_modes(M2)
+            if not rebuilt and not nch:
                 break
-            bad_rows, bad_pairs = self._violations(sol)
-            new_rows = sorted(set(self._sel_rows) | set(bad_rows))
-            new_pairs = sorted(set(self._sel_pairs) | set(bad_pairs))
-            if new_rows == self._sel_rows and new_pairs == self._sel_pairs:
-                break
-            self._build(new_rows, new_pairs)
-            sol = self.nlp.solve(Guess(sol.x, sol.z, sol.u))
-            rounds.append((sol.iterations, sol.solve_time, len(new_rows), len(new_pairs)))
-        if len(rounds) > 1:
-            stats = dict(sol.stats)
-            stats["screening_rounds"] = len(rounds)
-            sol = dataclasses.replace(
-                sol,
-                iterations=sum(r[0] for r in rounds),
-                solve_time=sum(r[1] for r in rounds),
-                stats=stats,
-            )
-        return sol
+            warm = Guess(sol.x, sol.z, sol.u)
+            opts = dict(WARM_OPTIONS)
+            if not rebuilt:
+                warm.lam_x, warm.lam_g = sol.lam_x, sol.lam_g
+            else:
+                opts.pop("warm_start_init_point", None)
+            sol = self.nlp.solve(warm, opts)
+            rounds.append(self._round_info(sol, nch))
+        stats = dict(sol.stats)
+        stats["rounds"] = rounds
+        stats["friction"] = self.friction
+        stats["friction_law_violation"] = self.friction_law_violation(sol)
+        return dataclasses.replace(
+            sol,
+            iterations=sum(r["iterations"] for r in rounds),
+            solve_time=time.perf_counter() - t0,
+            stats=stats,
+        )
+
+    def _round_info(self, sol: Solution, mode_changes: int) -> dict[str, Any]:
+        return {
+            "iterations": sol.iterations,
+            "solve_time": sol.solve_time,
+            "objective": sol.objective,
+            "status": sol.status,
+            "mode_changes": mode_changes,
+            "path_rows": len(self._sel_rows),
+            "neighbour_pairs": len(self._sel_pairs),
+        }
 
     def split(self, sol: Solution | Guess) -> dict[str, np.ndarray]:
-        """Named arrays ``q, qd, qdd, i, V`` (n, P), 4 joints per leg (theta4 = phi held)."""
+        """Named arrays ``q, qd, qdd, i, V`` (n, P), 4 joints per leg (theta4 = phi held), and
+        ``sigma`` (the friction sign, ``coulomb`` only)."""
         n, nm = self.n_joints, self.n_moving
         mi = self._moving_index()
         P = sol.x.shape[1]
@@ -735,7 +956,10 @@ class LegSwingOCP(StageOCP):
         else:
             m = self.robot.motor
             i = (V - m.emf_constant * m.gear_ratio * qd) / m.resistance
-        return {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
+        out = {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
+        if self.friction == "coulomb":
+            out["sigma"] = sol.z[nm:]
+        return out
 
     # ------------------------------------------------------------------------- results
     def _tip_positions(self, q: np.ndarray) -> dict[int, np.ndarray]:
@@ -905,3 +1129,5 @@ def check_reachable(problem: Problem) -> None:
 
 
 __all__ = ["LegSwingOCP", "SwingSetup", "check_reachable", "setup_swing"]
+
+
