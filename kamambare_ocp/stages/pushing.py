@@ -282,7 +282,12 @@ def _selection(idx: np.ndarray, n: int = 8) -> np.ndarray:
 class PushingOCP(StageOCP):
     """The pushing-stage OCP built from a :class:`Problem` with ``stage: pushing_stage``."""
 
-    def __init__(self, problem: Problem, ipopt_options: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        problem: Problem,
+        ipopt_options: dict[str, Any] | None = None,
+        gamma_max: float | None = None,
+    ) -> None:
         t0 = time.perf_counter()
         self.problem = problem
         self.setup = setup_pushing(problem)
@@ -292,6 +297,8 @@ class PushingOCP(StageOCP):
         self._best: Solution | None = None
         self._lift: float | None = None
         self._last: Solution | None = None
+        if gamma_max is not None:
+            self.gamma_max = gamma_max
         self.dae, self.boundary, self.layout = self._build_dae()
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
@@ -316,6 +323,9 @@ class PushingOCP(StageOCP):
             },
         )
         self.build_time = time.perf_counter() - t0
+
+    #: bound on the velocity correction gamma (see :meth:`_build_dae`)
+    gamma_max = float(np.inf)
 
     @property
     def n_joints(self) -> int:
@@ -435,6 +445,9 @@ class PushingOCP(StageOCP):
         z_lb, z_ub = np.full(nz, -np.inf), np.full(nz, np.inf)
         z_lb[:8], z_ub[:8] = -QDD_MAX, QDD_MAX
         z_lb[8:14], z_ub[8:14] = -LAMBDA_MAX, LAMBDA_MAX
+        # the velocity correction vanishes along exact solutions; bounded, it cannot be used
+        # as a loophole (a large gamma lets q move tangentially with small qd: no back-EMF)
+        z_lb[14:20], z_ub[14:20] = -self.gamma_max, self.gamma_max
         z_scale = np.r_[np.full(8, QDD_SCALE), LAMBDA_SCALE, np.full(6, 1e-3)]
         if self.full:
             x_lb = np.r_[jl[:, 0], np.full(8, -QD_MAX), np.full(nd, -I)]
