@@ -52,12 +52,16 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    """Solve each stage problem in turn and write results; stops at the first failure."""
+    """Solve each stage problem in turn and write results.
+
+    Bad input stops at once (exit 2); a solver failure is reported and the next problem is
+    still solved (exit 3 at the end).
+    """
+    worst = EXIT_OK
     for path in args.problem:
         code = _solve_one(path, args)
-        if code != EXIT_OK:
-            return code
-    return EXIT_OK
+        worst = max(worst, code)
+    return worst
 
 
 def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
