@@ -659,7 +659,18 @@ class PushingOCP(StageOCP):
         if perturb is not None and np.any(perturb):
             cc = self.setup.chain
             bump = smooth_bump(s)
-            qp = np.array([cc.project(q[:, k] + perturb * bump[k]) for k in range(len(t))]).T
+            qp = None
+            scale = 1.0
+            for _ in range(4):  # halve the perturbation until every point projects
+                try:
+                    qp = np.array(
+                        [cc.project(q[:, k] + scale * perturb * bump[k]) for k in range(len(t))]
+                    ).T
+                    break
+                except RuntimeError:
+                    scale *= 0.5
+            if qp is None:
+                return {"q": q, "qd": qd, "qdd": qdd}
             qdp = np.gradient(qp, t, axis=1)
             for k in range(len(t)):
                 N = cc.tangent_basis(qp[:, k])
