@@ -194,14 +194,15 @@ def make_grid(method: str, degree: int, intervals: int, duration: float) -> Grid
     return Grid(method, degree, intervals, duration, tau, np.array(t), np.array(owner))
 
 
-def _scheme_matrices(grid: Grid) -> tuple[ca.DM, ca.DM, ca.DM]:
-    """Sparse matrices over the points: defects ``= E*(X @ Dx) - F @ Df`` and quadrature ``w``."""
+def _scheme_triplets(grid: Grid) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], np.ndarray]:
+    """Nonzeros ``(point, column, value)`` of the defect matrices ``Dx``, ``Df`` (defects
+    ``= E*(X @ Dx) - F @ Df``) and the quadrature weights ``w`` (P,)."""
     P = grid.points
     N = grid.intervals
     h = grid.duration / N
     tau = grid.tau
     m = grid.per_interval
-    rows_x, rows_f = [], []
+    k = np.arange(N)
     w = np.zeros(P)
     if grid.method == "radau":
         D = _lagrange_diff_matrix(tau)
@@ -213,45 +214,46 @@ def _scheme_matrices(grid: Grid) -> tuple[ca.DM, ca.DM, ca.DM]:
                 if r != j:
                     coeff = np.convolve(coeff, [1.0, -tau[r]]) / (tau[j] - tau[r])
             B[j] = np.polyval(np.polyint(coeff), 1.0)
-        for k in range(N):
-            idx = grid.interval_points(k)
-            for i in range(1, m + 1):
-                cx = np.zeros(P)
-                cx[idx] = D[i, :]
-                cf = np.zeros(P)
-                cf[idx[i]] = h
-                rows_x.append(cx)
-                rows_f.append(cf)
-            w[idx] += h * B
+        # column k*m + (i-1): collocation at point i of interval k, over its points k*m + j
+        i, j = np.meshgrid(np.arange(1, m + 1), np.arange(m + 1), indexing="ij")
+        col = (k[:, None, None] * m + i[None] - 1).ravel()
+        pt = (k[:, None, None] * m + j[None]).ravel()
+        val = np.broadcast_to(D[1:, :][None], (N, m, m + 1)).ravel()
+        dx = (pt, col, val)
+        ci = np.arange(N * m)
+        df = ((ci // m) * m + ci % m + 1, ci, np.full(N * m, h))
+        np.add.at(w, (k[:, None] * m + np.arange(m + 1)[None]).ravel(), np.tile(h * B, N))
     elif grid.method == "hermite_simpson":
-        for k in range(N):
-            a, mid, b = grid.interval_points(k)
-            cx = np.zeros(P)
-            cx[[a, mid, b]] = [-0.5, 1.0, -0.5]
-            cf = np.zeros(P)
-            cf[[a, b]] = [h / 8, -h / 8]
-            rows_x.append(cx)
-            rows_f.append(cf)
-            cx = np.zeros(P)
-            cx[[a, b]] = [-1.0, 1.0]
-            cf = np.zeros(P)
-            cf[[a, mid, b]] = [h / 6, 4 * h / 6, h / 6]
-            rows_x.append(cx)
-            rows_f.append(cf)
-            w[[a, mid, b]] += [h / 6, 4 * h / 6, h / 6]
+        a, mid, b = 2 * k, 2 * k + 1, 2 * k + 2
+        c1, c2 = 2 * k, 2 * k + 1
+        dx = (np.r_[a, mid, b, a, b], np.r_[c1, c1, c1, c2, c2],
+              np.r_[np.full(N, -0.5), np.full(N, 1.0), np.full(N, -0.5), np.full(N, -1.0), np.full(N, 1.0)])
+        df = (np.r_[a, b, a, mid, b], np.r_[c1, c1, c2, c2, c2],
+              np.r_[np.full(N, h / 8), np.full(N, -h / 8), np.full(N, h / 6), np.full(N, 4 * h / 6),
+                    np.full(N, h / 6)])
+        np.add.at(w, np.r_[a, mid, b], np.r_[np.full(N, h / 6), np.full(N, 4 * h / 6), np.full(N, h / 6)])
     else:  # trapezoidal
-        for k in range(N):
-            a, b = grid.interval_points(k)
-            cx = np.zeros(P)
-            cx[[a, b]] = [-1.0, 1.0]
-            cf = np.zeros(P)
-            cf[[a, b]] = [h / 2, h / 2]
-            rows_x.append(cx)
-            rows_f.append(cf)
-            w[[a, b]] += [h / 2, h / 2]
-    Dx = ca.DM(ca.sparsify(ca.DM(np.array(rows_x).T)))
-    Df = ca.DM(ca.sparsify(ca.DM(np.array(rows_f).T)))
-    return Dx, Df, ca.DM(w)
+        a, b = k, k + 1
+        dx = (np.r_[a, b], np.r_[k, k], np.r_[np.full(N, -1.0), np.full(N, 1.0)])
+        df = (np.r_[a, b], np.r_[k, k], np.full(2 * N, h / 2))
+        np.add.at(w, np.r_[a, b], np.full(2 * N, h / 2))
+    return dx, df, w
+
+
+def _triplet_dm(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> ca.DM:
+    """A sparse DM from distinct triplets."""
+    order = np.lexsort((rows, cols))
+    rows, cols, vals = rows[order], cols[order], vals[order]
+    colind = np.searchsorted(cols, np.arange(ncol + 1))
+    return ca.DM(ca.Sparsity(nrow, ncol, colind.tolist(), rows.tolist()), vals.tolist())
+
+
+def _scheme_matrices(grid: Grid) -> tuple[ca.DM, ca.DM, ca.DM]:
+    """Sparse matrices over the points: defects ``= E*(X @ Dx) - F @ Df`` and quadrature ``w``."""
+    dx, df, w = _scheme_triplets(grid)
+    ncol = int(max(dx[1].max(), df[1].max())) + 1
+    P = grid.points
+    return _triplet_dm(P, ncol, *dx), _triplet_dm(P, ncol, *df), ca.DM(w)
 
 
 @dataclass
@@ -308,15 +310,13 @@ class _Assembler:
         self.const.append((rows.ravel(), cols.ravel(), vals.ravel()))
 
     def build(self, n_sources: int) -> tuple[ca.Sparsity, ca.DM, np.ndarray]:
-        from scipy import sparse
+        def cat(parts: list[tuple[np.ndarray, ...]], k: int, dtype: type) -> np.ndarray:
+            return np.concatenate([p[k] for p in parts]) if parts else np.zeros(0, dtype)
 
-        vr = np.concatenate([v[0] for v in self.var]) if self.var else np.zeros(0, np.int64)
-        vc = np.concatenate([v[1] for v in self.var]) if self.var else np.zeros(0, np.int64)
-        vs = np.concatenate([v[2] for v in self.var]) if self.var else np.zeros(0, np.int64)
-        vk = np.concatenate([v[3] for v in self.var]) if self.var else np.zeros(0)
-        cr = np.concatenate([c[0] for c in self.const]) if self.const else np.zeros(0, np.int64)
-        cc = np.concatenate([c[1] for c in self.const]) if self.const else np.zeros(0, np.int64)
-        cv = np.concatenate([c[2] for c in self.const]) if self.const else np.zeros(0)
+        vr, vc, vs = (cat(self.var, k, np.int64) for k in range(3))
+        vk = cat(self.var, 3, float)
+        cr, cc = (cat(self.const, k, np.int64) for k in range(2))
+        cv = cat(self.const, 2, float)
         # column-major keys: sorted unique keys are CasADi's nonzero order
         keys = np.concatenate([vc * self.nrow + vr, cc * self.nrow + cr])
         uniq, inv = np.unique(keys, return_inverse=True)
@@ -326,12 +326,12 @@ class _Assembler:
         sp = ca.Sparsity(self.nrow, self.ncol, colind.tolist(), rows.tolist())
         nnz = len(uniq)
         iv, ic = inv[: len(vr)], inv[len(vr) :]
-        A = sparse.csc_matrix((vk, (iv, vs)), shape=(nnz, n_sources))
-        A.sum_duplicates()
-        A.sort_indices()
-        A_dm = ca.DM(
-            ca.Sparsity(nnz, n_sources, A.indptr.tolist(), A.indices.tolist()), A.data.tolist()
-        )
+        # A (nnz x n_sources) in compressed columns, duplicates summed
+        akey, ainv = np.unique(vs * nnz + iv, return_inverse=True)
+        adata = np.bincount(ainv, weights=vk, minlength=len(akey))
+        arow, acol = akey % nnz, akey // nnz
+        acolind = np.searchsorted(acol, np.arange(n_sources + 1))
+        A_dm = ca.DM(ca.Sparsity(nnz, n_sources, acolind.tolist(), arow.tolist()), adata.tolist())
         b = np.bincount(ic, weights=cv, minlength=nnz) if len(ic) else np.zeros(nnz)
         return sp, A_dm, b
 
@@ -393,10 +393,8 @@ class CollocationNLP:
         s_all = np.r_[sx, sz, su]
         self._w_scale = s_all
         Dx_dm, Df_dm, w_dm = _scheme_matrices(grid)
-        Dx = np.array(Dx_dm)
-        Df = np.array(Df_dm)
-        wq = np.array(w_dm).ravel()
-        ncol = Dx.shape[1]
+        dx_t, df_t, wq = _scheme_triplets(grid)
+        ncol = Dx_dm.shape[1]
         h = grid.duration / grid.intervals
         E = np.asarray(dae.mass_diag, float)
         dscale = np.maximum(E * sx, h * np.asarray(dae.ode_scale, float))
@@ -507,8 +505,7 @@ class CollocationNLP:
         pts = np.arange(P)
         # defects: -Df[p, c] / dscale * dF_p/dw_p, plus the constant E sx Dx / dscale
         fF = rb < nx
-        pp, cc = np.nonzero(Df)
-        vals = Df[pp, cc]
+        pp, cc, vals = df_t
         rF, cF, eF = rb[fF], cb[fF], e[fF]
         asm.add(
             cc[:, None] * nx + rF[None, :],
@@ -516,8 +513,7 @@ class CollocationNLP:
             pp[:, None] * nbJ + eF[None, :],
             -vals[:, None] / dscale[rF][None, :],
         )
-        pp, cc = np.nonzero(Dx)
-        vals = Dx[pp, cc]
+        pp, cc, vals = dx_t
         a = np.arange(nx)
         asm.add_const(
             cc[:, None] * nx + a[None, :],

@@ -111,8 +111,10 @@ GUESS_SPEED_FRACTION = 0.7
 
 REST_ASSIST = True
 GUESS_MOVE = None
+#: threads of the mapped per-point evaluations (CasADi "thread" map)
+MAP_THREADS = 1
 #: Ipopt options of the first solve of the swing (over the problem's solver settings)
-SOLVE_OPTIONS: dict[str, Any] = {}
+SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
 #: Ipopt options of the warm-started rounds (friction modes, screening)
 WARM_OPTIONS: dict[str, Any] = {
     "warm_start_init_point": "yes",
@@ -571,7 +573,8 @@ class LegSwingOCP(StageOCP):
             "linear_solver": pr.linear_solver,
         }
         opts.update(SOLVE_OPTIONS)
-        self.nlp = CollocationNLP(dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts)
+        self.nlp = CollocationNLP(dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts,
+                                  parallel=MAP_THREADS)
         self._base_lbx, self._base_ubx = self.nlp.lbx.copy(), self.nlp.ubx.copy()
         if self.modes is not None:
             self._apply_modes(self.modes)
@@ -760,17 +763,17 @@ class LegSwingOCP(StageOCP):
             i = tau / nk
         return m.resistance * ca.sumsqr(i)
 
-    def rest_pose(self, seeds: int = 4) -> np.ndarray:
+    def rest_pose(self, seeds: int = 0) -> np.ndarray:
         """The holding pose of least copper loss that satisfies every posture constraint.
 
         A small NLP in the joint angles (theta1..3 per swinging leg, theta4 = phi): minimise the
         copper loss of the currents that hold the legs still against gravity (with the friction
         assist of stuck joints for ``friction="coulomb"``), subject to the joint limits and to the
         geometric path rows and neighbour distances at mid-swing.  Solved from the mid-chord,
-        start and target poses and ``seeds`` deterministic random poses; the best is returned as
-        the full joint vector (n,).
+        start and target poses (each finds the same optimum on the paper's case) and ``seeds``
+        deterministic random poses; the best is returned as the full joint vector (n,).
         """
-        if self._rest_cache is not None and seeds == 4:
+        if self._rest_cache is not None and seeds == 0:
             return self._rest_cache.copy()
         st = self.setup
         nm = self.n_moving
@@ -808,7 +811,7 @@ class LegSwingOCP(StageOCP):
                 best = (float(r["f"]), np.array(r["x"]).ravel())
         out = np.full(self.n_joints, self.phi)
         out[mi] = best[1]
-        if seeds == 4:
+        if seeds == 0:
             self._rest_cache = out.copy()
         del nm
         return out
