@@ -1,0 +1,85 @@
+"""Benchmark of the pushing stage (problems/pushing_stage.yaml) for N = 25, 50, 100, 200, 400.
+
+For each N and transcription the problem file is read and overridden, the OCP built (closed
+chain, GGL-stabilised, see docs/closed_chain.md) and solved from its default guess; one row is
+printed: construction time (s, from the validated problem to a ready NLP), solve time (s),
+Ipopt iterations, copper loss (J), largest constraint violation and Ipopt's status.  Each solve
+is capped by ``--max-iter`` and ``--max-wall`` (Ipopt's ``max_wall_time``, s) so the table always
+finishes; a capped case shows its status.
+
+Usage::
+
+    python benchmarks/bench_pushing.py                         # N = 25 ... 400, radau
+    python benchmarks/bench_pushing.py --nodes 25 50 --methods radau trapezoidal
+    python benchmarks/bench_pushing.py --drive smooth          # no gear-mesh loss, no Coulomb
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from kamambare_ocp.spec import load_problem
+from kamambare_ocp.stages.pushing import PushingOCP
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMES = {
+    "radau": ("radau", 3),
+    "hermite_simpson": ("hermite_simpson", 2),
+    "trapezoidal": ("trapezoidal", 1),
+}
+SMOOTH = {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}}
+
+
+def run_case(nodes: int, scheme: str, drive: str, max_iter: int, max_wall: float) -> dict:
+    """Build and solve one case; returns the measured numbers."""
+    method, degree = SCHEMES[scheme]
+    ov = {
+        "horizon": {"nodes": nodes},
+        "transcription": {"method": method, "degree": degree},
+        "solver": {"print_level": 0, "max_iter": max_iter},
+    }
+    if drive == "smooth":
+        ov["robot"] = SMOOTH
+    problem = load_problem(ROOT / "problems" / "pushing_stage.yaml").with_overrides(**ov)
+    t0 = time.perf_counter()
+    ocp = PushingOCP(problem, ipopt_options={"max_wall_time": max_wall})
+    t1 = time.perf_counter()
+    sol = ocp.solve()
+    return {
+        "N": nodes,
+        "scheme": scheme,
+        "build": t1 - t0,
+        "solve": sol.solve_time,
+        "iter": sol.iterations,
+        "J": sol.objective,
+        "viol": sol.max_constraint_violation,
+        "status": sol.status,
+    }
+
+
+def main() -> None:
+    """Print the benchmark table."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", type=int, nargs="+", default=[25, 50, 100, 200, 400])
+    ap.add_argument("--methods", nargs="+", default=["radau"], choices=sorted(SCHEMES))
+    ap.add_argument("--drive", choices=["full", "smooth"], default="full")
+    ap.add_argument("--max-iter", type=int, default=400)
+    ap.add_argument("--max-wall", type=float, default=900.0)
+    args = ap.parse_args()
+    head = f"{'N':>5} {'scheme':<16} {'build s':>8} {'solve s':>9} {'iter':>5} {'J':>11} {'viol':>9}  status"
+    print(head)
+    print("-" * len(head))
+    for scheme in args.methods:
+        for n in args.nodes:
+            r = run_case(n, scheme, args.drive, args.max_iter, args.max_wall)
+            print(
+                f"{r['N']:>5} {r['scheme']:<16} {r['build']:>8.2f} {r['solve']:>9.2f} "
+                f"{r['iter']:>5} {r['J']:>11.5g} {r['viol']:>9.1e}  {r['status']}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
