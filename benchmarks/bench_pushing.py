@@ -68,7 +68,10 @@ def main() -> None:
     ap.add_argument("--max-iter", type=int, default=400)
     ap.add_argument("--max-wall", type=float, default=900.0)
     args = ap.parse_args()
-    head = f"{'N':>5} {'scheme':<16} {'build s':>8} {'solve s':>9} {'iter':>5} {'J':>11} {'viol':>9}  status"
+    head = (
+        f"{'N':>5} {'scheme':<16} {'build s':>8} {'solve s':>9} {'iter':>5} {'J':>11} "
+        f"{'viol':>9}  status"
+    )
     print(head)
     print("-" * len(head))
     for scheme in args.methods:
