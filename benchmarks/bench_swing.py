@@ -28,8 +28,12 @@ from kamambare_ocp.spec import load_problem, problem_from_dict
 from kamambare_ocp.stages.leg_swing import LegSwingOCP
 
 ROOT = Path(__file__).resolve().parents[1]
-SCHEMES = {"radau": ("radau", 3), "radau2": ("radau", 2), "hermite_simpson": ("hermite_simpson", 2),
-           "trapezoidal": ("trapezoidal", 1)}
+SCHEMES = {
+    "radau": ("radau", 3),
+    "radau2": ("radau", 2),
+    "hermite_simpson": ("hermite_simpson", 2),
+    "trapezoidal": ("trapezoidal", 1),
+}
 
 
 def run_case(nodes: int, scheme: str, model: str, friction: str, legs: str, max_iter: int) -> dict:
@@ -73,16 +77,22 @@ def run_case(nodes: int, scheme: str, model: str, friction: str, legs: str, max_
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--nodes", type=int, nargs="+", default=[25, 50, 100, 200, 400])
-    ap.add_argument("--methods", nargs="+", default=["radau", "hermite_simpson", "trapezoidal"],
-                    choices=sorted(SCHEMES))
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        default=["radau", "hermite_simpson", "trapezoidal"],
+        choices=sorted(SCHEMES),
+    )
     ap.add_argument("--model", default="full", choices=["full", "quasi_static"])
     ap.add_argument("--friction", default="coulomb", choices=["coulomb", "smooth"])
     ap.add_argument("--legs", default="both", choices=["both", "one"])
     ap.add_argument("--max-iter", type=int, default=3000)
     args = ap.parse_args(argv)
     print(f"leg_on_air: model={args.model} friction={args.friction} legs={args.legs}")
-    head = (f"{'scheme':16s} {'N':>4s} {'P':>5s} {'build':>6s} {'solve':>7s} {'total':>7s} "
-            f"{'cpu':>7s} {'iter':>5s} {'rounds':16s} {'J [J]':>9s} {'viol':>8s}  status")
+    head = (
+        f"{'scheme':16s} {'N':>4s} {'P':>5s} {'build':>6s} {'solve':>7s} {'total':>7s} "
+        f"{'cpu':>7s} {'iter':>5s} {'rounds':16s} {'J [J]':>9s} {'viol':>8s}  status"
+    )
     print(head)
     print("-" * len(head))
     rows = []
@@ -90,9 +100,13 @@ def main(argv: list[str] | None = None) -> None:
         for N in args.nodes:
             r = run_case(N, scheme, args.model, args.friction, args.legs, args.max_iter)
             rows.append(r)
-            print(f"{r['scheme']:16s} {r['N']:4d} {r['points']:5d} {r['build']:6.2f} {r['solve']:7.2f} "
-                  f"{r['total']:7.2f} {r['cpu']:7.2f} {r['iter']:5d} {str(r['rounds']):16s} "
-                  f"{r['J']:9.5f} {r['viol']:8.1e}  {r['status']}", flush=True)
+            print(
+                f"{r['scheme']:16s} {r['N']:4d} {r['points']:5d} {r['build']:6.2f} "
+                f"{r['solve']:7.2f} {r['total']:7.2f} {r['cpu']:7.2f} {r['iter']:5d} "
+                f"{str(r['rounds']):16s} "
+                f"{r['J']:9.5f} {r['viol']:8.1e}  {r['status']}",
+                flush=True,
+            )
     # objective differences against the finest grid of each scheme
     print()
     for scheme in args.methods:

@@ -39,13 +39,28 @@ def _second_order_dae(omega2: float) -> tuple[DAE, Boundary]:
     e = np.array([])
     inf2 = np.full(2, np.inf)
     dae = DAE(
-        ("p", "v"), (), ("u",),
+        ("p", "v"),
+        (),
+        ("u",),
         ca.Function("ode", a, [ca.vertcat(x[1], -omega2 * x[0] + u)]),
         ca.Function("alg", a, [ca.SX(0, 1)]),
         ca.Function("path", a, [ca.SX(0, 1)]),
         ca.Function("cost", a, [u**2]),
-        np.ones(2), -inf2, inf2, e, e, np.array([-np.inf]), np.array([np.inf]), e, e,
-        np.ones(2), e, np.ones(1), np.ones(2), e, e,
+        np.ones(2),
+        -inf2,
+        inf2,
+        e,
+        e,
+        np.array([-np.inf]),
+        np.array([np.inf]),
+        e,
+        e,
+        np.ones(2),
+        e,
+        np.ones(1),
+        np.ones(2),
+        e,
+        e,
     )
     xs, zs, us = ca.SX.sym("x", 2), ca.SX.sym("z", 0), ca.SX.sym("u", 1)
     term = ca.Function("terminal", [xs, zs, us], [xs - ca.DM([1.0, 0.0])])
@@ -98,7 +113,8 @@ def test_oscillator_convergence_order(method: str, degree: int, order: int) -> N
 def test_assembled_derivatives_equal_casadi_ad(method: str, degree: int) -> None:
     """jac_g, hess_lag and grad_f of the per-point assembly against CasADi's AD of the NLP."""
     p = load_problem(ROOT / "problems" / "leg_on_air.yaml").with_overrides(
-        horizon={"nodes": 3}, transcription={"method": method, "degree": degree},
+        horizon={"nodes": 3},
+        transcription={"method": method, "degree": degree},
         solver={"print_level": 0},
     )
     ocp = LegSwingOCP(p, screen=False)
@@ -155,13 +171,15 @@ def swing_objectives() -> dict[tuple[str, int], float]:
 
 def test_swing_transcriptions_agree_as_n_grows(swing_objectives) -> None:  # noqa: ANN001
     """The spread of the three schemes' optima shrinks as N doubles (100, 200, 400) and is a
-    few % at N = 400.  The optimum has ~2 s voltage-limited moves and friction stick/slip
-    switches that can only happen at points, so no scheme reaches its smooth order on the
-    swing; every scheme's objective rises towards the same limit, Radau (L-stable) closest."""
+    few % at N = 400; Radau's own changes shrink (measured: 1.9199, 1.9116, 1.9111 J).  The
+    optimum has ~2 s voltage-limited moves and stick/slip switches that can only happen at
+    points, so no scheme shows its smooth order on the swing; the non-L-stable schemes scatter
+    more (trapezoidal: 2.00, 1.86, 1.87 J)."""
     spread = [np.ptp([swing_objectives[(m, N)] for m, _ in SCHEMES]) for N in SWING_NODES]
     assert spread[0] > spread[1] > spread[2], spread
     ref = swing_objectives[("radau", SWING_NODES[-1])]
     assert spread[-1] / ref < 0.05, spread
+    jr = [swing_objectives[("radau", N)] for N in SWING_NODES]
+    assert abs(jr[2] - jr[1]) < abs(jr[1] - jr[0]), jr
     for m, _ in SCHEMES:
-        js = [swing_objectives[(m, N)] for N in SWING_NODES]
-        assert js[0] < js[1] < js[2] <= ref * (1 + 1e-9), (m, js)
+        assert abs(swing_objectives[(m, SWING_NODES[-1])] - ref) / ref < 0.03, m

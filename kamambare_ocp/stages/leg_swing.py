@@ -20,29 +20,40 @@ neighbour-leg distances.  theta4 is held at ``phi`` (section 5).
 
 Formulation (changes against the first version, each measured; see the benchmark)
 -------------------------------------------------------------------------------
+Paper's case (N = 100 Radau-3, both legs, full model), first version: build 13.5 s, 1741
+iterations, 345 s, J = 4.15 J.  Now: build ~0.25 s, 43 iterations in 2 rounds, ~2 s, 3.84 J
+(``benchmarks/bench_swing.py``).
+
 1. **The sign of the friction laws is the set-valued Coulomb sign (``friction="coulomb"``,
    default), not its smoothing ``tanh(qd / w)``.**  With ``w = 1e-3`` rad/s (the robot file)
    the smoothing makes Coulomb and gear friction nearly discontinuous against the joint rates
    of the swing (~1 rad/s), and the optimum *sits in* the smoothing band: a loaded joint
-   creeps at ~3 w so that friction helps hold it (friction-assisted hold, physical), unloaded
-   joints chatter at +-0.5 w.  Ipopt then regularises the Hessian at nearly every iteration and
-   crawls (N = 100, both legs, full model: 1783 iterations, 208 s).  The smoothing is a
-   numerical device; its ``w -> 0`` limit (the one the tests already call physical) is the
-   Coulomb law with stiction: at ``qd = 0`` the friction can take any value in the cone.  It is
-   written exactly, without smoothing, by a per-point *friction mode* ``M`` and a friction-sign
-   variable ``sigma`` (algebraic, one per motor):
+   creeps at ~3 w so that friction helps hold it (friction-assisted hold), unloaded joints
+   chatter at +-0.5 w.  Ipopt then regularises the Hessian at nearly every iteration and crawls
+   (paper's case: 1783 iterations, 208 s with every other change below; without the Coulomb
+   and gear sign terms the same NLP takes 25 iterations; ``w = 0.05`` still ~200 and changes
+   the optimum by +40 %).  The smoothing is a numerical device; its ``w -> 0`` limit (which
+   ``tests/test_swing_solve.py`` already calls physical) is Coulomb's law with stiction: at
+   ``qd = 0`` the friction can take any value in its cone.  It is written exactly, without
+   smoothing, by a per-point *friction mode* ``M`` and a friction-sign variable ``sigma``
+   (algebraic, one per motor):
 
    * ``M = +1``: ``qd >= 0``, ``sigma = +1``;  ``M = -1``: ``qd <= 0``, ``sigma = -1``;
    * ``M = 0`` (stuck): ``qd = 0``, ``-1 <= sigma <= 1``;
 
-   with ``tau_friction = c sigma + b qd`` and ``tau_gear = (1 - eta) n k_t |i| sigma``.  Every
-   mode pattern gives a smooth NLP whose solutions obey Coulomb's law at every point; only the
-   bounds depend on ``M``.  The pattern is found by an active-set iteration on the multipliers
-   (:meth:`LegSwingOCP._update_modes`): a moving joint that stands still and would gain from less
-   friction becomes stuck; a stuck joint on the verge of slipping (``|sigma| = 1``) and pushed
-   that way starts moving.  Each round is a warm-started solve of a smooth NLP (the first from
-   the guess's pattern).  ``|i|`` keeps the model's smoothing (``CURRENT_ABS_EPS``).  theta4
-   (held) is always stuck.  ``friction="smooth"`` solves the tanh model as written.
+   with ``tau_friction = c sigma + b qd`` and ``tau_gear = (1 - eta) n k_t |i| sigma``.  For a
+   fixed pattern the NLP is smooth (Ipopt needs no inertia correction on the paper's case) and
+   every solution obeys Coulomb's law at every point; only variable bounds depend on ``M``.
+   The pattern starts from the guess (moving where the guess moves) and is improved by an
+   active-set iteration on the bound multipliers (:meth:`LegSwingOCP._update_modes`): a joint
+   in a moving mode that stands still (slower than :data:`STAND_TOL`) and is pushed towards
+   less friction, or backwards, becomes stuck; a stuck joint on the verge of slipping
+   (``|sigma| = 1``) and pushed that way starts moving.  Each round is a warm-started solve;
+   an infeasible pattern has its moving windows widened.  The result is a local optimum in the
+   modes too.  ``|i|`` keeps the model's smoothing (``CURRENT_ABS_EPS``); theta4 (held) is
+   always stuck.  ``friction="smooth"`` solves the tanh model as written.  Side effect: the
+   independent re-simulation (``simulate_swing``) uses the tanh model, which cannot stick, so a
+   joint held by friction slowly slips there (reported as drift).
 2. **theta4 eliminated.**  It was held at ``phi`` by bounds (``q4 = phi, qd4 = qdd4 = 0``): 3
    fixed variables per leg and point and defect rows with no free variable.  They are now
    constants inside the RNEA and the kinematics (exact).  Motor 4 keeps its current and voltage:
@@ -50,16 +61,20 @@ Formulation (changes against the first version, each measured; see the benchmark
 3. **Quasi-static model: the current is eliminated**, ``i = (V - k_e n qd) / R`` (exact);
    ``|i| <= I_max`` becomes a linear path row.
 4. **Constraint screening with verification.**  Only the path rows and neighbour pairs near
-   activity along the initial guess enter the NLP; after the solve *every* row is checked at
+   activity along the initial guess enter the NLP; after each solve *every* row is checked at
    every point (pairs at every node); a violated one is added and the NLP re-solved from the
-   solution, so the result satisfies the complete problem.  The mid-tibia clearance (midpoint of
-   two constrained points) is implied and dropped.  Inequalities at N = 100, both legs:
-   16 120 -> ~1 900.
+   solution, so the result satisfies the complete problem (:meth:`LegSwingOCP.check_complete`).
+   The mid-tibia clearance (midpoint of two constrained points) is implied and dropped.
+   Inequalities at N = 100, both legs: 16 120 -> ~2 500 (8 of 18 path rows, 1 of 100 pairs).
 5. **Derivatives assembled per point** (:class:`~kamambare_ocp.transcription.CollocationNLP`):
-   construction 13.5 s -> ~0.4 s at N = 100.
-6. **Guess**: the holding pose of least copper loss (with the friction assist of the stuck
-   joints), reached and left by rest-to-rest quintics as fast as 12 V allows
-   (:meth:`LegSwingOCP.transition_time`), currents and friction signs consistent with the model.
+   construction 13.5 s -> ~0.25 s at N = 100.
+6. **Guess**: the holding pose of least copper loss with the friction assist of stuck joints
+   (:meth:`LegSwingOCP.rest_pose`, 3 starts), reached and left by rest-to-rest quintics as fast
+   as 12 V allows (:meth:`LegSwingOCP.transition_time`), currents and friction signs from the
+   model (:meth:`LegSwingOCP.coulomb_currents`).
+7. **Ipopt**: monotone barrier update (the adaptive oracle costs extra factorisations per
+   iteration and takes twice the iterations here: 61 vs 30); warm-started rounds start at
+   ``mu = 1e-6`` with the previous multipliers.
 """
 
 from __future__ import annotations
@@ -94,6 +109,9 @@ I_SCALE = 1.0
 V_SCALE = 5.0
 COST_SCALE = 10.0  # J
 FRICTION_MODELS = ("coulomb", "smooth")
+#: sign smoothing (rad/s) of the re-simulation of a "coulomb" solution (stiction, see
+#: :func:`simulate_swing`)
+SIM_SIGN_WIDTH = 1e-6
 #: path rows kept when their smallest slack along the guess is below this (m)
 SCREEN_MARGIN = 0.09
 #: neighbour pairs kept when their distance along the guess is below clearance + this, m
@@ -106,11 +124,15 @@ SCREEN_TOL = 1e-7
 MAX_ROUNDS = 8
 #: multiplier threshold of a friction-mode switch (scaled NLP)
 MODE_TOL = 1e-6
-#: fraction of the no-load speed a guess transition may reach
-GUESS_SPEED_FRACTION = 0.7
+#: a joint in a moving mode slower than this (rad/s) counts as standing for a mode switch
+#: (1e-7: 25 iterations, 3.93 J; 1e-4: 43 iterations in 2 rounds, 3.84 J; N = 100, both legs)
+STAND_TOL = 1e-4
+#: peak rate of a guess move as a fraction of the no-load speed at V_max (1: the moves, and so
+#: the windows of moving friction modes, are as short as the motors allow; slower guess moves
+#: leave joints standing without friction assist inside their window: 4.79 J at 0.25, 4.01 J at
+#: 0.7, 3.84 J at 1.0, N = 100, both legs)
+GUESS_SPEED_FRACTION = 1.0
 
-REST_ASSIST = True
-GUESS_MOVE = None
 #: threads of the mapped per-point evaluations (CasADi "thread" map)
 MAP_THREADS = 1
 #: Ipopt options of the first solve of the swing (over the problem's solver settings)
@@ -167,21 +189,39 @@ def setup_swing(problem: Problem) -> SwingSetup:
     legs = []
     for k, sw in enumerate(spec.swing):
         kin = LegKinematics(robot, sw.leg)
-        q0 = clinging_pose_ik(robot, sw.leg, pose, np.array(sw.start), theta4=phi,
-                              field=f"leg_on_air.swing.{k}.start")
-        qf = clinging_pose_ik(robot, sw.leg, pose, np.array(sw.target), theta4=phi,
-                              field=f"leg_on_air.swing.{k}.target")
-        legs.append(LegModel(sw.leg, kin, LegDynamics(robot, sw.leg), q0, qf,
-                             np.array([*sw.start, 0.0]), np.array([*sw.target, 0.0])))
+        q0 = clinging_pose_ik(
+            robot, sw.leg, pose, np.array(sw.start), theta4=phi, field=f"leg_on_air.swing.{k}.start"
+        )
+        qf = clinging_pose_ik(
+            robot,
+            sw.leg,
+            pose,
+            np.array(sw.target),
+            theta4=phi,
+            field=f"leg_on_air.swing.{k}.target",
+        )
+        legs.append(
+            LegModel(
+                sw.leg,
+                kin,
+                LegDynamics(robot, sw.leg),
+                q0,
+                qf,
+                np.array([*sw.start, 0.0]),
+                np.array([*sw.target, 0.0]),
+            )
+        )
     clinging_q = {
-        leg: clinging_pose_ik(robot, leg, pose, np.array(a), theta4=0.0,
-                              field=f"leg_on_air.clinging.{leg}")
+        leg: clinging_pose_ik(
+            robot, leg, pose, np.array(a), theta4=0.0, field=f"leg_on_air.clinging.{leg}"
+        )
         for leg, a in spec.clinging.items()
     }
     g_O = np.array(robot.gravity())
     g_P = pose.matrix()[:3, :3].T @ g_O
-    return SwingSetup(problem, robot, spec, pose, legs, clinging_q, g_P,
-                      JointDrive.from_robot(robot))
+    return SwingSetup(
+        problem, robot, spec, pose, legs, clinging_q, g_P, JointDrive.from_robot(robot)
+    )
 
 
 def _leg_points(kin: LegKinematics, q: ca.SX, T_O_P: np.ndarray) -> dict[str, ca.SX]:
@@ -292,8 +332,12 @@ class LegSwingOCP(StageOCP):
         m = self.robot.motor
         f = self.robot.friction
         nk = m.gear_ratio * m.torque_constant
-        return (nk * i - (1 - m.gear_efficiency) * nk * smooth_abs(i) * sig
-                - (f.coulomb * sig + f.viscous * qd) - drv.reflected_inertia() * qdd)
+        return (
+            nk * i
+            - (1 - m.gear_efficiency) * nk * smooth_abs(i) * sig
+            - (f.coulomb * sig + f.viscous * qd)
+            - drv.reflected_inertia() * qdd
+        )
 
     def _symbols(self) -> None:
         """Point symbols and the model expressions shared by the DAE and the guesses."""
@@ -321,10 +365,15 @@ class LegSwingOCP(StageOCP):
         res = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
-            tau = lm.dyn.inverse_dynamics(self.q4[sl], self.qd4[sl], self.qdd4[sl],
-                                          ca.DM(st.gravity_P))
-            res.append(tau - self._link_torque(self.i_expr[sl], self.qd4[sl], self.qdd4[sl],
-                                               None if sig is None else sig[sl]))
+            tau = lm.dyn.inverse_dynamics(
+                self.q4[sl], self.qd4[sl], self.qdd4[sl], ca.DM(st.gravity_P)
+            )
+            res.append(
+                tau
+                - self._link_torque(
+                    self.i_expr[sl], self.qd4[sl], self.qdd4[sl], None if sig is None else sig[sl]
+                )
+            )
         self.dyn_res = ca.vertcat(*res)
         self.emf = drv.back_emf(self.qd4)
         jn = [f"leg{lm.leg}_{j}" for lm in st.legs for j in JOINT_NAMES]
@@ -350,7 +399,9 @@ class LegSwingOCP(StageOCP):
         exprs: list[ca.SX] = []
         rows: list[_Row] = []
 
-        def add(expr: ca.SX, lb: float, ub: float, scale: float, name: str, kind: str = "geometry") -> None:
+        def add(
+            expr: ca.SX, lb: float, ub: float, scale: float, name: str, kind: str = "geometry"
+        ) -> None:
             exprs.append(expr)
             rows.append(_Row(lb, ub, scale, name, kind))
 
@@ -370,15 +421,27 @@ class LegSwingOCP(StageOCP):
             c_dir = np.array([chord[0], chord[1], 0.0]) / length
             n_dir = np.array([-c_dir[1], c_dir[0], 0.0])
             rel = O["tip"] - ca.DM(lm.start)
-            add(ca.dot(rel, ca.DM(n_dir)), -cl.corridor, cl.corridor, 0.05, f"{tag}_corridor_normal")
-            add(ca.dot(rel, ca.DM(c_dir)), -cl.corridor, length + cl.corridor, 0.05,
-                f"{tag}_corridor_along")
+            add(
+                ca.dot(rel, ca.DM(n_dir)), -cl.corridor, cl.corridor, 0.05, f"{tag}_corridor_normal"
+            )
+            add(
+                ca.dot(rel, ca.DM(c_dir)),
+                -cl.corridor,
+                length + cl.corridor,
+                0.05,
+                f"{tag}_corridor_along",
+            )
             add(O["tip"][2], -np.inf, cl.max_height, 0.05, f"{tag}_ceiling")
             # every point on the outer side of its hip: no link crosses the platform
             out_dir = Pp["joint2"] - Pp["hip"]
             for name in ("knee", "gripper_joint", "tip"):
-                add(ca.dot(Pp[name] - Pp["hip"], out_dir) / rb.L["L2"], 0.0, np.inf, 0.05,
-                    f"{tag}_{name}_outward")
+                add(
+                    ca.dot(Pp[name] - Pp["hip"], out_dir) / rb.L["L2"],
+                    0.0,
+                    np.inf,
+                    0.05,
+                    f"{tag}_{name}_outward",
+                )
         if not self.full:
             # quasi-static: the current is an expression of V and qd, its bound a path row
             I = self.problem.limits.current_max
@@ -390,8 +453,14 @@ class LegSwingOCP(StageOCP):
             for k, lm in enumerate(st.legs):
                 f = leg_singularity_margin_function(rb, lm.leg)
                 m_ = self.problem.singularity_margin
-                add(f(self.q4[4 * k : 4 * k + 4]), m_, np.inf, max(m_, 1e-3),
-                    f"leg{lm.leg}_singularity_margin", "singularity")
+                add(
+                    f(self.q4[4 * k : 4 * k + 4]),
+                    m_,
+                    np.inf,
+                    max(m_, 1e-3),
+                    f"leg{lm.leg}_singularity_margin",
+                    "singularity",
+                )
         self._row_exprs = exprs
         self._rows = rows
         # neighbour clearance, at the nodes (squared distances)
@@ -417,7 +486,9 @@ class LegSwingOCP(StageOCP):
         self._all_rows_fn = ca.Function(
             "all_rows", [self.q, self.qd, self.V, self.s], [ca.vertcat(*exprs)]
         )
-        self._all_pairs_fn = ca.Function("all_pairs", [self.q], [ca.vertcat(*pairs)]) if pairs else None
+        self._all_pairs_fn = (
+            ca.Function("all_pairs", [self.q], [ca.vertcat(*pairs)]) if pairs else None
+        )
 
     # ------------------------------------------------------------------------- screening
     def _eval_rows(self, q: np.ndarray, qd: np.ndarray, V: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -515,8 +586,9 @@ class LegSwingOCP(StageOCP):
         costf = ca.Function("cost", args, [cost], argn, ["l"])
         nodef = None
         if pairs:
-            nodef = ca.Function("node_path", args, [ca.vertcat(*[self._pairs[k] for k in pairs])],
-                                argn, ["h"])
+            nodef = ca.Function(
+                "node_path", args, [ca.vertcat(*[self._pairs[k] for k in pairs])], argn, ["h"]
+            )
         lim = self.problem.limits
         jl = np.array(rb.joint_limits.as_list() * nL)[self._moving_index()]
         I, Vm = lim.current_max, lim.voltage_max
@@ -524,8 +596,9 @@ class LegSwingOCP(StageOCP):
             x_lb = np.r_[jl[:, 0], np.full(nm, -QD_MAX), np.full(n, -I)]
             x_ub = np.r_[jl[:, 1], np.full(nm, QD_MAX), np.full(n, I)]
             x_scale = np.r_[np.full(nm, Q_SCALE), np.full(nm, QD_SCALE), np.full(n, I_SCALE)]
-            ode_scale = np.r_[np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE),
-                              np.full(n, m.resistance)]
+            ode_scale = np.r_[
+                np.full(nm, QD_SCALE), np.full(nm, QDD_SCALE), np.full(n, m.resistance)
+            ]
         else:
             x_lb = np.r_[jl[:, 0], np.full(nm, -QD_MAX)]
             x_ub = np.r_[jl[:, 1], np.full(nm, QD_MAX)]
@@ -537,9 +610,28 @@ class LegSwingOCP(StageOCP):
             z_lb, z_ub = np.r_[z_lb, -np.ones(n)], np.r_[z_ub, np.ones(n)]
             z_scale = np.r_[z_scale, np.ones(n)]
         dae = DAE(
-            tuple(x_names), tuple(z_names), tuple(u_names), ode, algf, pathf, costf, mass,
-            x_lb, x_ub, z_lb, z_ub, -Vm * np.ones(n), Vm * np.ones(n),
-            plb, pub, x_scale, z_scale, np.full(n, V_SCALE), ode_scale, np.ones(n), psc,
+            tuple(x_names),
+            tuple(z_names),
+            tuple(u_names),
+            ode,
+            algf,
+            pathf,
+            costf,
+            mass,
+            x_lb,
+            x_ub,
+            z_lb,
+            z_ub,
+            -Vm * np.ones(n),
+            Vm * np.ones(n),
+            plb,
+            pub,
+            x_scale,
+            z_scale,
+            np.full(n, V_SCALE),
+            ode_scale,
+            np.ones(n),
+            psc,
             node_path=nodef,
             node_path_lb=np.zeros(len(pairs)) if pairs else None,
             node_path_ub=np.full(len(pairs), np.inf) if pairs else None,
@@ -563,7 +655,9 @@ class LegSwingOCP(StageOCP):
         terminal = ca.Function(
             "terminal", [xs, zs, us], [ca.vertcat(xs[:nm] - ca.DM(qf), xs[nm : 2 * nm])]
         )
-        bnd = Boundary(x0_fixed, initial, iscale, terminal, np.r_[np.ones(nm), QD_SCALE * np.ones(nm)])
+        bnd = Boundary(
+            x0_fixed, initial, iscale, terminal, np.r_[np.ones(nm), QD_SCALE * np.ones(nm)]
+        )
         self.dae, self.boundary = dae, bnd
         pr = self.problem.solver
         opts = {
@@ -573,8 +667,9 @@ class LegSwingOCP(StageOCP):
             "linear_solver": pr.linear_solver,
         }
         opts.update(SOLVE_OPTIONS)
-        self.nlp = CollocationNLP(dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts,
-                                  parallel=MAP_THREADS)
+        self.nlp = CollocationNLP(
+            dae, bnd, self.grid, cost_scale=COST_SCALE, solver_options=opts, parallel=MAP_THREADS
+        )
         self._base_lbx, self._base_ubx = self.nlp.lbx.copy(), self.nlp.ubx.copy()
         if self.modes is not None:
             self._apply_modes(self.modes)
@@ -624,7 +719,7 @@ class LegSwingOCP(StageOCP):
         nm = self.n_moving
         qd = sol.x[nm : 2 * nm]
         sg = sol.z[nm:][self._moving_index()]
-        at0 = np.abs(qd) < 1e-7
+        at0 = np.abs(qd) < STAND_TOL
         M2 = M.copy()
         M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
         M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
@@ -632,6 +727,28 @@ class LegSwingOCP(StageOCP):
         M2[(M == 0) & (sg < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
         M2[:, 0] = 0
         return M2, int((M2 != M).sum())
+
+    def _widen_modes(self, M: np.ndarray, factor: int) -> np.ndarray:
+        """Each run of a moving mode extended by ``factor`` times its length on both sides
+        (into stuck points only)."""
+        out = M.copy()
+        P = M.shape[1]
+        for r in range(M.shape[0]):
+            row = M[r]
+            k = 0
+            while k < P:
+                if row[k] == 0:
+                    k += 1
+                    continue
+                e = k
+                while e < P and row[e] == row[k]:
+                    e += 1
+                ext = factor * (e - k)
+                lo, hi = max(1, k - ext), min(P, e + ext)
+                seg = out[r, lo:hi]
+                seg[seg == 0] = row[k]
+                k = e
+        return out
 
     def friction_law_violation(self, sol: Solution) -> float:
         """Largest deviation from Coulomb's law at the points: ``|sigma - sgn(qd)|`` where the
@@ -647,7 +764,9 @@ class LegSwingOCP(StageOCP):
         return float(max(e1, e2))
 
     # ------------------------------------------------------------------------- guesses
-    def reference_motion(self, t: np.ndarray, perturb: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def reference_motion(
+        self, t: np.ndarray, perturb: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         """A deterministic reference: tip on the straight chord between the footholds, the
         tibia normal to the surface (so the tip lifts as the chord passes inside the foothold
         circle), timed by a rest-to-rest quintic; joint angles by inverse kinematics.
@@ -661,6 +780,7 @@ class LegSwingOCP(StageOCP):
         qs, qds, qdds = [], [], []
         eps = 1e-6
         for k, lm in enumerate(st.legs):
+
             def q_of(sv: float, lm: LegModel = lm) -> np.ndarray:
                 tip = lm.start + sv * (lm.target - lm.start)
                 th4 = lm.q_start[3] + sv * (lm.q_target[3] - lm.q_start[3])
@@ -674,7 +794,7 @@ class LegSwingOCP(StageOCP):
             if perturb is not None:
                 bump = smooth_bump(s)
                 dbump = np.pi * np.cos(np.pi * s)
-                ddbump = -np.pi**2 * np.sin(np.pi * s)
+                ddbump = -(np.pi**2) * np.sin(np.pi * s)
                 pk = perturb[4 * k : 4 * k + 4, None]
                 Q = Q + pk * bump
                 dQ_t = dQ * dsig / T + pk * dbump / T
@@ -751,10 +871,13 @@ class LegSwingOCP(StageOCP):
         taus = []
         for k, lm in enumerate(st.legs):
             sl = slice(4 * k, 4 * k + 4)
-            taus.append(lm.dyn.inverse_dynamics(self.q4[sl], ca.SX.zeros(4), ca.SX.zeros(4),
-                                                ca.DM(st.gravity_P)))
+            taus.append(
+                lm.dyn.inverse_dynamics(
+                    self.q4[sl], ca.SX.zeros(4), ca.SX.zeros(4), ca.DM(st.gravity_P)
+                )
+            )
         tau = ca.vertcat(*taus)
-        if self.friction == "coulomb" and REST_ASSIST:
+        if self.friction == "coulomb":
             # stuck joints: friction helps up to c + (1 - eta) n k_t |i| (C1 in tau)
             a = (1 - m.gear_efficiency) * nk
             excess = ca.fmax(ca.sqrt(tau**2 + 1e-12) - f.coulomb, 0)
@@ -790,9 +913,15 @@ class LegSwingOCP(StageOCP):
             lbg.append(np.zeros(len(self._pairs)))
             ubg.append(np.full(len(self._pairs), np.inf))
         gg = ca.substitute(ca.vertcat(*g), self.s, 0.5) if g else ca.SX(0, 1)
-        solver = ca.nlpsol("rest", "ipopt", {"x": self.q, "f": J, "g": gg},
-                           {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes",
-                                                           "max_iter": 200, "tol": 1e-10}})
+        solver = ca.nlpsol(
+            "rest",
+            "ipopt",
+            {"x": self.q, "f": J, "g": gg},
+            {
+                "print_time": False,
+                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-10},
+            },
+        )
         jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[mi]
         lbx, ubx = jl[:, 0], jl[:, 1]
         q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
@@ -826,7 +955,9 @@ class LegSwingOCP(StageOCP):
         h = self.grid.duration / self.grid.intervals
         return float(np.clip(T, 2 * h, 0.2 * self.grid.duration))
 
-    def rest_motion(self, t: np.ndarray, q_rest: np.ndarray, move: float | None = None) -> dict[str, np.ndarray]:
+    def rest_motion(
+        self, t: np.ndarray, q_rest: np.ndarray, move: float | None = None
+    ) -> dict[str, np.ndarray]:
         """Joint-space guess: start -> rest pose, hold, rest -> target, each move a rest-to-rest
         quintic of ``move * t_f`` (default: :meth:`transition_time` of each move)."""
         st = self.setup
@@ -871,7 +1002,7 @@ class LegSwingOCP(StageOCP):
                 jl = np.array(self.robot.joint_limits.as_list() * len(self.setup.legs))
                 qr = np.clip(qr + perturb, jl[:, 0], jl[:, 1])
                 qr[3::4] = self.phi
-            ref = self.rest_motion(t, qr, GUESS_MOVE)
+            ref = self.rest_motion(t, qr)
         else:
             ref = self.reference_motion(t, perturb)
         g = self.guess_from_motion(ref["q"], ref["qd"], ref["qdd"])
@@ -895,6 +1026,14 @@ class LegSwingOCP(StageOCP):
         t0 = time.perf_counter()
         sol = self.nlp.solve(g)
         rounds = [self._round_info(sol, 0)]
+        # a mode pattern can be infeasible (a move that does not fit its window): widen the
+        # moving windows and start again from the guess
+        widen = 0
+        while self.friction == "coulomb" and not sol.success and widen < 2:
+            widen += 1
+            self._apply_modes(self._widen_modes(self.modes, widen))
+            sol = self.nlp.solve(g)
+            rounds.append(self._round_info(sol, -widen))
         for _ in range(MAX_ROUNDS - 1):
             rebuilt = False
             if self.screen:
@@ -1037,11 +1176,15 @@ class LegSwingOCP(StageOCP):
             "energies": e,
             "max_abs_current": float(np.abs(i).max()),
             "max_abs_voltage": float(np.abs(V).max()),
-            "within_limits": bool(np.abs(i).max() <= lim.current_max and np.abs(V).max() <= lim.voltage_max),
+            "within_limits": bool(
+                np.abs(i).max() <= lim.current_max and np.abs(V).max() <= lim.voltage_max
+            ),
         }
 
 
-def explicit_leg_dynamics(robot: Robot, legs: list[int], gravity_P: np.ndarray, full: bool) -> ca.Function:
+def explicit_leg_dynamics(
+    robot: Robot, legs: list[int], gravity_P: np.ndarray, full: bool
+) -> ca.Function:
     """``(x, V) -> xdot`` of the swinging legs with the platform still, from the mass matrix.
 
     Independent of the collocation: ``(M + n^2 J_m) qdd = n k_t i - tau_gear - tau_f - b``.
@@ -1057,7 +1200,12 @@ def explicit_leg_dynamics(robot: Robot, legs: list[int], gravity_P: np.ndarray, 
         sl = slice(4 * k, 4 * k + 4)
         M = d.mass_matrix(q[sl]) + drv.reflected_inertia() * ca.DM.eye(4)
         b = d.bias(q[sl], qd[sl], ca.DM(gravity_P))
-        rhs = drv.gear_torque(i[sl]) - drv.gear_loss_torque(i[sl], qd[sl]) - drv.friction_torque(qd[sl]) - b
+        rhs = (
+            drv.gear_torque(i[sl])
+            - drv.gear_loss_torque(i[sl], qd[sl])
+            - drv.friction_torque(qd[sl])
+            - b
+        )
         qdd.append(ca.solve(M, rhs))
     qdd = ca.vertcat(*qdd)
     if full:
@@ -1069,12 +1217,32 @@ def explicit_leg_dynamics(robot: Robot, legs: list[int], gravity_P: np.ndarray, 
     return ca.Function("leg_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
 
 
-def simulate_swing(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Re-simulate the saved voltages (piecewise linear in time) with CVODES.
+def simulate_swing(
+    problem: Problem, robot: Robot, columns: dict[str, np.ndarray], friction: str = "coulomb"
+) -> dict[str, Any]:
+    """Re-simulate the saved voltages with CVODES (BDF), independent of the collocation.
 
-    Returns the simulated joint angles (n, P) and the drift from the saved ones: largest joint
-    error (rad), largest gripper-tip error (m), and the error at the end.
+    Inside each interval the voltage is the polynomial the transcription defines through the
+    saved point values (Radau: degree d-1 through the d collocation points; Hermite-Simpson: the
+    quadratic through start, mid and end; trapezoidal: linear), so the integrator sees the
+    control the NLP optimised; the dynamics are the mass-matrix form of the robot file's model
+    (:func:`explicit_leg_dynamics`).  ``friction`` is the OCP's (:class:`LegSwingOCP`):
+    for ``"coulomb"`` the simulated sign is smoothed over :data:`SIM_SIGN_WIDTH` instead of the
+    robot file's width, i.e. the simulation sees Coulomb's law with stiction as the OCP does
+    (with the file's 1e-3 rad/s a joint held by friction creeps at ~3e-3 rad/s and the drift
+    measures that: 0.21 rad at N = 48 against 0.11); ``"smooth"``: the robot file's model.
+    Returns the simulated joint angles at the points (n, P) and the drift from the saved ones:
+    largest joint error (rad), largest gripper-tip error (m), and the error at the end.  The
+    legs are held ~55 s open loop at the edge of the friction cone, so the drift mostly measures
+    how the error of the first move grows (paper's case, both legs: 0.40 / 0.11 / 0.04 rad at
+    N = 12 / 48 / 100).
     """
+    if friction not in FRICTION_MODELS:
+        raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
+    if friction == "coulomb":
+        robot = robot.model_copy(
+            update={"friction": robot.friction.model_copy(update={"sign_width": SIM_SIGN_WIDTH})}
+        )
     spec = problem.leg_on_air
     assert spec is not None
     legs = [s.leg for s in spec.swing]
@@ -1089,20 +1257,46 @@ def simulate_swing(problem: Problem, robot: Robot, columns: dict[str, np.ndarray
     qd_saved = np.array([columns[f"{k}_rate"] for k in names])
     i_saved = np.array([columns[f"{k}_current"] for k in names])
     n = len(names)
-    x = ca.SX.sym("x", f.size1_in(0))
-    p = ca.SX.sym("p", 2 * n + 1)  # V_a, V_b, dt
+    tr = problem.transcription
+    grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+    if grid.points != len(t):
+        raise ValueError(f"{len(t)} saved points, the problem's grid has {grid.points}")
+    tau_pts = grid.tau
+    ctrl = tau_pts[1:] if grid.method == "radau" else tau_pts  # nodes of the control polynomial
+    nc = len(ctrl)
     tau = ca.SX.sym("tau")
-    Vt = p[:n] + tau * (p[n : 2 * n] - p[:n])
+    basis = []
+    for j in range(nc):
+        b = 1
+        for r in range(nc):
+            if r != j:
+                b = b * (tau - ctrl[r]) / (ctrl[j] - ctrl[r])
+        basis.append(b)
+    x = ca.SX.sym("x", f.size1_in(0))
+    p = ca.SX.sym("p", n * nc + 1)  # control values at the polynomial's nodes, interval length
+    Vt = ca.reshape(p[: n * nc], n, nc) @ ca.vertcat(*basis)
     ode = {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, Vt)}
-    F = ca.integrator("sim", "cvodes", ode, 0.0, 1.0, {"abstol": 1e-10, "reltol": 1e-10,
-                                                        "max_num_steps": 200000})
-    x0 = np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q_saved[:, 0], qd_saved[:, 0]]
-    xs = [x0]
-    for k in range(len(t) - 1):
-        dt = t[k + 1] - t[k]
-        r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], dt])
-        xs.append(np.array(r["xf"]).ravel())
-    X = np.array(xs).T
+    F = ca.integrator(
+        "sim",
+        "cvodes",
+        ode,
+        0.0,
+        list(tau_pts[1:]),
+        {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 200000},
+    )
+    x0 = (
+        np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]]
+        if full
+        else np.r_[q_saved[:, 0], qd_saved[:, 0]]
+    )
+    h = grid.duration / grid.intervals
+    X = np.zeros((len(x0), grid.points))
+    X[:, 0] = x0
+    for k in range(grid.intervals):
+        idx = grid.interval_points(k)
+        uk = V[:, idx[1:]] if grid.method == "radau" else V[:, idx]
+        r = F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), h])
+        X[:, idx[1:]] = np.array(r["xf"])
     q_sim = X[:n]
     T = pose.matrix()
     tip_err = 0.0
@@ -1132,5 +1326,3 @@ def check_reachable(problem: Problem) -> None:
 
 
 __all__ = ["LegSwingOCP", "SwingSetup", "check_reachable", "setup_swing"]
-
-
