@@ -1,12 +1,9 @@
 """The pushing stage (kamambare_ocp.stages.pushing): problem file, geometry, guess and small
 solves with their re-simulation.
 
-The small solves use N = 10 and 20 intervals of the paper's case with a smooth drive model: the
-gear efficiency set to 1 and the Coulomb joint friction to 0 (viscous friction, reflected rotor
-inertia and the full electrical model stay).  With the |i| sgn(qd) gear-mesh loss and the
-tanh-smoothed Coulomb friction the NLP is rough (kinks at i = 0 and qd = 0) and Ipopt needs
-hundreds of iterations (docs/closed_chain.md, "Convergence"); the tests check the formulation,
-not that roughness.
+The small solve uses N = 10 intervals of the paper's case with the full drive (gear-mesh loss
+and Coulomb joint friction, set-valued with friction modes: PushingOCP(friction="coulomb"));
+the guess-only checks use the smooth drive model (gear efficiency 1, no Coulomb friction).
 """
 
 from __future__ import annotations
@@ -38,6 +35,7 @@ SMALL = {
     "robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}},
     "solver": {"print_level": 0, "max_iter": 400},
 }
+FULL = {"solver": {"print_level": 0, "max_iter": 400}}
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +140,7 @@ def test_guess_paths(problem):
 # ------------------------------------------------------------------------------ small solves
 @pytest.fixture(scope="module")
 def solved(problem):
-    p = problem.with_overrides(horizon={"nodes": 10}, **SMALL)
+    p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
     ocp = make_ocp(p)
     sol = ocp.solve()
     return p, ocp, sol, ocp.columns(sol)
@@ -176,16 +174,18 @@ def test_solve_status_and_constraints(solved):
 
 def test_passive_joints_carry_no_motor_torque(solved):
     """theta1 of both legs: no current, no voltage; the link torque is only the joint
-    friction and the rotor inertia of the unpowered motor."""
-    _, ocp, _, cols = solved
+    friction (Coulomb sign sigma) and the rotor inertia of the unpowered motor."""
+    _, ocp, sol, cols = solved
     drv = ocp.setup.drive
+    f = ocp.robot.friction
+    sig = ocp.split(sol)["sigma"]
     for leg in (1, 3):
         n = f"leg{leg}_theta1"
         assert n not in ocp.motors()
         assert np.all(cols[f"{n}_current"] == 0.0)
         assert np.all(cols[f"{n}_voltage"] == 0.0)
         qd, qdd = cols[f"{n}_rate"], cols[f"{n}_acc"]
-        fr = np.array([float(drv.friction_torque(v)) for v in qd])
+        fr = f.coulomb * sig[ocp.setup.joint_names.index(n)] + f.viscous * qd
         np.testing.assert_allclose(
             cols[f"{n}_torque"], -fr - drv.reflected_inertia() * qdd, atol=1e-7
         )
@@ -211,6 +211,20 @@ def test_wrench_columns_balance_gravity_at_rest(solved):
     com = _tree_com(ocp.setup.chain, q0)
     n += np.cross(com, (m - rb.links["L5"].mass) * g) + np.cross(c5, rb.links["L5"].mass * g)
     np.testing.assert_allclose(n, 0.0, atol=1e-9)
+
+
+def test_coulomb_friction_law_holds(solved):
+    """Every point obeys Coulomb's law with stiction: sigma = sgn(qd) where the joint moves,
+    |sigma| <= 1 where it stands; the friction modes are consistent with the rates."""
+    _, ocp, sol, _ = solved
+    assert ocp.friction == "coulomb"
+    assert sol.stats["friction_law_violation"] < 1e-9
+    sp = ocp.split(sol)
+    assert np.all(np.abs(sp["sigma"]) <= 1 + 1e-9)
+    M = ocp.modes
+    assert np.all(sp["qd"][M == 0] == pytest.approx(0.0, abs=1e-9))
+    assert np.all(sp["qd"] * M >= -1e-9)
+    assert sol.iterations == sum(r["iterations"] for r in sol.stats["rounds"])
 
 
 def test_optimal_split_beats_pseudo_inverse(solved):

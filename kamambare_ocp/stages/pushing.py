@@ -35,10 +35,20 @@ Torque split: ``optimal`` leaves the 6 currents free (4 internal-force direction
 ``pseudo_inverse`` adds ``tau_a = S w``, ``J_c w = 0`` -- the KKT conditions of the paper's
 minimum-norm actuator torques (eq. 64 with the pseudo-inverse).  :meth:`PushingOCP.baseline`
 evaluates that split along the optimised path and reports what the optimal split saves.
+
+Friction (``friction="coulomb"``, default; as in :mod:`.leg_swing`, item 1): the sign in the
+Coulomb joint friction and in the gear-mesh loss is the set-valued Coulomb sign, a friction-sign
+variable ``sigma`` (algebraic, one per joint, passive ones included) with a per-point friction
+mode ``M``: ``M = +-1`` fixes ``sigma = +-1`` and ``+-qd >= 0``; ``M = 0`` (stuck) fixes
+``qd = 0`` and leaves ``-1 <= sigma <= 1``.  The modes start from the guess's rate signs and
+are updated by an active-set iteration on the bound multipliers (warm-started rounds, the
+update rule of :meth:`.LegSwingOCP._update_modes`).  ``friction="smooth"``: the robot file's
+``tanh(qd / w)`` as written.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -50,7 +60,7 @@ import numpy as np
 from ..closed_chain import ROOT, ClosedChain, min_norm_split
 from ..errors import InputError, UnreachableError
 from ..kinematics import LegKinematics
-from ..motor import JointDrive
+from ..motor import CURRENT_ABS_EPS, JointDrive, smooth_abs
 from ..paper_example import swing_footholds
 from ..robot import Robot
 from ..singularity import ROTATED_EULER_FRAME
@@ -60,6 +70,14 @@ from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
+from .leg_swing import (
+    FRICTION_MODELS,
+    MAX_ROUNDS,
+    MODE_TOL,
+    STAND_TOL,
+    WARM_OPTIONS,
+    LegSwingOCP,
+)
 
 QD_MAX = 1.0  # rad/s, generous bound on joint rates (the stage moves 0.39 m in 40 s)
 QDD_MAX = 20.0  # rad/s^2
@@ -287,8 +305,13 @@ class PushingOCP(StageOCP):
         problem: Problem,
         ipopt_options: dict[str, Any] | None = None,
         gamma_max: float | None = None,
+        *,
+        friction: str = "coulomb",
     ) -> None:
         t0 = time.perf_counter()
+        if friction not in FRICTION_MODELS:
+            raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
+        self.friction = friction
         self.problem = problem
         self.setup = setup_pushing(problem)
         self.robot = self.setup.robot
@@ -322,6 +345,8 @@ class PushingOCP(StageOCP):
                 **(ipopt_options or {}),
             },
         )
+        self._base_lbx, self._base_ubx = self.nlp.lbx.copy(), self.nlp.ubx.copy()
+        self.modes: np.ndarray | None = None
         self.build_time = time.perf_counter() - t0
 
     #: bound on the velocity correction gamma (see :meth:`_build_dae`)
@@ -336,18 +361,30 @@ class PushingOCP(StageOCP):
         return self.setup.motor_names
 
     # ------------------------------------------------------------------ torques
-    def joint_torques(self, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
+    def joint_torques(self, i: ca.SX, qd: ca.SX, qdd: ca.SX, sig: ca.SX | None = None) -> ca.SX:
         """Torques the drives deliver to the links (8,): motor torque at the driven joints,
-        only friction and rotor inertia at the passive ones."""
+        only friction and rotor inertia at the passive ones.  With ``sig`` (8,) the friction
+        sign is that variable (Coulomb friction modes), else the smoothed ``sgn(qd)``."""
         st = self.setup
         drv = st.drive
+        m, f = st.robot.motor, st.robot.friction
+        nk = m.gear_ratio * m.torque_constant
+        Jr = drv.reflected_inertia()
         out = []
         for k in range(8):
-            if k in st.passive:
-                out.append(-drv.friction_torque(qd[k]) - drv.reflected_inertia() * qdd[k])
+            if sig is None:
+                fr = drv.friction_torque(qd[k])
             else:
-                r = int(np.where(st.driven == k)[0][0])
+                fr = f.coulomb * sig[k] + f.viscous * qd[k]
+            if k in st.passive:
+                out.append(-fr - Jr * qdd[k])
+                continue
+            r = int(np.where(st.driven == k)[0][0])
+            if sig is None:
                 out.append(drv.link_torque(i[r], qd[k], qdd[k]))
+            else:
+                gl = (1 - m.gear_efficiency) * nk * smooth_abs(i[r]) * sig[k]
+                out.append(nk * i[r] - gl - fr - Jr * qdd[k])
         return ca.vertcat(*out)
 
     # ------------------------------------------------------------------ the DAE
@@ -365,9 +402,11 @@ class PushingOCP(StageOCP):
         V = ca.SX.sym("V", nd)
         w = ca.SX.sym("w", 8)
         s = ca.SX.sym("s")
+        coul = self.friction == "coulomb"
+        sig = ca.SX.sym("sigma", 8) if coul else None
         J = cc.constraint_jacobian(q)
         tau_rb, _, _ = cc.rnea_expr(q, qd, qdd, lam)
-        dyn = tau_rb - self.joint_torques(i, qd, qdd)
+        dyn = tau_rb - self.joint_torques(i, qd, qdd, sig)
         qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
         emf = drv.back_emf(qd_d)
         names = st.joint_names
@@ -393,11 +432,16 @@ class PushingOCP(StageOCP):
         if not self.full:
             z_names += [f"{n}_current" for n in mot]
         if self.pinv:
-            tau_a = ca.vertcat(*[self.joint_torques(i, qd, qdd)[int(k)] for k in st.driven])
+            tau_j = self.joint_torques(i, qd, qdd, sig)
+            tau_a = ca.vertcat(*[tau_j[int(k)] for k in st.driven])
             alg += [J @ w, tau_a - ca.DM(_selection(st.driven)) @ w]
             alg_scale += [np.full(6, 1.0), np.ones(nd)]
             z_parts.append(w)
             z_names += [f"w_{k}" for k in range(8)]
+        if coul:
+            sig_off = sum(int(v.numel()) for v in z_parts)
+            z_parts.append(sig)
+            z_names += [f"{n}_friction_sign" for n in names]
         z = ca.vertcat(*z_parts)
         u_names = [f"{n}_voltage" for n in mot]
         # ---- path constraints
@@ -465,6 +509,9 @@ class PushingOCP(StageOCP):
             z_scale = np.r_[z_scale, np.ones(nd)]
         if self.pinv:
             z_scale = np.r_[z_scale, np.full(8, 10.0)]
+        if coul:
+            z_lb[sig_off : sig_off + 8], z_ub[sig_off : sig_off + 8] = -1.0, 1.0
+            z_scale = np.r_[z_scale, np.ones(8)]
         dae = DAE(
             tuple(x_names),
             tuple(z_names),
@@ -516,6 +563,8 @@ class PushingOCP(StageOCP):
             np.full(nx, np.nan), initial, np.ones(initial.size1_out(0)), terminal, np.ones(4)
         )
         layout = {"nd": nd}
+        if coul:
+            layout["sig"] = sig_off
         return dae, bnd, layout
 
     # ------------------------------------------------------------------ reference path
@@ -681,11 +730,12 @@ class PushingOCP(StageOCP):
         return {"q": q, "qd": qd, "qdd": qdd}
 
     def split_torques(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, sig: np.ndarray | None = None
     ) -> dict[str, np.ndarray]:
         """The minimum-norm split along a motion: link torques of the driven joints, the
         constraint wrench and the multiplier ``w``, and the currents that deliver the torques
-        (inverse motor model with the inductance neglected)."""
+        (inverse motor model with the inductance neglected).  ``sig`` (8, P): the friction
+        signs (Coulomb model), else the smoothed ``sgn(qd)``."""
         st = self.setup
         cc = st.chain
         drv = st.drive
@@ -695,7 +745,11 @@ class PushingOCP(StageOCP):
         tau_a = np.zeros((nd, P))
         lam = np.zeros((6, P))
         w = np.zeros((8, P))
-        fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qd))))
+        if sig is None:
+            fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qd))))
+        else:
+            f = st.robot.friction
+            fr = f.coulomb * sig + f.viscous * qd
         tp_all = -fr - drv.reflected_inertia() * qdd
         for k in range(P):
             M = np.array(cc.mass_matrix(q[:, k]), float)
@@ -708,8 +762,12 @@ class PushingOCP(StageOCP):
         req = tau_a + fr[st.driven] + drv.reflected_inertia() * qdd_d
         kn = m.gear_ratio * m.torque_constant
         i = req / kn
+        a = (1 - m.gear_efficiency) * kn
         for _ in range(50):  # fixed point on the gear-mesh loss
-            gl = np.array(ca.evalf(drv.gear_loss_torque(ca.DM(i), ca.DM(qd_d))))
+            if sig is None:
+                gl = np.array(ca.evalf(drv.gear_loss_torque(ca.DM(i), ca.DM(qd_d))))
+            else:
+                gl = a * (np.sqrt(i**2 + CURRENT_ABS_EPS**2) - CURRENT_ABS_EPS) * sig[st.driven]
             i = (req + gl) / kn
         return {"tau_a": tau_a, "lambda": lam, "w": w, "i": i}
 
@@ -718,7 +776,8 @@ class PushingOCP(StageOCP):
         t = self.grid.t
         ref = self.reference_motion(t, perturb)
         q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
-        sp = self.split_torques(q, qd, qdd)
+        sig = coulomb_sign(qd) if self.friction == "coulomb" else None
+        sp = self.split_torques(q, qd, qdd, sig)
         m = self.robot.motor
         i = sp["i"]
         V = m.resistance * i + m.emf_constant * m.gear_ratio * qd[self.setup.driven]
@@ -730,19 +789,125 @@ class PushingOCP(StageOCP):
             z.append(i)
         if self.pinv:
             z.append(sp["w"])
+        if sig is not None:
+            z.append(sig)
         return Guess(x, np.vstack(z), V)
 
     # ------------------------------------------------------------------ solving
     def solve(self, guess: Guess | None = None) -> Solution:
-        """Solve once from ``guess`` (default: :meth:`initial_guess`)."""
-        sol = self.nlp.solve(guess if guess is not None else self.initial_guess())
+        """Solve from ``guess`` (default: :meth:`initial_guess`).
+
+        ``coulomb``: the friction modes start from the guess's rate signs; after each solve
+        they are updated from the bound multipliers (:meth:`_update_modes`) and, while any
+        changed, the NLP is re-solved warm-started (at most ``MAX_ROUNDS`` solves; an
+        infeasible first pattern is retried with widened moving windows).  ``iterations`` and
+        ``solve_time`` add up the rounds; ``stats["rounds"]`` lists them.
+        """
+        g = guess if guess is not None else self.initial_guess()
+        if self.friction != "coulomb":
+            sol = self.nlp.solve(g)
+        else:
+            sol = self._solve_modes(g)
         self._last = sol
         if sol.success and (self._best is None or sol.objective < self._best.objective):
             self._best = sol
         return sol
 
+    def _solve_modes(self, g: Guess) -> Solution:
+        t0 = time.perf_counter()
+        self._apply_modes(self.modes_of(g))
+        sol = self.nlp.solve(g)
+        rounds = [_round_info(sol, 0)]
+        widen = 0
+        while not sol.success and widen < 2:
+            widen += 1
+            # LegSwingOCP._widen_modes does not use its instance: shared, not copied
+            self._apply_modes(LegSwingOCP._widen_modes(self, self.modes, widen))
+            sol = self.nlp.solve(g)
+            rounds.append(_round_info(sol, -widen))
+        for _ in range(MAX_ROUNDS - len(rounds)):
+            if sol.lam_x is None:
+                break
+            M2, nch = self._update_modes(sol)
+            if not nch:
+                break
+            self._apply_modes(M2)
+            warm = Guess(sol.x, sol.z, sol.u, lam_x=sol.lam_x, lam_g=sol.lam_g)
+            sol = self.nlp.solve(warm, dict(WARM_OPTIONS))
+            rounds.append(_round_info(sol, nch))
+        stats = dict(sol.stats)
+        stats["rounds"] = rounds
+        stats["friction"] = self.friction
+        stats["friction_law_violation"] = self.friction_law_violation(sol)
+        return dataclasses.replace(
+            sol,
+            iterations=sum(r["iterations"] for r in rounds),
+            solve_time=time.perf_counter() - t0,
+            stats=stats,
+        )
+
+    # ------------------------------------------------------------------ friction modes
+    def _mode_index(self) -> tuple[int, int, np.ndarray, np.ndarray]:
+        d = self.dae
+        nw = d.nx + d.nz + d.nu
+        off = d.nx + self.layout["sig"]
+        return nw, self.grid.points, np.arange(8, 16), np.arange(off, off + 8)
+
+    def modes_of(self, g: Guess | Solution, tol: float = 1e-9) -> np.ndarray:
+        """Friction modes (8, P) read off a trajectory: the sign of the rate, 0 where the
+        joint stands still (and at the first point, at rest by the boundary conditions)."""
+        M = np.sign(coulomb_sign(g.x[8:16], tol)).astype(int)
+        M[:, 0] = 0
+        return M
+
+    def _apply_modes(self, M: np.ndarray) -> None:
+        """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
+        self.modes = np.asarray(M, int)
+        nw, P, iqd, isg = self._mode_index()
+        lbx = self._base_lbx.reshape((nw, P), order="F").copy()
+        ubx = self._base_ubx.reshape((nw, P), order="F").copy()
+        pos, neg, still = M > 0, M < 0, M == 0
+        lbx[iqd] = np.where(pos | still, 0.0, lbx[iqd])
+        ubx[iqd] = np.where(neg | still, 0.0, ubx[iqd])
+        lbx[isg] = np.where(pos, 1.0, -1.0)
+        ubx[isg] = np.where(neg, -1.0, 1.0)
+        self.nlp.lbx = lbx.ravel("F")
+        self.nlp.ubx = ubx.ravel("F")
+
+    def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
+        """One active-set step on the friction modes (the rule of
+        :meth:`.LegSwingOCP._update_modes`, on all 8 joints)."""
+        M = self.modes
+        nw, P, iqd, isg = self._mode_index()
+        lam = sol.lam_x.reshape((nw, P), order="F")
+        lq, ls_ = lam[iqd], lam[isg]
+        qd = sol.x[8:16]
+        sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
+        at0 = np.abs(qd) < STAND_TOL
+        M2 = M.copy()
+        M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
+        M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
+        M2[(M == 0) & (sg > 1 - 1e-6) & (lq > MODE_TOL)] = 1
+        M2[(M == 0) & (sg < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
+        M2[:, 0] = 0
+        return M2, int((M2 != M).sum())
+
+    def friction_law_violation(self, sol: Solution) -> float:
+        """Largest deviation from Coulomb's law at the points: ``|sigma - sgn(qd)|`` where the
+        joint moves (|qd| > 1e-7 rad/s), ``max(|sigma| - 1, 0)`` everywhere."""
+        if self.friction != "coulomb":
+            return 0.0
+        qd = sol.x[8:16]
+        sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
+        mov = np.abs(qd) > 1e-7
+        e1 = np.abs(sg - np.sign(qd))[mov].max(initial=0.0)
+        e2 = np.maximum(np.abs(sg) - 1, 0).max(initial=0.0)
+        return float(max(e1, e2))
+
     def split(self, sol: Solution) -> dict[str, np.ndarray]:
-        """Named arrays ``q, qd, qdd`` (8, P), ``i, V`` (6, P), ``lambda, gamma`` (6, P)."""
+        """Named arrays ``q, qd, qdd`` (8, P), ``i, V`` (6, P), ``lambda, gamma`` (6, P);
+        ``w`` (8, P) with the pseudo-inverse split, ``sigma`` (8, P) the friction signs with
+        the Coulomb model."""
         nd = self.layout["nd"]
         out = {
             "q": sol.x[:8],
@@ -754,7 +919,10 @@ class PushingOCP(StageOCP):
         }
         out["i"] = sol.x[16 : 16 + nd] if self.full else sol.z[20 : 20 + nd]
         if self.pinv:
-            out["w"] = sol.z[-8:]
+            o = 20 + (0 if self.full else nd)
+            out["w"] = sol.z[o : o + 8]
+        if self.friction == "coulomb":
+            out["sigma"] = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
         return out
 
     # ------------------------------------------------------------------ results
@@ -797,7 +965,8 @@ class PushingOCP(StageOCP):
             ref = self.reference_motion(self.grid.t)
             q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
             kind = "pseudo-inverse torque split along the initial-guess coupler path"
-        spl = self.split_torques(q, qd, qdd)
+        sig = coulomb_sign(qd) if self.friction == "coulomb" else None
+        spl = self.split_torques(q, qd, qdd, sig)
         i = spl["i"]
         m = st.robot.motor
         t = self.grid.t
@@ -830,6 +999,21 @@ class PushingOCP(StageOCP):
 
 
 # ------------------------------------------------------------------------------ shared helpers
+def coulomb_sign(qd: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Friction signs of a motion without stiction: ``sgn(qd)``, 0 where ``|qd| <= tol``."""
+    return np.where(np.abs(qd) > tol, np.sign(qd), 0.0)
+
+
+def _round_info(sol: Solution, mode_changes: int) -> dict[str, Any]:
+    return {
+        "iterations": sol.iterations,
+        "solve_time": sol.solve_time,
+        "objective": sol.objective,
+        "status": sol.status,
+        "mode_changes": mode_changes,
+    }
+
+
 def pushing_columns(
     st: PushingSetup,
     t: np.ndarray,
