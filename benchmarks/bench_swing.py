@@ -6,7 +6,8 @@ solved from its default guess, and one row printed:
 
 * ``build``: seconds from the validated problem to a ready NLP (guess and screening included);
 * ``solve``: seconds in :meth:`LegSwingOCP.solve` (every friction-mode / screening round);
-* ``cpu``: process CPU seconds of build + solve (the wall times suffer on a loaded machine);
+* ``total``: seconds from reading the YAML file to the solution;
+* ``cpu``: process CPU seconds of the same (the wall times suffer on a loaded machine);
 * ``iter``: Ipopt iterations, all rounds, and per round in brackets;
 * ``J``: the copper loss (J); ``viol``: the largest violation of the *complete* problem
   (bounds, every path row at every point, every neighbour pair at every node); ``status``.
@@ -21,8 +22,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
+
+# one BLAS thread (MUMPS): the second thread gains no wall time on these KKT systems and makes
+# the CPU column count twice; set before CasADi loads its OpenBLAS
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from kamambare_ocp.spec import load_problem, problem_from_dict
 from kamambare_ocp.stages.leg_swing import LegSwingOCP

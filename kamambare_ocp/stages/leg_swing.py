@@ -21,8 +21,8 @@ neighbour-leg distances.  theta4 is held at ``phi`` (section 5).
 Formulation (changes against the first version, each measured; see the benchmark)
 -------------------------------------------------------------------------------
 Paper's case (N = 100 Radau-3, both legs, full model), first version: build 13.5 s, 1741
-iterations, 345 s, J = 4.15 J.  Now: build ~0.25 s, 43 iterations in 2 rounds, ~2 s, 3.84 J
-(``benchmarks/bench_swing.py``).
+iterations, 345 s, J = 4.15 J.  Now: build ~0.2 s, 31 iterations in 2 rounds (25 + 6), ~1.5 s,
+J = 3.840 J (N = 400: 3.822 J) (``benchmarks/bench_swing.py``).
 
 1. **The sign of the friction laws is the set-valued Coulomb sign (``friction="coulomb"``,
    default), not its smoothing ``tanh(qd / w)``.**  With ``w = 1e-3`` rad/s (the robot file)
@@ -125,12 +125,13 @@ MAX_ROUNDS = 8
 #: multiplier threshold of a friction-mode switch (scaled NLP)
 MODE_TOL = 1e-6
 #: a joint in a moving mode slower than this (rad/s) counts as standing for a mode switch
-#: (1e-7: 25 iterations, 3.93 J; 1e-4: 43 iterations in 2 rounds, 3.84 J; N = 100, both legs)
+#: (1e-7: 25 iterations, 3.93 J; 1e-4: 31 iterations in 2 rounds, 3.84 J; N = 100, both legs)
 STAND_TOL = 1e-4
 #: peak rate of a guess move as a fraction of the no-load speed at V_max (1: the moves, and so
 #: the windows of moving friction modes, are as short as the motors allow; slower guess moves
-#: leave joints standing without friction assist inside their window: 4.79 J at 0.25, 4.01 J at
-#: 0.7, 3.84 J at 1.0, N = 100, both legs)
+#: leave joints standing without friction assist inside their window until the mode rounds
+#: free them: 0.25 -> 101 iterations, 3.93 J; 0.7 -> 74, 3.92 J; 1.0 -> 43, 3.84 J; N = 100,
+#: both legs)
 GUESS_SPEED_FRACTION = 1.0
 
 #: threads of the mapped per-point evaluations (CasADi "thread" map)
@@ -138,13 +139,15 @@ MAP_THREADS = 1
 #: Ipopt options of the first solve of the swing (over the problem's solver settings)
 SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
 #: Ipopt options of the warm-started rounds (friction modes, screening)
+#: (mu_init = 1e-6 and pushes 1e-9: 18 iterations in the second round of the paper's case;
+#: 1e-9 and 1e-10: 6)
 WARM_OPTIONS: dict[str, Any] = {
     "warm_start_init_point": "yes",
     "mu_strategy": "monotone",
-    "mu_init": 1e-6,
-    "warm_start_bound_push": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
+    "mu_init": 1e-9,
+    "warm_start_bound_push": 1e-10,
+    "warm_start_mult_bound_push": 1e-10,
+    "warm_start_slack_bound_push": 1e-10,
 }
 
 
