@@ -122,3 +122,14 @@ def test_multistart_reports_spread() -> None:
     assert ms["runs"] == 3 and ms["converged"] >= 1
     assert res.objective == pytest.approx(ms["best_J"])
     assert ms["best_J"] <= ms["median_J"] <= ms["worst_J"]
+
+
+def test_verification_drift_shrinks_as_n_grows() -> None:
+    """The CVODES re-simulation of the saved voltages drifts less from the optimised motion as
+    the grid is refined (the collocation error, not the integrator, sets the drift)."""
+    drifts = []
+    for n in (12, 48):
+        res = solve_problem(small(n, electrical_model="full"))
+        assert res.success, res.summary["status"]
+        drifts.append(res.summary["verification"]["max_joint_drift"])
+    assert drifts[1] < 0.5 * drifts[0], drifts
