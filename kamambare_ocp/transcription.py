@@ -194,7 +194,9 @@ def make_grid(method: str, degree: int, intervals: int, duration: float) -> Grid
     return Grid(method, degree, intervals, duration, tau, np.array(t), np.array(owner))
 
 
-def _scheme_triplets(grid: Grid) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], np.ndarray]:
+def _scheme_triplets(
+    grid: Grid,
+) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...], np.ndarray]:
     """Nonzeros ``(point, column, value)`` of the defect matrices ``Dx``, ``Df`` (defects
     ``= E*(X @ Dx) - F @ Df``) and the quadrature weights ``w`` (P,)."""
     P = grid.points
@@ -226,12 +228,31 @@ def _scheme_triplets(grid: Grid) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarr
     elif grid.method == "hermite_simpson":
         a, mid, b = 2 * k, 2 * k + 1, 2 * k + 2
         c1, c2 = 2 * k, 2 * k + 1
-        dx = (np.r_[a, mid, b, a, b], np.r_[c1, c1, c1, c2, c2],
-              np.r_[np.full(N, -0.5), np.full(N, 1.0), np.full(N, -0.5), np.full(N, -1.0), np.full(N, 1.0)])
-        df = (np.r_[a, b, a, mid, b], np.r_[c1, c1, c2, c2, c2],
-              np.r_[np.full(N, h / 8), np.full(N, -h / 8), np.full(N, h / 6), np.full(N, 4 * h / 6),
-                    np.full(N, h / 6)])
-        np.add.at(w, np.r_[a, mid, b], np.r_[np.full(N, h / 6), np.full(N, 4 * h / 6), np.full(N, h / 6)])
+        dx = (
+            np.r_[a, mid, b, a, b],
+            np.r_[c1, c1, c1, c2, c2],
+            np.r_[
+                np.full(N, -0.5),
+                np.full(N, 1.0),
+                np.full(N, -0.5),
+                np.full(N, -1.0),
+                np.full(N, 1.0),
+            ],
+        )
+        df = (
+            np.r_[a, b, a, mid, b],
+            np.r_[c1, c1, c2, c2, c2],
+            np.r_[
+                np.full(N, h / 8),
+                np.full(N, -h / 8),
+                np.full(N, h / 6),
+                np.full(N, 4 * h / 6),
+                np.full(N, h / 6),
+            ],
+        )
+        np.add.at(
+            w, np.r_[a, mid, b], np.r_[np.full(N, h / 6), np.full(N, 4 * h / 6), np.full(N, h / 6)]
+        )
     else:  # trapezoidal
         a, b = k, k + 1
         dx = (np.r_[a, b], np.r_[k, k], np.r_[np.full(N, -1.0), np.full(N, 1.0)])
@@ -240,7 +261,9 @@ def _scheme_triplets(grid: Grid) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarr
     return dx, df, w
 
 
-def _triplet_dm(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> ca.DM:
+def _triplet_dm(
+    nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray
+) -> ca.DM:
     """A sparse DM from distinct triplets."""
     order = np.lexsort((rows, cols))
     rows, cols, vals = rows[order], cols[order], vals[order]
@@ -296,9 +319,13 @@ class _Assembler:
         self.var: list[tuple[np.ndarray, ...]] = []
         self.const: list[tuple[np.ndarray, ...]] = []
 
-    def add(self, rows: np.ndarray, cols: np.ndarray, src: np.ndarray, coef: np.ndarray | float) -> None:
+    def add(
+        self, rows: np.ndarray, cols: np.ndarray, src: np.ndarray, coef: np.ndarray | float
+    ) -> None:
         rows, cols, src, coef = np.broadcast_arrays(
-            np.asarray(rows, np.int64), np.asarray(cols, np.int64), np.asarray(src, np.int64),
+            np.asarray(rows, np.int64),
+            np.asarray(cols, np.int64),
+            np.asarray(src, np.int64),
             np.asarray(coef, float),
         )
         self.var.append((rows.ravel(), cols.ravel(), src.ravel(), coef.ravel()))
@@ -434,7 +461,9 @@ class CollocationNLP:
             lam_n = ca.SX.sym("lam_n", n_node)
             nd_eval = ca.Function("nd_eval", [ws, s], [Np])
             nd_jac = ca.Function("nd_jac", [ws, s], [ca.jacobian(Np, ws)])
-            nd_hess = ca.Function("nd_hess", [ws, s, lam_n], [ca.triu(ca.hessian(ca.dot(lam_n, Np), ws)[0])])
+            nd_hess = ca.Function(
+                "nd_hess", [ws, s, lam_n], [ca.triu(ca.hessian(ca.dot(lam_n, Np), ws)[0])]
+            )
         else:
             n_node = 0
 
@@ -446,7 +475,9 @@ class CollocationNLP:
             return (
                 ca.Function(name, [ws], [r]),
                 ca.Function(name + "_jac", [ws], [ca.jacobian(r, ws)]),
-                ca.Function(name + "_hess", [ws, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]),
+                ca.Function(
+                    name + "_hess", [ws, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]
+                ),
                 r.numel(),
             )
 
@@ -462,7 +493,9 @@ class CollocationNLP:
         F, G, H, _ = mapped(pt_eval, P)(Wm, S_dm)
         Xs = Wm[:nx, :]
         lin = ca.DM(E * sx / dscale)
-        defect = ca.repmat(lin, 1, ncol) * (Xs @ Dx_dm) - (F @ Df_dm) / ca.repmat(ca.DM(dscale), 1, ncol)
+        defect = ca.repmat(lin, 1, ncol) * (Xs @ Dx_dm) - (F @ Df_dm) / ca.repmat(
+            ca.DM(dscale), 1, ncol
+        )
         J = (mapped(pt_cost, P)(Wm, S_dm) @ w_dm) / cost_scale
         g_parts = [ca.vec(defect), ca.vec(G), ca.vec(H)]
         n_def = nx * ncol
@@ -699,7 +732,13 @@ class CollocationNLP:
         """
         solver = self._solver(options)
         w0 = np.clip(self.pack(guess), self.lbx, self.ubx)
-        args: dict[str, Any] = {"x0": w0, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
+        args: dict[str, Any] = {
+            "x0": w0,
+            "lbx": self.lbx,
+            "ubx": self.ubx,
+            "lbg": self.lbg,
+            "ubg": self.ubg,
+        }
         if getattr(guess, "lam_x", None) is not None:
             args["lam_x0"] = guess.lam_x
         if getattr(guess, "lam_g", None) is not None:
@@ -742,7 +781,9 @@ def interpolate_guess(sol: Solution | Guess, source: Grid, target: Grid) -> Gues
     last interval use the last one.  Multipliers are not carried over.
     """
     h = source.duration / source.intervals
-    k = np.minimum((target.t * (source.duration / target.duration) / h).astype(int), source.intervals - 1)
+    k = np.minimum(
+        (target.t * (source.duration / target.duration) / h).astype(int), source.intervals - 1
+    )
     s = target.t * (source.duration / target.duration) / h - k
     out = []
     for arr in (sol.x, sol.z, sol.u):

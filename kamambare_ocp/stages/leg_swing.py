@@ -74,7 +74,11 @@ J = 3.840 J (N = 400: 3.822 J) (``benchmarks/bench_swing.py``).
    model (:meth:`LegSwingOCP.coulomb_currents`).
 7. **Ipopt**: monotone barrier update (the adaptive oracle costs extra factorisations per
    iteration and takes twice the iterations here: 61 vs 30); warm-started rounds start at
-   ``mu = 1e-6`` with the previous multipliers.
+   ``mu = 1e-9`` with the previous multipliers (:data:`WARM_OPTIONS`).
+
+Remaining limits: the optimum is local in the friction modes too (other patterns give a few %
+more or less); the moves are short (~2 s, voltage-limited) and stick/slip can switch only at
+points, so the objective converges slowly in N (0.5 % from N = 100 to 400).
 """
 
 from __future__ import annotations
