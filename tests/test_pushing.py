@@ -18,7 +18,7 @@ from kamambare_ocp.closed_chain import TREE_ORDER
 from kamambare_ocp.errors import UnreachableError
 from kamambare_ocp.paper_example import P0, P1, pushing_geometry
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.base import make_ocp, simulate_columns
+from kamambare_ocp.stages.base import simulate_columns
 from kamambare_ocp.stages.pushing import (
     PushingOCP,
     derive_foothold_yaw,
@@ -141,7 +141,7 @@ def test_guess_paths(problem):
 @pytest.fixture(scope="module")
 def solved(problem):
     p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
-    ocp = make_ocp(p)
+    ocp = PushingOCP(p, friction="coulomb")
     sol = ocp.solve()
     return p, ocp, sol, ocp.columns(sol)
 

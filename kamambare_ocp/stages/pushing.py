@@ -36,14 +36,15 @@ Torque split: ``optimal`` leaves the 6 currents free (4 internal-force direction
 minimum-norm actuator torques (eq. 64 with the pseudo-inverse).  :meth:`PushingOCP.baseline`
 evaluates that split along the optimised path and reports what the optimal split saves.
 
-Friction (``friction="coulomb"``, default; as in :mod:`.leg_swing`, item 1): the sign in the
+Friction (``friction="coulomb"``, opt-in; as in :mod:`.leg_swing`, item 1): the sign in the
 Coulomb joint friction and in the gear-mesh loss is the set-valued Coulomb sign, a friction-sign
 variable ``sigma`` (algebraic, one per joint, passive ones included) with a per-point friction
 mode ``M``: ``M = +-1`` fixes ``sigma = +-1`` and ``+-qd >= 0``; ``M = 0`` (stuck) fixes
 ``qd = 0`` and leaves ``-1 <= sigma <= 1``.  The modes start from the guess's rate signs and
 are updated by an active-set iteration on the bound multipliers (warm-started rounds, the
 update rule of :meth:`.LegSwingOCP._update_modes`).  ``friction="smooth"``: the robot file's
-``tanh(qd / w)`` as written.
+``tanh(qd / w)`` as written (default: with Coulomb modes N = 25 and 50 converge, 305 and 297
+iterations, but the paper case N = 100 does not: 1889 iterations over 5 rounds, 804 s).
 """
 
 from __future__ import annotations
@@ -306,7 +307,7 @@ class PushingOCP(StageOCP):
         ipopt_options: dict[str, Any] | None = None,
         gamma_max: float | None = None,
         *,
-        friction: str = "coulomb",
+        friction: str = "smooth",
     ) -> None:
         t0 = time.perf_counter()
         if friction not in FRICTION_MODELS:
