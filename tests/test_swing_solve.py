@@ -77,25 +77,23 @@ def test_optimum_beats_quintic_baseline(full) -> None:  # noqa: ANN001
     assert s["saving_vs_baseline"]["saving_percent"] > 0
 
 
-def test_friction_smoothing_width_does_not_matter() -> None:
-    """Halving the sgn smoothing width (continuation: warm start from the wider width) changes
-    the optimum by well under 1 %.  As the width shrinks the optimiser lets a loaded joint
-    creep at about the width's speed, so that gear and Coulomb friction help hold the load (a
-    friction-assisted hold, physical); the optimum converges as the width goes to zero."""
+def test_smoothed_friction_converges_to_coulomb_law() -> None:
+    """The default solve uses Coulomb's law with stiction (set-valued sign, friction modes).
+    Its smoothing ``tanh(qd / w)`` (``friction="smooth"``) must approach that optimum as the
+    width shrinks, and be close to it at the robot file's width (1e-3 rad/s)."""
     from kamambare_ocp.stages.leg_swing import LegSwingOCP
-    from kamambare_ocp.transcription import Guess
 
-    objs = []
-    prev = None
-    for w in (1e-3, 5e-4):
-        ocp = LegSwingOCP(
-            small(electrical_model="quasi_static", robot={"friction": {"sign_width": w}})
-        )
-        sol = ocp.solve(None if prev is None else Guess(prev.x, prev.z, prev.u))
-        assert sol.success, sol.status
-        objs.append(sol.objective)
-        prev = sol
-    assert abs(objs[1] - objs[0]) / objs[0] < 1e-2, objs
+    p = small(16, electrical_model="quasi_static")
+    coulomb = LegSwingOCP(p).solve()
+    assert coulomb.success
+    gaps = []
+    for w in (1e-2, 3e-3, 1e-3):
+        pw = p.with_overrides(robot={"friction": {"sign_width": w}})
+        sol = LegSwingOCP(pw, friction="smooth").solve()
+        assert sol.success, (w, sol.status)
+        gaps.append(abs(sol.objective - coulomb.objective))
+    assert gaps[0] > gaps[1] > gaps[2], gaps
+    assert gaps[2] / coulomb.objective < 0.05, gaps
 
 
 def test_energy_terms_are_consistent(full) -> None:  # noqa: ANN001
