@@ -16,13 +16,10 @@ from .robot import Robot, load_robot, robot_from_dict
 
 def _load_source(path: str | Path) -> tuple[Robot, dict[str, Any] | None, str]:
     """A robot (and the problem dict, if it is a problem file) from a YAML file."""
+    from .spec import read_yaml
+
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise InputError(str(p), f"cannot read file ({exc.strerror})") from None
-    except yaml.YAMLError:
-        raise InputError(str(p), "malformed YAML") from None
+    data = read_yaml(p)
     if not isinstance(data, dict):
         raise InputError(str(p), "expected a YAML mapping")
     if "stage" in data:

@@ -16,12 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import InputError
 from .robot import format_validation_error
-from .spec import Problem, load_problem
+from .spec import Problem, load_problem, read_yaml
 
 JOIN_TOL = 1e-6  # m, rad
 
@@ -38,12 +37,7 @@ class CycleSpec(BaseModel):
 def load_cycle(path: str | Path) -> tuple[CycleSpec, list[Problem]]:
     """Read a cycle file and its stage problems; check that the stages join up."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise InputError(str(p), f"cannot read file ({exc.strerror})") from None
-    except yaml.YAMLError:
-        raise InputError(str(p), "malformed YAML") from None
+    data = read_yaml(p)
     try:
         spec = CycleSpec.model_validate(data)
     except ValidationError as exc:

@@ -249,8 +249,8 @@ def problem_from_dict(data: Any) -> Problem:
     return problem
 
 
-def load_problem(path: str | Path) -> Problem:
-    """Read and validate a problem file (raises :class:`InputError` with a one-line reason)."""
+def read_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; raises :class:`InputError` (naming the file) if it cannot."""
     p = Path(path)
     try:
         text = p.read_text()
@@ -259,12 +259,16 @@ def load_problem(path: str | Path) -> Problem:
             str(p), f"cannot read file ({exc.strerror or exc.__class__.__name__})"
         ) from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise InputError(str(p), f"malformed YAML{where}") from None
-    return problem_from_dict(data)
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate a problem file (raises :class:`InputError` with a one-line reason)."""
+    return problem_from_dict(read_yaml(path))
 
 
 __all__ = [
@@ -284,4 +288,5 @@ __all__ = [
     "TranscriptionMethod",
     "load_problem",
     "problem_from_dict",
+    "read_yaml",
 ]
