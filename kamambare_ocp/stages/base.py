@@ -77,7 +77,7 @@ def simulate_columns(
         from .leg_swing import simulate_swing
 
         return simulate_swing(problem, robot, columns)
-    from .pushing import simulate_pushing  # type: ignore[attr-defined]
+    from .pushing import simulate_pushing
 
     return simulate_pushing(problem, robot, columns)
 
@@ -97,7 +97,7 @@ def make_ocp(problem: Problem) -> StageOCP:
         from .leg_swing import LegSwingOCP
 
         return LegSwingOCP(problem)
-    from .pushing import PushingOCP  # type: ignore[attr-defined]
+    from .pushing import PushingOCP
 
     return PushingOCP(problem)
 

@@ -93,7 +93,6 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics import LegDynamics
-from ..errors import InputError, UnreachableError
 from ..kinematics import JOINT_NAMES, LegKinematics
 from ..motor import JointDrive, smooth_abs
 from ..robot import Robot
@@ -1322,14 +1321,4 @@ def simulate_swing(
     }
 
 
-def check_reachable(problem: Problem) -> None:
-    """Validate the footholds of a swing problem without building the NLP."""
-    try:
-        setup_swing(problem)
-    except UnreachableError:
-        raise
-    except InputError:
-        raise
-
-
-__all__ = ["LegSwingOCP", "SwingSetup", "check_reachable", "setup_swing"]
+__all__ = ["LegSwingOCP", "SwingSetup", "setup_swing"]
