@@ -57,6 +57,9 @@ from .robot import Robot
 Branch = tuple[int, int]
 """``(hip, knee)`` signs of a leg-in-the-air solution, each +1 or -1."""
 
+PlanarValue = float | np.ndarray | ca.SX
+"""A leg-plane coordinate or angle: a float, a NumPy array or a CasADi expression."""
+
 _AIR_BRANCH_ORDER: tuple[Branch, ...] = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 _LIMIT_EPS = 1e-9
 _STRUCTURE_TOL = 1e-12
@@ -238,20 +241,69 @@ class LegIKSolution:
     within_limits: bool
 
 
-def _planar_2r(u: float, w: float, geo: LegGeometry, knee: int) -> tuple[float, float]:
-    """``theta2, theta3`` placing the tip at ``(u, w)`` from joint 2 (knee branch ``knee``)."""
-    L3, Lb4 = geo.L3, geo.Lb4
-    r2 = u * u + w * w
-    s3 = (r2 - L3 * L3 - Lb4 * Lb4) / (2.0 * L3 * Lb4)
-    s3 = min(1.0, max(-1.0, s3))
-    c3 = knee * math.sqrt(max(0.0, 1.0 - s3 * s3))
+def planar_2r_sin3(u: PlanarValue, w: PlanarValue, L3: float, Lb4: float) -> PlanarValue:
+    """``sin(theta3)`` of the femur-tibia arm with its tip at ``(u, w)`` from joint 2, unclamped.
+
+    From ``u^2 + w^2 = L3^2 + Lb4^2 + 2 L3 Lb4 s3`` (module docstring): the tip is within the
+    reach of the arm iff ``|s3| <= 1`` (eq. 28 corrected).
+
+    Parameters
+    ----------
+    u, w
+        Tip in the leg plane relative to joint 2 (m): ``u = rho - L2``, ``w = zeta``.  Floats,
+        NumPy arrays (broadcast together) or CasADi expressions.
+    L3, Lb4
+        Femur length and knee-to-tip length ``L4 + L5`` (m).
+
+    Returns
+    -------
+    float, numpy.ndarray or casadi.SX
+        ``s3`` (dimensionless), of the broadcast shape of ``u`` and ``w``.
+    """
+    return (u * u + w * w - L3 * L3 - Lb4 * Lb4) / (2.0 * L3 * Lb4)
+
+
+def planar_2r_ik(
+    u: PlanarValue, w: PlanarValue, L3: float, Lb4: float, knee: int
+) -> tuple[PlanarValue, PlanarValue]:
+    """``(theta2, theta3)`` placing the femur-tibia tip at ``(u, w)`` from joint 2.
+
+    The one closed form of the planar 2R problem of the leg (module docstring), used by every
+    leg-in-the-air solver: ``s3`` of :func:`planar_2r_sin3` clamped to [-1, 1] (outside the
+    reach the arm points at the target), ``c3 = knee sqrt(1 - s3^2)``,
+    ``theta3 = atan2(s3, c3)`` and ``theta2 = atan2(k1 w + k2 u, k1 u - k2 w)`` with
+    ``k1 = L3 + Lb4 s3``, ``k2 = Lb4 c3``.
+
+    Parameters
+    ----------
+    u, w
+        Tip in the leg plane relative to joint 2 (m), as in :func:`planar_2r_sin3`.  NumPy input
+        (floats or arrays, broadcast together) gives NumPy output; CasADi input a CasADi
+        expression.
+    L3, Lb4
+        Femur length and knee-to-tip length ``L4 + L5`` (m).
+    knee
+        Knee branch, the sign (+1 or -1) of ``cos(theta3)`` (see Branches in the module
+        docstring).
+
+    Returns
+    -------
+    theta2, theta3
+        Joint angles (rad) in ``[-pi, pi]``, of the broadcast shape of ``u`` and ``w`` (NumPy
+        scalars for scalar input).  With the tip on joint 2 (only possible if ``L3 == Lb4``)
+        ``theta2`` is free and returned as 0 (not checked in the CasADi form).
+    """
+    s3 = planar_2r_sin3(u, w, L3, Lb4)
+    symbolic = isinstance(s3, (ca.SX, ca.MX))
+    sqrt, atan2 = (ca.sqrt, ca.atan2) if symbolic else (np.sqrt, np.arctan2)
+    s3 = ca.fmin(1, ca.fmax(-1, s3)) if symbolic else np.clip(s3, -1.0, 1.0)
+    c3 = knee * sqrt(1.0 - s3 * s3)
     k1 = L3 + Lb4 * s3
     k2 = Lb4 * c3
-    if k1 * k1 + k2 * k2 < 1e-24:  # tip on joint 2 (only possible if L3 == Lb4): theta2 free
-        t2 = 0.0
-    else:
-        t2 = math.atan2(k1 * w + k2 * u, k1 * u - k2 * w)
-    return t2, math.atan2(s3, c3)
+    t2 = atan2(k1 * w + k2 * u, k1 * u - k2 * w)
+    if not symbolic:
+        t2 = np.where(k1 * k1 + k2 * k2 < 1e-24, 0.0, t2)[()]
+    return t2, atan2(s3, c3)
 
 
 def _air_reason(rp: float, rm: float, dist_hip: float, geo: LegGeometry) -> str:
@@ -286,10 +338,8 @@ def leg_ik_air_all(
 
     Parameters
     ----------
-    robot
-        The robot description.
-    leg
-        Leg number 1..4.
+    robot, leg
+        Robot description, leg 1..4.
     p_tip_P
         ``(3,)`` gripper tip ``A_l`` in the platform frame ``{P}`` (m).
     phi
@@ -333,7 +383,7 @@ def leg_ik_air_all(
             continue
         t1 = theta1_default if on_axis else math.atan2(hip * d[1], -hip * d[0])
         for knee in (1, -1):
-            t2, t3 = _planar_2r(u, zeta, geo, knee)
+            t2, t3 = planar_2r_ik(u, zeta, geo.L3, geo.Lb4, knee)
             q = wrap_angle(np.array([t1, t2, t3, phi]))
             sols.append(LegIKSolution(q, (hip, knee), geo.within_limits(q)))
     if not sols:
@@ -407,10 +457,10 @@ def _check_branch(branch: Branch) -> Branch:
 def leg_ik_air_casadi(robot: Robot, leg: int, branch: Branch = (1, 1)) -> ca.Function:
     """Symbolic closed-form IK of one branch: ``(p_tip_P (3), phi) -> q (4)``.
 
-    Same formulas as :func:`leg_ik_air_all` in CasADi (usable inside an NLP).  Outside the
-    workspace ``sin(theta3)`` is clamped to [-1, 1] (the tip then points at the target); no check
-    is made, so validate targets numerically first.  Not defined on the hip axis
-    (``atan2(0, 0)``).
+    The closed form of :func:`leg_ik_air_all` (:func:`planar_2r_ik` on CasADi expressions),
+    usable inside an NLP.  Outside the workspace ``sin(theta3)`` is clamped to [-1, 1] (the tip
+    then points at the target); no check is made, so validate targets numerically first.  Not
+    defined on the hip axis (``atan2(0, 0)``).
 
     Parameters
     ----------
@@ -430,16 +480,8 @@ def leg_ik_air_casadi(robot: Robot, leg: int, branch: Branch = (1, 1)) -> ca.Fun
     phi = ca.SX.sym("phi")
     d = ca.DM(geo.R_P_E.T) @ (p - ca.DM(geo.hip_P))
     rho0 = ca.sqrt(d[0] ** 2 + d[1] ** 2)
-    u = hip * rho0 - geo.L2
-    w = d[2]
-    L3, Lb4 = geo.L3, geo.Lb4
-    s3 = ca.fmin(1, ca.fmax(-1, (u**2 + w**2 - L3**2 - Lb4**2) / (2 * L3 * Lb4)))
-    c3 = knee * ca.sqrt(1 - s3**2)
-    k1 = L3 + Lb4 * s3
-    k2 = Lb4 * c3
     t1 = ca.atan2(hip * d[1], -hip * d[0])
-    t2 = ca.atan2(k1 * w + k2 * u, k1 * u - k2 * w)
-    t3 = ca.atan2(s3, c3)
+    t2, t3 = planar_2r_ik(hip * rho0 - geo.L2, d[2], geo.L3, geo.Lb4, knee)
     return ca.Function(
         f"ik_air_leg{leg}", [p, phi], [ca.vertcat(t1, t2, t3, phi)], ["p_tip_P", "phi"], ["q"]
     )
@@ -1336,6 +1378,8 @@ __all__ = [
     "platform_ik_all",
     "platform_ik_position_all",
     "platform_ik_psi_all",
+    "planar_2r_ik",
+    "planar_2r_sin3",
     "platform_zyz",
     "wrap_angle",
 ]

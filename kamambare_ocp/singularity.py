@@ -261,10 +261,8 @@ def leg_singularity_measures(robot: Robot, leg: int, q_traj: np.ndarray) -> dict
 
     Parameters
     ----------
-    robot
-        The robot description.
-    leg
-        Leg number 1..4.
+    robot, leg
+        Robot description, leg 1..4.
     q_traj
         Joint trajectory (N, 4), rad (a single (4,) vector is accepted).
 

@@ -45,6 +45,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .ik import planar_2r_ik, planar_2r_sin3
 from .kinematics import LegKinematics, hip_position_in_platform
 from .robot import Robot
 
@@ -386,31 +387,42 @@ def leg_section_contains(
     """
     L2, L3, Lb4 = _leg_lengths(robot)
     rng = joint_ranges(robot, use_joint_limits)
-    dx = np.asarray(rho, dtype=float) - L2
-    dz = np.asarray(zeta, dtype=float)
-    s3 = (dx**2 + dz**2 - L3**2 - Lb4**2) / (2.0 * L3 * Lb4)
+    u = np.asarray(rho, dtype=float) - L2
+    w = np.asarray(zeta, dtype=float)
+    s3 = planar_2r_sin3(u, w, L3, Lb4)
     reach = (s3 >= -1.0 - tol) & (s3 <= 1.0 + tol)
-    a = np.arcsin(np.clip(s3, -1.0, 1.0))
-    ok = np.zeros(dx.shape, dtype=bool)
-    phi = np.arctan2(dz, dx)
-    for th3 in (a, math.pi - a):
-        delta = np.arctan2(-Lb4 * np.cos(th3), L3 + Lb4 * np.sin(th3))
-        ok |= reach & in_range(th3, rng[2], tol) & in_range(phi - delta, rng[1], tol)
+    ok = np.zeros(u.shape, dtype=bool)
+    for knee in (1, -1):
+        th2, th3 = planar_2r_ik(u, w, L3, Lb4, knee)
+        ok |= reach & in_range(th3, rng[2], tol) & in_range(th2, rng[1], tol)
     return ok
 
 
 def leg_section_ik(robot: Robot, rho: float, zeta: float) -> list[tuple[float, float]]:
-    """Closed-form ``(theta2, theta3)`` solutions (rad, unwrapped) reaching ``(rho, zeta)``."""
+    """Closed-form ``(theta2, theta3)`` solutions reaching the leg-plane point ``(rho, zeta)``.
+
+    Parameters
+    ----------
+    robot
+        The robot description.
+    rho, zeta
+        Leg-plane coordinates of the tip (m), see the module docstring.
+
+    Returns
+    -------
+    list of tuple
+        The knee branches ``cos(theta3) >= 0`` and ``<= 0`` (rad, in ``[-pi, pi]``) of
+        :func:`kamambare_ocp.ik.planar_2r_ik`; empty when the point is out of reach
+        (``|sin(theta3)| > 1 + 1e-12``).
+    """
     L2, L3, Lb4 = _leg_lengths(robot)
-    dx, dz = rho - L2, zeta
-    s3 = (dx**2 + dz**2 - L3**2 - Lb4**2) / (2.0 * L3 * Lb4)
-    if abs(s3) > 1.0 + 1e-12:
+    u = rho - L2
+    if abs(planar_2r_sin3(u, zeta, L3, Lb4)) > 1.0 + 1e-12:
         return []
-    a = math.asin(max(-1.0, min(1.0, s3)))
     out = []
-    for th3 in (a, math.pi - a):
-        delta = math.atan2(-Lb4 * math.cos(th3), L3 + Lb4 * math.sin(th3))
-        out.append((math.atan2(dz, dx) - delta, th3))
+    for knee in (1, -1):
+        th2, th3 = planar_2r_ik(u, zeta, L3, Lb4, knee)
+        out.append((float(th2), float(th3)))
     return out
 
 
@@ -596,7 +608,7 @@ class LegWorkspace:
             res = np.abs(np.linalg.norm(p - c, axis=1) - curve.radius)
         if curve.joint == "theta3" and abs(abs(curve.value) - math.pi / 2) < 1e-15:
             L2, L3, Lb4 = _leg_lengths(self.robot)
-            s3 = ((p[:, 0] - L2) ** 2 + p[:, 1] ** 2 - L3**2 - Lb4**2) / (2 * L3 * Lb4)
+            s3 = planar_2r_sin3(p[:, 0] - L2, p[:, 1], L3, Lb4)
             return np.maximum(res, np.abs(s3 - math.sin(curve.value)))
         idx = {"theta2": 0, "theta3": 1}[curve.joint]
         for i, (rho, zeta) in enumerate(p):
@@ -694,10 +706,8 @@ def compute_leg_workspace(
 
     Parameters
     ----------
-    robot
-        The robot description.
-    leg
-        Leg number 1..4.
+    robot, leg
+        Robot description, leg 1..4.
     resolution
         Largest spacing between consecutive boundary points, m (> 0).
     use_joint_limits
