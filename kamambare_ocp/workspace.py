@@ -208,6 +208,23 @@ def _bisect(
     return a
 
 
+def _true_runs(flag: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs of consecutive True entries of ``flag`` (n,) bool, as inclusive ``(i, j)``."""
+    n = len(flag)
+    runs = []
+    i = 0
+    while i < n:
+        if not flag[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and flag[j + 1]:
+            j += 1
+        runs.append((i, j))
+        i = j + 1
+    return runs
+
+
 def _extract(
     cands: list[_Candidate], inside: Predicate, resolution: float, domain: Predicate | None = None
 ) -> list[BoundaryCurve]:
@@ -219,18 +236,7 @@ def _extract(
             continue
         n = max(3, math.ceil((c.t1 - c.t0) * c.speed / resolution) + 1)
         t = np.linspace(c.t0, c.t1, n)
-        flag = _is_boundary(c, t, inside, domain)
-        runs = []
-        i = 0
-        while i < n:
-            if not flag[i]:
-                i += 1
-                continue
-            j = i
-            while j + 1 < n and flag[j + 1]:
-                j += 1
-            runs.append((i, j))
-            i = j + 1
+        runs = _true_runs(_is_boundary(c, t, inside, domain))
         starts = [(k, i) for k, (i, _) in enumerate(runs) if i > 0]
         ends = [(k, j) for k, (_, j) in enumerate(runs) if j < n - 1]
         cut_in = np.array([t[i] for _, i in starts] + [t[j] for _, j in ends])
@@ -250,6 +256,29 @@ def _extract(
                     BoundaryCurve(c.kind, c.joint, c.value, tt, c.fn(tt), c.center, c.radius)
                 )
     return out
+
+
+def _stack_curves(curves: list[BoundaryCurve]) -> tuple[np.ndarray, np.ndarray]:
+    """The points (M, 2) of all ``curves`` (section coordinates, m) and their curve index (M,)."""
+    if not curves:
+        return np.zeros((0, 2)), np.zeros(0, dtype=int)
+    pts = np.concatenate([c.points for c in curves])
+    ids = np.concatenate([np.full(len(c.points), i) for i, c in enumerate(curves)])
+    return pts, ids
+
+
+def _write_curves_csv(path: Path, curves: list[BoundaryCurve], cols: tuple[str, str]) -> Path:
+    """Write ``curves`` to the CSV file ``path``, a row a point; ``cols`` names the two section
+    coordinates (m).  Returns ``path``."""
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["curve", "kind", "joint", "joint_value_rad", "t_rad", *cols])
+        for i, c in enumerate(curves):
+            for t, (a, b) in zip(c.t, c.points, strict=True):
+                w.writerow(
+                    [i, c.kind, c.joint, f"{c.value:.12g}", f"{t:.12g}", f"{a:.12g}", f"{b:.12g}"]
+                )
+    return path
 
 
 def _circle_fn(center: np.ndarray, radius: float) -> Callable[[np.ndarray], np.ndarray]:
@@ -623,12 +652,7 @@ class LegWorkspace:
     # -- samples ----------------------------------------------------------------------------
     def boundary_points(self, folded: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """All boundary points (M, 2) and the index of their curve (M,)."""
-        curves = self.folded_curves if folded else self.section_curves
-        if not curves:
-            return np.zeros((0, 2)), np.zeros(0, dtype=int)
-        pts = np.concatenate([c.points for c in curves])
-        ids = np.concatenate([np.full(len(c.points), i) for i, c in enumerate(curves)])
-        return pts, ids
+        return _stack_curves(self.folded_curves if folded else self.section_curves)
 
     def surface_points(self, n_theta1: int = 49) -> np.ndarray:
         """Section boundary revolved over the theta1 range: (M, n_theta1, 3) in {P}, m.
@@ -678,24 +702,7 @@ class LegWorkspace:
             ("section", self.section_curves, ("rho_m", "zeta_m")),
             ("folded", self.folded_curves, ("r_m", "zeta_m")),
         ):
-            p = d / f"leg{self.leg}_{name}_boundary.csv"
-            with p.open("w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["curve", "kind", "joint", "joint_value_rad", "t_rad", *cols])
-                for i, c in enumerate(curves):
-                    for t, (a, b) in zip(c.t, c.points, strict=True):
-                        w.writerow(
-                            [
-                                i,
-                                c.kind,
-                                c.joint,
-                                f"{c.value:.12g}",
-                                f"{t:.12g}",
-                                f"{a:.12g}",
-                                f"{b:.12g}",
-                            ]
-                        )
-            paths.append(p)
+            paths.append(_write_curves_csv(d / f"leg{self.leg}_{name}_boundary.csv", curves, cols))
         return paths
 
 
@@ -1198,31 +1205,11 @@ class PlatformWorkspace:
             "resolution": np.array(self.resolution),
         }
         for leg, sec in self.leg_sections.items():
-            pts = np.concatenate([c.points for c in sec.curves]) if sec.curves else np.zeros((0, 2))
+            pts, ids = _stack_curves(sec.curves)
             arrays[f"leg{leg}_section_points"] = pts
-            arrays[f"leg{leg}_section_curve"] = (
-                np.concatenate([np.full(len(c.points), i) for i, c in enumerate(sec.curves)])
-                if sec.curves
-                else np.zeros(0, int)
-            )
+            arrays[f"leg{leg}_section_curve"] = ids
             p = d / f"platform_leg{leg}_section_boundary.csv"
-            with p.open("w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["curve", "kind", "joint", "joint_value_rad", "t_rad", "h_m", "z_rel_m"])
-                for i, c in enumerate(sec.curves):
-                    for t, (a, b) in zip(c.t, c.points, strict=True):
-                        w.writerow(
-                            [
-                                i,
-                                c.kind,
-                                c.joint,
-                                f"{c.value:.12g}",
-                                f"{t:.12g}",
-                                f"{a:.12g}",
-                                f"{b:.12g}",
-                            ]
-                        )
-            paths.append(p)
+            paths.append(_write_curves_csv(p, sec.curves, ("h_m", "z_rel_m")))
         rows = [
             (sl.z, i, c.kind, x, y)
             for sl in self.slices
@@ -1296,18 +1283,7 @@ def _closed_chain_curves(
                         robot, legs, footholds, z, uu, (bj, bk), asm, use_joint_limits
                     )
 
-                valid = cfg(u)[3]
-                runs = []
-                i = 0
-                while i < n:
-                    if not valid[i]:
-                        i += 1
-                        continue
-                    j = i
-                    while j + 1 < n and valid[j + 1]:
-                        j += 1
-                    runs.append((i, j))
-                    i = j + 1
+                runs = _true_runs(cfg(u)[3])
                 if not runs:
                     continue
                 # a run that wraps through u = +-pi is joined with the first one
