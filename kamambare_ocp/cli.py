@@ -85,6 +85,7 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
     path = save_result(result, out, force=args.force, plots=not args.no_plots)
     s = result.summary
     tr = s["transcription"]
+    t0, t1 = s["collocation_error_detail"]["worst_interval_time_s"]
     lines = [
         f"stage          {s['stage']} ({tr['method']}, N = {tr['intervals']})",
         f"status         {s['status']} after {s['iterations']} iterations",
@@ -92,7 +93,7 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         f"solve {s['solve_time_s']:.2f} s",
         f"objective      {s['objective_name']} = {s['objective']:.6g} J",
         f"violation      {s['max_constraint_violation']:.2e} "
-        f"(collocation error {s['collocation_error_estimate']:.2e})",
+        f"(collocation error {s['collocation_error_estimate']:.2e}, worst on {t0:.3g}-{t1:.3g} s)",
     ]
     if s.get("saving_vs_baseline"):
         sv = s["saving_vs_baseline"]

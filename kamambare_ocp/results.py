@@ -27,7 +27,7 @@ from .errors import InputError
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages.base import StageOCP, holding_currents, make_ocp, simulate_columns
-from .transcription import Solution, collocation_error
+from .transcription import Solution, collocation_errors
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -156,6 +156,7 @@ def summarize(
     """The content of ``summary.json``."""
     problem = ocp.problem
     energies = ocp.energies(sol)
+    col_err = collocation_errors(ocp.dae, sol)
     summary: dict[str, Any] = {
         "name": problem.name,
         "stage": problem.stage,
@@ -170,7 +171,8 @@ def summarize(
         "motors": _limits_report(ocp, columns),
         "max_constraint_violation": sol.max_constraint_violation,
         "max_scaled_defect": sol.max_defect,
-        "collocation_error_estimate": collocation_error(ocp.dae, sol),
+        "collocation_error_estimate": col_err.max,
+        "collocation_error_detail": col_err.as_dict(),
         "transcription": {
             "method": ocp.grid.method,
             "degree": ocp.grid.degree,

@@ -797,40 +797,6 @@ def interpolate_guess(sol: Solution | Guess, source: Grid, target: Grid) -> Gues
     return Guess(*out)
 
 
-def collocation_error(dae: DAE, sol: Solution, checks: int = 4) -> float:
-    """Estimate of the collocation error: the ODE residual between the points.
-
-    In each interval, states, algebraics and controls are interpolated by the Lagrange polynomial
-    through the interval's points; the residual ``E x' - f`` is evaluated at ``checks`` interior
-    Gauss points and integrated.  Returns the largest integral over intervals, each state scaled
-    by its ``x_scale`` (dimensionless).
-    """
-    g = sol.grid
-    h = g.duration / g.intervals
-    s_chk = np.array(ca.collocation_points(checks, "legendre"))
-    wq = np.polynomial.legendre.leggauss(checks)[1] / 2
-    B = lagrange_basis(g.tau, s_chk)
-    Bd = lagrange_basis_derivative(g.tau, s_chk)
-    worst = 0.0
-    f = dae.ode
-    for k in range(g.intervals):
-        idx = g.interval_points(k)
-        xk, zk, uk = sol.x[:, idx], sol.z[:, idx], sol.u[:, idx]
-        xi = xk @ B.T
-        xdi = xk @ Bd.T / h
-        zi = zk @ B.T
-        ui = uk @ B.T
-        tot = np.zeros(dae.nx)
-        for c in range(checks):
-            s = (k + s_chk[c]) * h / g.duration
-            fv = np.array(f(xi[:, c], zi[:, c], ui[:, c], s)).ravel()
-            r = dae.mass_diag * xdi[:, c] - fv
-            tot += np.abs(r) * wq[c] * h
-        scale = np.maximum(dae.mass_diag * dae.x_scale, h * dae.ode_scale)
-        worst = max(worst, float(np.max(tot / scale)))
-    return worst
-
-
 def lagrange_basis_derivative(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
     """``B[i, j] = l_j'(s_i)`` for the Lagrange basis on ``tau``."""
     B = np.zeros((len(s), len(tau)))
@@ -843,14 +809,261 @@ def lagrange_basis_derivative(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
     return B
 
 
+def _error_bases(grid: Grid, s: np.ndarray) -> dict[str, np.ndarray]:
+    """Weights of one interval's point values (columns: its ``m + 1`` points) at the interval
+    fractions ``s``, for the continuous trajectory of :func:`collocation_errors`.
+
+    ``x(s) = X @ bx.T + (h F / E) @ bf.T`` and ``E x'(s) = E X @ bdx.T / h + F @ bdf.T`` for the
+    rows with ``E > 0`` (``X``, ``F``: states and dynamics at the points); ``x_alg(s) = X @ bl.T``
+    for rows with ``E = 0`` (their ``E x'`` is zero); ``z(s), u(s) = Z @ bzu.T``.
+    """
+    tau = grid.tau
+    n, m = len(s), grid.per_interval
+    zero = np.zeros((n, m + 1))
+    bl = lagrange_basis(tau, s)
+    if grid.method == "radau":
+        bzu = np.zeros((n, m + 1))
+        bzu[:, 1:] = lagrange_basis(tau[1:], s)  # the collocation points only
+        return {
+            "bx": bl,
+            "bdx": lagrange_basis_derivative(tau, s),
+            "bf": zero,
+            "bdf": zero,
+            "bl": bl,
+            "bzu": bzu,
+        }
+    if grid.method == "hermite_simpson":
+        # cubic Hermite through (x, f / E) at both ends; columns (start, midpoint, end)
+        nil = np.zeros(n)
+        bx = np.column_stack([2 * s**3 - 3 * s**2 + 1, nil, -2 * s**3 + 3 * s**2])
+        bdx = np.column_stack([6 * s**2 - 6 * s, nil, -6 * s**2 + 6 * s])
+        bf = np.column_stack([s**3 - 2 * s**2 + s, nil, s**3 - s**2])
+        bdf = np.column_stack([3 * s**2 - 4 * s + 1, nil, 3 * s**2 - 2 * s])
+        return {"bx": bx, "bdx": bdx, "bf": bf, "bdf": bdf, "bl": bl, "bzu": bl}
+    # trapezoidal: x' linear between f_k / E and f_k+1 / E, x(0) = x_k
+    bx = np.column_stack([np.ones(n), np.zeros(n)])
+    bf = np.column_stack([s - s**2 / 2, s**2 / 2])
+    bdf = np.column_stack([1 - s, s])
+    return {"bx": bx, "bdx": zero, "bf": bf, "bdf": bdf, "bl": bl, "bzu": bl}
+
+
+@dataclass(frozen=True)
+class CollocationErrors:
+    """Per-interval collocation error estimates of a solution (see :func:`collocation_errors`).
+
+    ``ode[i, k]``: the integrated, scaled ODE residual of state row ``i`` on interval ``k``;
+    ``alg[j, k]``: the largest scaled algebraic residual of row ``j`` on interval ``k``.
+    Both are dimensionless.
+    """
+
+    grid: Grid
+    x_names: tuple[str, ...]
+    ode: np.ndarray  # (nx, N)
+    alg: np.ndarray  # (ng, N)
+
+    @property
+    def ode_per_interval(self) -> np.ndarray:
+        """(N,) largest ODE error over the state rows."""
+        return self.ode.max(axis=0, initial=0.0)
+
+    @property
+    def alg_per_interval(self) -> np.ndarray:
+        """(N,) largest algebraic residual over the algebraic rows."""
+        return self.alg.max(axis=0, initial=0.0)
+
+    @property
+    def per_interval(self) -> np.ndarray:
+        """(N,) the larger of the two, per interval."""
+        return np.maximum(self.ode_per_interval, self.alg_per_interval)
+
+    @property
+    def max(self) -> float:
+        """The estimate: the largest per-interval value."""
+        return float(self.per_interval.max(initial=0.0))
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary: both maxima, where they occur, the per-interval maxima."""
+        h = self.grid.duration / self.grid.intervals
+        out: dict[str, Any] = {
+            "definition": (
+                "per interval, (int |E x' - f| dt + E |state gap|) / max(E x_scale, h ode_scale)"
+                " (state rows) and max |g| / alg_scale (algebraic rows) between the collocation "
+                "points, on the scheme's own trajectory, z and u through the collocation points "
+                "only (kamambare_ocp.transcription.collocation_errors)"
+            ),
+            "max": self.max,
+            "worst_interval": int(np.argmax(self.per_interval)),
+        }
+        k = out["worst_interval"]
+        out["worst_interval_time_s"] = [k * h, (k + 1) * h]
+        for key, arr, names in (
+            ("ode", self.ode, self.x_names),
+            ("algebraic", self.alg, tuple(f"alg[{j}]" for j in range(self.alg.shape[0]))),
+        ):
+            if arr.size:
+                i, kk = np.unravel_index(int(np.argmax(arr)), arr.shape)
+                out[key] = {"max": float(arr[i, kk]), "row": names[i], "interval": int(kk)}
+            else:
+                out[key] = {"max": 0.0, "row": None, "interval": None}
+        out["per_interval_max"] = [float(v) for v in self.per_interval]
+        return out
+
+
+def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationErrors:
+    """Per-interval estimates of the discretisation error of a collocation solution.
+
+    The continuous trajectory
+        On interval ``k`` (length ``h``) the solution is the scheme's own trajectory:
+
+        * ``x_k(t)``, the scheme's state polynomial: Radau, the degree-d Lagrange polynomial
+          through the interval's start point and its d collocation points; Hermite-Simpson, the
+          cubic Hermite polynomial through ``(x, f/E)`` at both ends (it passes through the
+          midpoint where the defects hold); trapezoidal, the quadratic with ``x(t_k) = x_k`` and
+          ``x'`` linear between ``f_k/E`` and ``f_k+1/E`` (it ends at ``x_k+1``).  Rows with
+          ``E = 0`` (Hermite-Simpson, trapezoidal) use the Lagrange polynomial through the points.
+        * ``z_k(t), u_k(t)``, the polynomial through the points where the scheme evaluates the
+          dynamics of that interval: Radau, its d collocation points only (degree d - 1).  The
+          start point is *not* one: its ``z, u`` are the previous interval's last collocation
+          point, and at ``t = 0`` they enter no collocation equation at all (only boundary
+          conditions), so a polynomial through it measures that kink, not the error.
+          Hermite-Simpson: the quadratic through start, midpoint and end; trapezoidal: linear.
+
+    The residuals and the measure
+        ``r(t) = E x_k'(t) - f(x_k, z_k, u_k, t/t_f)`` (zero at the collocation points) and
+        ``a(t) = g(x_k, z_k, u_k, t/t_f)``.  For state row ``i`` and algebraic row ``j``::
+
+            ode[i, k] = (int_k |r_i(t)| dt + E_i gap_i) / max(E_i x_scale_i, h ode_scale_i)
+            alg[j, k] = max over interval k of |a_j(t)| / alg_scale_j
+
+        dimensionless, in the row scaling of the NLP's defects and algebraic constraints.
+        ``gap`` is the largest ``|x_k(t_p) - x_p|`` over the interval's stored points: zero for
+        Radau (its polynomial interpolates them), the state defect at the midpoint
+        (Hermite-Simpson) or the end (trapezoidal) otherwise -- at the solver's tolerance after
+        a converged solve, but a stored state the trajectory misses is not left unseen.
+        ``x_k`` solves ``E x' = f(x, z_k, u_k) + r`` exactly, so the ODE driven by ``z_k, u_k``
+        from ``x_k(t_k)`` stays within ``int |r| dt / E`` of ``x_k`` on the interval (to leading
+        order in h): where ``E x_scale >= h ode_scale`` (positions and rates), ``ode`` is that
+        absolute local state error in units of ``x_scale`` -- Betts' relative local error with
+        the designer's scales instead of ``1 + max|x|``.  On fast rows (``E x_scale <
+        h ode_scale``, e.g. motor currents with ``L/R << h``) the row relaxes within the
+        interval, the error is ~ ``|r| / (df/dx)`` instead, and ``ode`` is the interval mean of
+        ``|r| / ode_scale``.  An algebraic residual is not integrated: it maps pointwise to an
+        error in ``z``.
+
+    Orders
+        For a smooth solution, ``E x_k'`` is a polynomial of degree q - 1 that equals ``f``
+        along the trajectory at q points and ``z_k, u_k`` interpolate at q points, so ``r`` and
+        ``a`` are interpolation errors, O(h^q) pointwise, with q = d (Radau of degree d), 3
+        (Hermite-Simpson), 2 (trapezoidal); hence ``ode = O(h^(q+1))`` (Radau-3: h^4) and
+        ``alg = O(h^q)`` (Radau-3: h^3).  These are the errors of the trajectory *between* the
+        points (what a simulation with the interpolated controls sees), lower than the
+        superconvergent node orders (2d - 1, 4, 2).
+
+    Evaluation
+        ``checks`` Gauss-Legendre points on each sub-interval between consecutive zeros of
+        ``r`` (Radau ``[0, tau_1], ..., [tau_d-1, 1]``; Hermite-Simpson ``[0, 1/2], [1/2, 1]``;
+        trapezoidal ``[0, 1]``), where ``|r|`` is smooth, so its quadrature is accurate; the
+        algebraic maximum is over the same points, all strictly between the collocation points.
+        One mapped evaluation of ``f`` and ``g`` over all of them.
+    """
+    g = sol.grid
+    xi, wi = np.polynomial.legendre.leggauss(checks)
+    br = g.tau  # 0 and the zeros of r: Radau's collocation points; 0, 1/2, 1; 0, 1
+    a, b = br[:-1, None], br[1:, None]
+    s_chk = (a + (b - a) * (xi[None, :] + 1) / 2).ravel()
+    w_chk = ((b - a) * wi[None, :] / 2).ravel()  # sums to 1
+    r, res_alg = collocation_residuals(dae, sol, s_chk)
+    h = g.duration / g.intervals
+    dscale = np.maximum(np.asarray(dae.mass_diag, float) * dae.x_scale, h * dae.ode_scale)
+    ode = h * (np.abs(r) @ w_chk) / dscale[:, None]
+    # stored states the trajectory does not pass through (HS: midpoint, trapezoidal: end)
+    N, m = g.intervals, g.per_interval
+    x_pts = _trajectory(dae, sol, g.tau)[0].reshape(dae.nx, N, m + 1)
+    idx = np.arange(N)[:, None] * m + np.arange(m + 1)[None, :]
+    gap = np.abs(x_pts - np.asarray(sol.x, float)[:, idx]).max(axis=2)
+    ode += np.asarray(dae.mass_diag, float)[:, None] * gap / dscale[:, None]
+    ascale = np.asarray(dae.alg_scale, float)[:, None, None]
+    alg = (np.abs(res_alg) / ascale).max(axis=2, initial=0.0)
+    return CollocationErrors(g, tuple(dae.x_names), ode, alg)
+
+
+def _trajectory(
+    dae: DAE, sol: Solution, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The scheme's trajectory of :func:`collocation_errors` at the fractions ``s`` of every
+    interval: ``x``, ``E x'``, ``z``, ``u`` (n, N * len(s)), interval-major, and ``t / t_f``."""
+    g = sol.grid
+    N, m, h, nc = g.intervals, g.per_interval, g.duration / g.intervals, len(s)
+    nx = dae.nx
+    B = _error_bases(g, s)
+    E = np.asarray(dae.mass_diag, float)
+    diff = E > 0
+    Es = np.where(diff, E, 1.0)
+    idx = np.arange(N)[:, None] * m + np.arange(m + 1)[None, :]  # (N, m + 1) point indices
+
+    def on_intervals(arr: np.ndarray, basis: np.ndarray) -> np.ndarray:
+        """(n, N * nc) values at the fractions ``s`` of every interval, interval-major."""
+        return np.einsum("anj,cj->anc", arr[:, idx], basis).reshape(arr.shape[0], N * nc)
+
+    x, z, u = (np.asarray(v, float) for v in (sol.x, sol.z, sol.u))
+    if np.any(B["bf"]) or np.any(B["bdf"]):
+        S_pts = (g.t / g.duration)[None, :]
+        F_pts = np.asarray(dae.ode.map(g.points)(x, z, u, S_pts), float).reshape(nx, g.points)
+    else:
+        F_pts = np.zeros_like(x)
+    Xc = on_intervals(x, B["bx"]) + h * on_intervals(F_pts / Es[:, None], B["bf"])
+    Xc = np.where(diff[:, None], Xc, on_intervals(x, B["bl"]))
+    EXd = E[:, None] * on_intervals(x, B["bdx"]) / h + on_intervals(F_pts, B["bdf"])
+    EXd = np.where(diff[:, None], EXd, 0.0)
+    Zc, Uc = on_intervals(z, B["bzu"]), on_intervals(u, B["bzu"])
+    Sc = ((np.arange(N)[:, None] + s[None, :]) * h / g.duration).reshape(1, N * nc)
+    return Xc, EXd, Zc, Uc, Sc
+
+
+def collocation_residuals(dae: DAE, sol: Solution, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals of the scheme's own trajectory at interval fractions ``s`` (in [0, 1]).
+
+    Returns ``r`` (nx, N, len(s)), ``E x_k' - f(x_k, z_k, u_k)`` in the units of ``f``, and
+    ``a`` (ng, N, len(s)), ``g(x_k, z_k, u_k)``, unscaled, on every interval ``k``; the
+    trajectory ``x_k, z_k, u_k`` is the one defined in :func:`collocation_errors`.  Both vanish
+    (to the solver's tolerance) at the collocation points.
+    """
+    s = np.asarray(s, float).ravel()
+    N, nc = sol.grid.intervals, len(s)
+    Xc, EXd, Zc, Uc, Sc = _trajectory(dae, sol, s)
+    n_all = N * nc
+    Fc = np.asarray(dae.ode.map(n_all)(Xc, Zc, Uc, Sc), float).reshape(dae.nx, n_all)
+    Gc = np.asarray(dae.alg.map(n_all)(Xc, Zc, Uc, Sc), float)
+    ng = dae.alg.size1_out(0)
+    return (EXd - Fc).reshape(dae.nx, N, nc), Gc.reshape(ng, N, nc)
+
+
+def collocation_error(dae: DAE, sol: Solution, checks: int = 4) -> float:
+    """The collocation error estimate of a solution: the largest per-interval value of
+    :func:`collocation_errors` (its ``max``), dimensionless.
+
+    That is the larger of (a) the ODE residual ``E x' - f`` of the scheme's own trajectory,
+    integrated over each interval and divided by ``max(E x_scale, h ode_scale)`` -- for position
+    and rate rows the local state error bound in units of ``x_scale`` -- and (b) the algebraic
+    residual ``|g|`` between the collocation points over ``alg_scale``; z and u are interpolated
+    through the collocation points only (for Radau not through an interval's start point).
+    Expected orders for smooth solutions: (a) h^(q+1), (b) h^q with q = d (Radau), 3
+    (Hermite-Simpson), 2 (trapezoidal).
+    """
+    return collocation_errors(dae, sol, checks).max
+
+
 __all__ = [
     "DAE",
     "Boundary",
+    "CollocationErrors",
     "CollocationNLP",
     "Grid",
     "Guess",
     "Solution",
     "collocation_error",
+    "collocation_errors",
+    "collocation_residuals",
     "interpolate_guess",
     "lagrange_basis",
     "make_grid",
