@@ -1015,7 +1015,7 @@ def leg_ik_clinging(
     Parameters
     ----------
     robot, leg, T_O_P, p_A, yaw_A, tol
-        As in :func:`leg_ik_clinging_all`.
+        The foothold problem and the reach slack of :func:`leg_ik_clinging_all`.
     branch
         ``(hip, knee)``, or ``None`` for the within-limits branch with the smallest tibia tilt.
     max_tibia_tilt
@@ -1055,7 +1055,7 @@ class NumericalIKResult:
     Attributes
     ----------
     q
-        ``(4,)`` joint angles (rad).
+        ``(4,)`` joint angles (rad) at the end of the returned run.
     residual
         Euclidean norm of the weighted residual vector at ``q``.
     position_error
