@@ -61,6 +61,12 @@ from kamambare_ocp.robot import Robot
 LINK_OF_BODY_AIR = {1: "L2", 2: "L3", 3: "L4", 4: "L5"}  # body after joint j (platform -> gripper)
 LINK_OF_BODY_CLINGING = {4: "L4", 3: "L3", 2: "L2"}  # body after joint j (surface -> platform)
 
+#: The legs the reference comparisons run on.
+LEGS = (1, 2, 3, 4)
+#: Largest disagreement with the reference a comparison accepts (relative for dynamics, m or
+#: m/rad for kinematics).
+TOL = 1e-9
+
 
 # --------------------------------------------------------------------------- plain NumPy SE(3)
 def rx(a: float) -> np.ndarray:
@@ -291,6 +297,8 @@ def frame_T(model: pin.Model, data: pin.Data, name: str) -> np.ndarray:
 
 
 __all__ = [
+    "LEGS",
+    "TOL",
     "T_P_E",
     "air_model",
     "air_model_free_flyer",

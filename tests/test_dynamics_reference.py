@@ -11,18 +11,11 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from pinocchio_reference import (
-    air_model,
-    air_model_free_flyer,
-    clinging_model,
-    frame_T,
-)
+from pinocchio_reference import LEGS, TOL, air_model, air_model_free_flyer, clinging_model, frame_T
 
-from kamambare_ocp.dynamics import LegDynamics, clinging_chain, rnea
+from kamambare_ocp.dynamics import LegDynamics, SerialChain, clinging_chain, rnea
 
 N_SAMPLES = 200
-TOL = 1e-9
-LEGS = (1, 2, 3, 4)
 
 
 def _np(x) -> np.ndarray:
@@ -47,9 +40,54 @@ def _scale(x: np.ndarray) -> float:
     return max(1.0, float(np.abs(x).max()))
 
 
+def _rnea_function(chain: SerialChain, name: str) -> ca.Function:
+    """``(q, qd, qdd, g, w) -> (tau, base force, base moment)``: :func:`rnea` on ``chain`` at
+    rest (base fixed) with gravity ``g`` and the wrench ``w = [f; n]`` at the chain's tip."""
+    s = {k: ca.SX.sym(k, 4) for k in ("q", "qd", "qdd")}
+    g_s, w_s = ca.SX.sym("g", 3), ca.SX.sym("w", 6)
+    z = ca.SX.zeros(3)
+    out = rnea(chain, s["q"], s["qd"], s["qdd"], z, z, z, z, g_s, tip_wrench=w_s)
+    return ca.Function(name, [s["q"], s["qd"], s["qdd"], g_s, w_s], list(out))
+
+
+def _pin_rnea_with_wrench(
+    model: pin.Model,
+    data: pin.Data,
+    frame: pin.Frame,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    w: np.ndarray,
+) -> tuple[np.ndarray, pin.Force]:
+    """pin.rnea with the wrench ``w = [f; n]`` (6,) exerted at ``frame`` (in its axes), and the
+    wrench joint 1 transmits to its body, in the frame of joint 1's parent."""
+    fext = pin.StdVec_Force()
+    for _j in range(model.njoints):
+        fext.append(pin.Force.Zero())
+    fext[frame.parentJoint] = frame.placement.act(pin.Force(w[:3], w[3:]))
+    ref = pin.rnea(model, data, q, qd, qdd, fext)
+    return ref, data.liMi[1].act(data.f[1])
+
+
+def _base_error(f_o: np.ndarray, n_o: np.ndarray, base: pin.Force) -> float:
+    """Relative error of our base force and moment against the wrench Pinocchio transmits."""
+    return max(
+        np.abs(f_o - base.linear).max() / _scale(base.linear),
+        np.abs(n_o - base.angular).max() / _scale(base.angular),
+    )
+
+
 @pytest.fixture(scope="module")
 def leg_dynamics(robot):
     return {leg: LegDynamics(robot, leg) for leg in LEGS}
+
+
+@pytest.fixture
+def air(robot, leg_dynamics, leg) -> tuple[LegDynamics, pin.Model, pin.Data]:
+    """The parametrised ``leg`` on a fixed platform: our LegDynamics, and Pinocchio's air model
+    with its data."""
+    model = air_model(robot, leg)
+    return leg_dynamics[leg], model, model.createData()
 
 
 # ------------------------------------------------------------------------------ reference checks
@@ -76,11 +114,9 @@ def test_reference_mass_data(robot, rng, leg):
 
 # ------------------------------------------------------------------------------ fixed platform
 @pytest.mark.parametrize("leg", LEGS)
-def test_inverse_dynamics_matches_pin_rnea(robot, rng, record_error, leg_dynamics, leg):
+def test_inverse_dynamics_matches_pin_rnea(rng, record_error, air):
     """inverse_dynamics (fixed platform, gravity in {P}) and bias vs pin.rnea."""
-    dyn = leg_dynamics[leg]
-    model = air_model(robot, leg)
-    data = model.createData()
+    dyn, model, data = air
     err = err_b = 0.0
     for _ in range(N_SAMPLES):
         q, qd, qdd, g = _sample(rng)
@@ -89,37 +125,29 @@ def test_inverse_dynamics_matches_pin_rnea(robot, rng, record_error, leg_dynamic
         err = max(err, np.abs(_np(dyn.inverse_dynamics(q, qd, qdd, g)) - ref).max() / _scale(ref))
         nle = pin.rnea(model, data, q, qd, np.zeros(4))
         err_b = max(err_b, np.abs(_np(dyn.bias(q, qd, g)) - nle).max() / _scale(nle))
-    record_error("dynamics: inverse_dynamics vs rnea (rel)", err)
-    record_error("dynamics: bias vs rnea(qdd=0) (rel)", err_b)
-    assert err < TOL
-    assert err_b < TOL
+    assert record_error("dynamics: inverse_dynamics vs rnea (rel)", err) < TOL
+    assert record_error("dynamics: bias vs rnea(qdd=0) (rel)", err_b) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
-def test_mass_matrix_matches_pin_crba(robot, rng, record_error, leg_dynamics, leg):
+def test_mass_matrix_matches_pin_crba(rng, record_error, air):
     """mass_matrix vs pin.crba (upper triangle symmetrised); M is symmetric positive definite."""
-    dyn = leg_dynamics[leg]
-    model = air_model(robot, leg)
-    data = model.createData()
+    dyn, model, data = air
     err = 0.0
-    for _ in range(N_SAMPLES):
-        q = rng.uniform(-np.pi, np.pi, 4)
+    for q in rng.uniform(-np.pi, np.pi, (N_SAMPLES, 4)):
         Mp = pin.crba(model, data, q)
         Mp = np.triu(Mp) + np.triu(Mp, 1).T
         M = np.array(dyn.mass_matrix(q), dtype=float)
         err = max(err, np.abs(M - Mp).max() / _scale(Mp))
         np.testing.assert_allclose(M, M.T, atol=1e-14)
         assert np.linalg.eigvalsh(M).min() > 0
-    record_error("dynamics: mass_matrix vs crba (rel)", err)
-    assert err < TOL
+    assert record_error("dynamics: mass_matrix vs crba (rel)", err) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
-def test_forward_dynamics_matches_pin_aba(robot, rng, record_error, leg_dynamics, leg):
+def test_forward_dynamics_matches_pin_aba(rng, record_error, air):
     """forward_dynamics vs pin.aba at random torques (and rnea o aba = identity)."""
-    dyn = leg_dynamics[leg]
-    model = air_model(robot, leg)
-    data = model.createData()
+    dyn, model, data = air
     err = 0.0
     for _ in range(N_SAMPLES):
         q, qd, _, g = _sample(rng)
@@ -131,45 +159,27 @@ def test_forward_dynamics_matches_pin_aba(robot, rng, record_error, leg_dynamics
         np.testing.assert_allclose(
             _np(dyn.inverse_dynamics(q, qd, ours, g)), tau, atol=1e-9 * _scale(tau)
         )
-    record_error("dynamics: forward_dynamics vs aba (rel)", err)
-    assert err < TOL
+    assert record_error("dynamics: forward_dynamics vs aba (rel)", err) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
-def test_tip_wrench_and_base_reaction_fixed_platform(robot, rng, record_error, leg_dynamics, leg):
+def test_tip_wrench_and_base_reaction_fixed_platform(rng, record_error, air):
     """rnea on the air chain with an external wrench at the tip A vs pin.rnea with fext, and the
     reported base force/moment vs the wrench Pinocchio transmits through joint 1 (data.f[1])."""
-    dyn = leg_dynamics[leg]
-    s = {k: ca.SX.sym(k, 4) for k in ("q", "qd", "qdd")}
-    g_s, w_s = ca.SX.sym("g", 3), ca.SX.sym("w", 6)
-    z = ca.SX.zeros(3)
-    tau, fb, nb = rnea(dyn.chain, s["q"], s["qd"], s["qdd"], z, z, z, z, g_s, tip_wrench=w_s)
-    f = ca.Function("rnea_tip", [s["q"], s["qd"], s["qdd"], g_s, w_s], [tau, fb, nb])
-    model = air_model(robot, leg)
-    data = model.createData()
+    dyn, model, data = air
+    f = _rnea_function(dyn.chain, "rnea_tip")
     frame_A = model.frames[model.getFrameId("A")]
     err_t = err_b = 0.0
     for _ in range(N_SAMPLES):
         q, qd, qdd, g = _sample(rng)
         w = rng.normal(scale=5.0, size=6)
         _set_gravity(model, g)
-        fext = pin.StdVec_Force()
-        for _j in range(model.njoints):
-            fext.append(pin.Force.Zero())
-        fext[frame_A.parentJoint] = frame_A.placement.act(pin.Force(w[:3], w[3:]))
-        ref = pin.rnea(model, data, q, qd, qdd, fext)
-        base = data.liMi[1].act(data.f[1])
+        ref, base = _pin_rnea_with_wrench(model, data, frame_A, q, qd, qdd, w)
         t_o, f_o, n_o = (_np(x) for x in f(q, qd, qdd, g, w))
         err_t = max(err_t, np.abs(t_o - ref).max() / _scale(ref))
-        err_b = max(
-            err_b,
-            np.abs(f_o - base.linear).max() / _scale(base.linear),
-            np.abs(n_o - base.angular).max() / _scale(base.angular),
-        )
-    record_error("dynamics: air rnea with tip wrench (rel)", err_t)
-    record_error("dynamics: air base reaction, fixed platform (rel)", err_b)
-    assert err_t < TOL
-    assert err_b < TOL
+        err_b = max(err_b, _base_error(f_o, n_o, base))
+    assert record_error("dynamics: air rnea with tip wrench (rel)", err_t) < TOL
+    assert record_error("dynamics: air base reaction, fixed platform (rel)", err_b) < TOL
 
 
 # ------------------------------------------------------------------------------ moving platform
@@ -214,12 +224,9 @@ def test_moving_base_matches_free_flyer_rnea(
         err_f = max(err_f, np.abs(fb - ref[:3]).max() / _scale(ref[:3]))
         err_n = max(err_n, np.abs(nb - ref[3:6]).max() / _scale(ref[3:6]))
     tag = "massive" if platform_mass else "massless"
-    record_error(f"dynamics: moving-base tau vs free-flyer ({tag}, rel)", err_t)
-    record_error(f"dynamics: base force vs free-flyer ({tag}, rel)", err_f)
-    record_error(f"dynamics: base moment vs free-flyer ({tag}, rel)", err_n)
-    assert err_t < TOL
-    assert err_f < TOL
-    assert err_n < TOL
+    assert record_error(f"dynamics: moving-base tau vs free-flyer ({tag}, rel)", err_t) < TOL
+    assert record_error(f"dynamics: base force vs free-flyer ({tag}, rel)", err_f) < TOL
+    assert record_error(f"dynamics: base moment vs free-flyer ({tag}, rel)", err_n) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
@@ -244,12 +251,7 @@ def test_clinging_chain_matches_pin_rnea(robot, rng, record_error, leg):
     """clinging_chain through rnea (gripper fixed on the surface, gravity in G, a wrench on the
     hip body at P exerted by the platform) vs pin.rnea on the clinging model, q = [t4, t3, t2, t1];
     the base force/moment vs the wrench Pinocchio transmits through joint 4."""
-    chain = clinging_chain(robot, leg)
-    s = {k: ca.SX.sym(k, 4) for k in ("q", "qd", "qdd")}
-    g_s, w_s = ca.SX.sym("g", 3), ca.SX.sym("w", 6)
-    z = ca.SX.zeros(3)
-    out = rnea(chain, s["q"], s["qd"], s["qdd"], z, z, z, z, g_s, tip_wrench=w_s)
-    f = ca.Function("rnea_cling", [s["q"], s["qd"], s["qdd"], g_s, w_s], list(out))
+    f = _rnea_function(clinging_chain(robot, leg), "rnea_cling")
     model = clinging_model(robot, leg)
     data = model.createData()
     frame_P = model.frames[model.getFrameId("P")]
@@ -258,19 +260,10 @@ def test_clinging_chain_matches_pin_rnea(robot, rng, record_error, leg):
         q, qd, qdd, g = _sample(rng)
         w = rng.normal(scale=5.0, size=6) if k % 2 else np.zeros(6)
         _set_gravity(model, g)
-        fext = pin.StdVec_Force()
-        for _j in range(model.njoints):
-            fext.append(pin.Force.Zero())
-        fext[frame_P.parentJoint] = frame_P.placement.act(pin.Force(w[:3], w[3:]))
-        ref = pin.rnea(model, data, q, qd, qdd, fext)
-        base = data.liMi[1].act(data.f[1])
+        ref, base = _pin_rnea_with_wrench(model, data, frame_P, q, qd, qdd, w)
         t_o, f_o, n_o = (_np(x) for x in f(q, qd, qdd, g, w))
         err_t = max(err_t, np.abs(t_o - ref).max() / _scale(ref))
-        err_b = max(
-            err_b,
-            np.abs(f_o - base.linear).max() / _scale(base.linear),
-            np.abs(n_o - base.angular).max() / _scale(base.angular),
-        )
+        err_b = max(err_b, _base_error(f_o, n_o, base))
         if k < 50:
             Mp = pin.crba(model, data, q)
             Mp = np.triu(Mp) + np.triu(Mp, 1).T
@@ -278,9 +271,6 @@ def test_clinging_chain_matches_pin_rnea(robot, rng, record_error, leg):
                 [_np(f(q, np.zeros(4), e, np.zeros(3), np.zeros(6))[0]) for e in np.eye(4)]
             )
             err_m = max(err_m, np.abs(M - Mp).max() / _scale(Mp))
-    record_error("dynamics: clinging rnea vs pin.rnea (rel)", err_t)
-    record_error("dynamics: clinging base reaction (rel)", err_b)
-    record_error("dynamics: clinging mass matrix vs crba (rel)", err_m)
-    assert err_t < TOL
-    assert err_b < TOL
-    assert err_m < TOL
+    assert record_error("dynamics: clinging rnea vs pin.rnea (rel)", err_t) < TOL
+    assert record_error("dynamics: clinging base reaction (rel)", err_b) < TOL
+    assert record_error("dynamics: clinging mass matrix vs crba (rel)", err_m) < TOL

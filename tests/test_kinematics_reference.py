@@ -10,22 +10,12 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from pinocchio_reference import (
-    air_model,
-    clinging_model,
-    frame_T,
-    inv,
-    rows,
-    rz,
-    tr,
-)
+from pinocchio_reference import LEGS, TOL, air_model, clinging_model, frame_T, inv, rows, rz, tr
 
 from kamambare_ocp.dynamics import air_chain, clinging_chain, forward_kinematics_chain
 from kamambare_ocp.kinematics import LegKinematics, hip_position_in_platform
 
 N_SAMPLES = 300
-TOL = 1e-9
-LEGS = (1, 2, 3, 4)
 
 
 def _all_configs(robot, rng: np.random.Generator, n: int = N_SAMPLES) -> np.ndarray:
@@ -81,8 +71,7 @@ def test_air_frames_match_pinocchio(robot, rng, record_error, frames_fun, leg):
             np.abs(p_j2.ravel() - ref["D"][:3, 3]).max(),
             np.abs(p_hip.ravel() - ref["E"][:3, 3]).max(),
         )
-    record_error("kinematics: air frames E..A (m)", err)
-    assert err < TOL
+    assert record_error("kinematics: air frames E..A (m)", err) < TOL
 
 
 def test_air_hips_on_square_corners(robot):
@@ -115,8 +104,7 @@ def test_air_chain_frames_match_pinocchio(robot, rng, record_error, leg):
         for j in range(4):
             err = max(err, np.abs(out[j] - data.oMi[j + 1].homogeneous).max())
         err = max(err, np.abs(out[4] - frame_T(model, data, "A")).max())
-    record_error("kinematics: air_chain joint frames (m)", err)
-    assert err < TOL
+    assert record_error("kinematics: air_chain joint frames (m)", err) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
@@ -135,10 +123,8 @@ def test_air_jacobians_match_pinocchio(robot, rng, record_error, leg):
         Jt = _np(k.jacobian_air(q))
         err_s = max(err_s, np.abs(Js[:3] - J[3:]).max(), np.abs(Js[3:] - J[:3]).max())
         err_t = max(err_t, np.abs(Jt[:3] - J[:3]).max(), np.abs(Jt[3] - [0, 0, 0, 1]).max())
-    record_error("kinematics: tip spatial Jacobian", err_s)
-    record_error("kinematics: tip translational Jacobian", err_t)
-    assert err_s < TOL
-    assert err_t < TOL
+    assert record_error("kinematics: tip spatial Jacobian", err_s) < TOL
+    assert record_error("kinematics: tip translational Jacobian", err_t) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
@@ -188,12 +174,9 @@ def test_clinging_frames_match_pinocchio(robot, rng, record_error, leg):
         for j, n in enumerate(("B", "C", "D", "E")):
             err_c = max(err_c, np.abs(out[j] - ref[n]).max())
         err_c = max(err_c, np.abs(out[4] - ref["P"]).max())
-    record_error("kinematics: clinging frames G->B..P (m)", err_g)
-    record_error("kinematics: fk_clinging O->P (m)", err_o)
-    record_error("kinematics: clinging_chain frames (m)", err_c)
-    assert err_g < TOL
-    assert err_o < TOL
-    assert err_c < TOL
+    assert record_error("kinematics: clinging frames G->B..P (m)", err_g) < TOL
+    assert record_error("kinematics: fk_clinging O->P (m)", err_o) < TOL
+    assert record_error("kinematics: clinging_chain frames (m)", err_c) < TOL
 
 
 @pytest.mark.parametrize("leg", LEGS)
@@ -227,8 +210,7 @@ def test_fk_clinging_inverts_fk_air(robot, rng, record_error, leg):
         T_O_P = _np(k.fk_clinging(q, pA, yaw))
         T_O_A = T_O_P @ _np(k.fk_air(q)[0])
         err = max(err, np.abs(T_O_A - tr(*pA) @ rz(yaw)).max())
-    record_error("kinematics: fk_clinging o fk_air round trip (m)", err)
-    assert err < TOL
+    assert record_error("kinematics: fk_clinging o fk_air round trip (m)", err) < TOL
 
 
 def test_reference_matches_table1_multiplied_by_hand(robot, rng):
