@@ -28,6 +28,18 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 RADAU = "leg_on_air"
 TRAPEZOIDAL = "leg_on_air_trapezoidal"
 
+#: Figures of a leg-on-the-air result and of a comparison of two, in the order they are drawn.
+STAGE_FIGURES = (
+    "joint_space",
+    "joint_torques",
+    "gripper_path",
+    "currents",
+    "voltages",
+    "energy",
+    "singularities",
+)
+COMPARE_FIGURES = ("compare_joint_space", "compare_currents", "compare_voltages", "compare_energy")
+
 
 @pytest.fixture(scope="module")
 def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -155,15 +167,7 @@ def _hlines(ax) -> set[float]:  # noqa: ANN001
 
 def test_stage_figures_leg_on_air(radau: StageResult) -> None:
     figs = nb.stage_figures(radau, log=None)
-    assert list(figs) == [
-        "joint_space",
-        "joint_torques",
-        "gripper_path",
-        "currents",
-        "voltages",
-        "energy",
-        "singularities",
-    ]
+    assert list(figs) == list(STAGE_FIGURES)
     assert all(isinstance(f, Figure) for f in figs.values())
     lim = radau.summary["problem"]["limits"]
     for name, key in (("currents", "current_max"), ("voltages", "voltage_max")):
@@ -203,12 +207,7 @@ def test_stage_figures_follow_the_columns(radau: StageResult) -> None:
 def test_compare_two_transcriptions(radau: StageResult, trapezoidal: StageResult) -> None:
     labels = (RADAU, TRAPEZOIDAL)
     figs = nb.compare_figures(radau, trapezoidal, labels)
-    assert list(figs) == [
-        "compare_joint_space",
-        "compare_currents",
-        "compare_voltages",
-        "compare_energy",
-    ]
+    assert list(figs) == list(COMPARE_FIGURES)
     for name in ("compare_joint_space", "compare_currents"):
         for ax, leg in zip(figs[name].axes, ("leg2", "leg4"), strict=True):
             suffix = "_current" if name == "compare_currents" else ""
@@ -288,22 +287,9 @@ def test_notebook_runs_headless(
     images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.data]
 
     stage = sorted(p.name for p in (figures / RADAU).glob("*.png"))
-    assert stage == sorted(
-        f"{k}.png"
-        for k in (
-            "joint_space",
-            "joint_torques",
-            "gripper_path",
-            "currents",
-            "voltages",
-            "energy",
-            "singularities",
-        )
-    )
+    assert stage == sorted(f"{k}.png" for k in STAGE_FIGURES)
     compare = figures / f"compare_{RADAU}_vs_{TRAPEZOIDAL}"
-    assert sorted(p.stem for p in compare.glob("*.png")) == sorted(
-        ["compare_joint_space", "compare_currents", "compare_voltages", "compare_energy"]
-    )
+    assert sorted(p.stem for p in compare.glob("*.png")) == sorted(COMPARE_FIGURES)
     written = list(figures.rglob("*.png"))
     assert len(images) == len(written) == 11  # every written figure is also shown inline
     for p in written:
