@@ -58,6 +58,21 @@ def random_q(rng, n, robot=None):
     return rng.uniform(lims[:, 0], lims[:, 1], size=(n, 4))
 
 
+def planar_lengths(robot) -> tuple[float, float, float]:
+    """``L2, L3, Lb4 = L4 + L5`` (m), read from the description (not from :mod:`.ik`)."""
+    L = robot.L
+    return L["L2"], L["L3"], L["L4"] + L["L5"]
+
+
+def air_samples(robot, rng, kins, leg, n=N):
+    """``n`` random ``q`` (rad, anywhere), each with the tip of ``leg`` in its hip frame {E} (3,)
+    and the signed leg-plane distance ``rho = L2 + L3 c2 + Lb4 s23`` (m) of the DH chain."""
+    L2, L3, Lb4 = planar_lengths(robot)
+    for q in random_q(rng, n):
+        rho = L2 + L3 * math.cos(q[1]) + Lb4 * math.sin(q[1] + q[2])
+        yield q, tip_in_hip_frame(robot, leg, kins[leg], q), rho
+
+
 def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
     k = axis / np.linalg.norm(axis)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
@@ -487,14 +502,10 @@ def test_eq9_is_eq5_transposed_and_table1_gives_the_dh_rotation(robot, rng, kins
 
 
 def test_eq10_has_a_sign_typo_and_another_convention(robot, rng, kins):
-    kin = kins[2]
-    L = robot.L
-    L2, L3, Lb4 = L["L2"], L["L3"], L["L4"] + L["L5"]
+    L2, L3, Lb4 = planar_lengths(robot)
     n_bad = 0
-    for q in random_q(rng, N):
-        d = tip_in_hip_frame(robot, 2, kin, q)
+    for q, d, rho in air_samples(robot, rng, kins, 2):
         t1, t2, t3, _ = q
-        rho = L2 + L3 * math.cos(t2) + Lb4 * math.sin(t2 + t3)
         zeta = L3 * math.sin(t2) - Lb4 * math.cos(t2 + t3)
         assert np.allclose(d, [-rho * math.cos(t1), rho * math.sin(t1), zeta], atol=1e-12)
         # paper's eq. 10 with theta3' = theta3 - pi/2 and x flipped ...
@@ -562,13 +573,9 @@ def test_eq11_15_18_match_table1_with_theta1_for_psi(robot, rng, kins):
 
 
 def test_eq26_27_match_table1_in_dh_convention(robot, rng, kins):
-    kin = kins[4]
-    L = robot.L
-    L2, L3, Lb4 = L["L2"], L["L3"], L["L4"] + L["L5"]
-    for q in random_q(rng, N):
-        x, y, z = tip_in_hip_frame(robot, 4, kin, q)
-        t1, t2, t3, _ = q
-        rho = L2 + L3 * math.cos(t2) + Lb4 * math.sin(t2 + t3)
+    L2, L3, Lb4 = planar_lengths(robot)
+    for q, (x, y, z), rho in air_samples(robot, rng, kins, 4):
+        t1, _, t3, _ = q
         assert math.tan(t1) == pytest.approx(-y / x, rel=1e-6, abs=1e-9)  # eq. 26: -y/x
         sg = -1 if rho >= 0 else 1  # eq. 27's +- is minus the hip branch
         r = math.hypot(x, y)
@@ -577,12 +584,8 @@ def test_eq26_27_match_table1_in_dh_convention(robot, rng, kins):
 
 
 def test_eq28_printed_inequalities_are_reversed(robot, rng, kins):
-    kin = kins[1]
-    L = robot.L
-    L2, L3, Lb4 = L["L2"], L["L3"], L["L4"] + L["L5"]
-    for q in random_q(rng, N):
-        x, y, z = tip_in_hip_frame(robot, 1, kin, q)
-        rho = L2 + L3 * math.cos(q[1]) + Lb4 * math.sin(q[1] + q[2])
+    L2, L3, Lb4 = planar_lengths(robot)
+    for _, (x, y, z), rho in air_samples(robot, rng, kins, 1):
         m = (math.copysign(math.hypot(x, y), rho) - L2) ** 2 + z * z
         printed = (Lb4 + L3) ** 2 <= m <= (Lb4 - L3) ** 2
         corrected = (Lb4 - L3) ** 2 - 1e-12 <= m <= (Lb4 + L3) ** 2 + 1e-12
@@ -599,17 +602,14 @@ def _paper_eq29(z, c3p, s3p, L3, Lb4, Ln):
 
 
 def test_eq29_needs_lbar4_everywhere(robot, rng, kins):
-    kin = kins[1]
-    L = robot.L
-    L3, L4, Lb4, L2 = L["L3"], L["L4"], L["L4"] + L["L5"], L["L2"]
+    L2, L3, Lb4 = planar_lengths(robot)
+    L4 = robot.L["L4"]
     printed_ok = 0
-    for q in random_q(rng, N):
-        x, y, z = tip_in_hip_frame(robot, 1, kin, q)
+    for q, (_, _, z), rho in air_samples(robot, rng, kins, 1):
         t2, t3 = q[1], q[2]
         c3p, s3p = math.sin(t3), -math.cos(t3)  # paper's theta3' = theta3 - pi/2
 
         fixed = _paper_eq29(z, c3p, s3p, L3, Lb4, Ln=Lb4)
-        rho = L2 + L3 * math.cos(t2) + Lb4 * math.sin(t2 + t3)
         u = rho - L2
         assert fixed[1 if u >= 0 else 0] == pytest.approx(math.sin(t2), abs=1e-9)
         printed_ok += any(

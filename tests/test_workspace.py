@@ -43,6 +43,18 @@ def long_pieces(curves, min_len=0.01):
     return out
 
 
+def section_probes(curves, contains):
+    """For every long boundary piece: the curve and its two probes ``(x, inside)``, the points
+    OFFSET m inside and outside its midpoint (section coordinates), ``inside`` by ``contains``."""
+    for c in long_pieces(curves):
+        p, n = mid_normal(c)
+        probes = []
+        for sgn in (1.0, -1.0):
+            x = p + sgn * OFFSET * n
+            probes.append((x, bool(contains(x[:1], x[1:])[0])))
+        yield c, probes
+
+
 @pytest.fixture(scope="module")
 def leg_ws(robot):
     return ws_mod.compute_leg_workspace(robot, 1, resolution=0.005)
@@ -102,11 +114,8 @@ def test_leg_inside_outside_numerical_ik(robot, leg_ws, record_error):
     """theta1 = 0 keeps the probe in one sector (the other sign of rho needs |theta1| = pi)."""
     ik = ws_mod.leg_air_ik(robot, 1)
     seeds = ws_mod.leg_air_ik_seeds(robot, per_joint=3)
-    for c in long_pieces(leg_ws.section_curves):
-        p, n = mid_normal(c)
-        for sgn in (1.0, -1.0):
-            x = p + sgn * OFFSET * n
-            inside = bool(leg_ws.contains_section(x[:1], x[1:])[0])
+    for c, probes in section_probes(leg_ws.section_curves, leg_ws.contains_section):
+        for x, inside in probes:
             target = leg_ws.from_section(x[0], x[1], 0.0)
             assert bool(leg_ws.contains(target[None])[0]) == inside
             q, res = ik.solve(target, seeds, stop_below=1e-12 if inside else 0.0)
@@ -119,21 +128,15 @@ def test_leg_inside_outside_numerical_ik(robot, leg_ws, record_error):
             else:
                 assert res > 0.3 * OFFSET, c.kind
         # one of the two probes is inside, the other outside
-        assert (
-            leg_ws.contains_section((p + OFFSET * n)[:1], (p + OFFSET * n)[1:])[0]
-            != (leg_ws.contains_section((p - OFFSET * n)[:1], (p - OFFSET * n)[1:])[0])
-        )
+        assert probes[0][1] != probes[1][1]
 
 
 def test_leg_free_inside_outside_numerical_ik(robot, leg_ws_free):
     ik = ws_mod.leg_air_ik(robot, 2, use_joint_limits=False)
     seeds = ws_mod.leg_air_ik_seeds(robot, use_joint_limits=False, per_joint=2)
     seeds = np.vstack([seeds, seeds + [0.0, 2.0, 0.0], seeds + [0.0, 0.0, -2.0]])
-    for c in long_pieces(leg_ws_free.folded_curves):
-        p, n = mid_normal(c)
-        for sgn in (1.0, -1.0):
-            x = p + sgn * OFFSET * n
-            inside = bool(leg_ws_free.contains_folded(x[:1], x[1:])[0])
+    for c, probes in section_probes(leg_ws_free.folded_curves, leg_ws_free.contains_folded):
+        for x, inside in probes:
             target = leg_ws_free.from_section(x[0], x[1], 0.3)
             q, res = ik.solve(target, seeds, stop_below=1e-12 if inside else 0.0)
             assert (res < FK_TOL) == inside, (c.kind, res)
