@@ -77,7 +77,7 @@ def simulate_columns(
         from .leg_swing import simulate_swing
 
         return simulate_swing(problem, robot, columns)
-    from .pushing import simulate_pushing
+    from .pushing_simulation import simulate_pushing
 
     return simulate_pushing(problem, robot, columns)
 

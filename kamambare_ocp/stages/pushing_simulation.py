@@ -1,0 +1,515 @@
+"""Forward simulation of the pushing stage: the open-loop response to the saved voltages.
+
+:func:`simulate_pushing` re-simulates the saved motor voltages of a pushing-stage result with
+CVODES, independently of the collocation, and compares the motion with the saved one.  The
+model is the one of the OCP (the closed chain of :mod:`kamambare_ocp.closed_chain`, the reflected
+rotor inertia as armature, the motor, gear-loss and joint-friction torques of
+:mod:`kamambare_ocp.motor`, passive hips with friction only), in full coordinates
+``x = [q, qd, i]`` (``[q, qd]`` with the quasi-static electrical model), as an index-1 KKT ODE
+with Baumgarte stabilisation.  No feedback: the voltages are the saved ones.
+
+The constraints: a regular description of the loop closure
+------------------------------------------------------------
+The 6-D weld ``Phi(q) = 0`` of the cut gripper (:attr:`ClosedChain.closure`) is singular where
+the two clinging legs are parallel in the surface plane (the hip angles theta1 of the diagonal
+pair equal, e.g. 1.473 rad at t = 30 s of the paper case).  There all four pitch axes (theta2,
+theta3 of both legs) are parallel, the tip can no longer roll about the leg direction, and
+``J_c`` loses rank: two sheets of ``Phi = 0`` cross there, the platform-parallel motion and a
+branch on which the platform tilts about the common pitch axis.  The KKT matrix is singular on
+that curve, the index-1 dynamics have accelerations ~ 1/sigma_min(J_c) and an unstable
+eigenvalue ~ 1/sigma_min, and CVODES takes ever smaller steps.  In the paper case
+(sigma_min(J_c) = 2.4e-6 at the saved point t = 30 s, 0.13-0.29 elsewhere) this stopped the
+simulation at 30.006 s with 2e4 or 1e6 steps, tolerances 1e-9 or 1e-12, alpha = 0, 1 or 5, the
+friction smoothed 100 times wider or without Coulomb friction; tolerances of 1e-6 or alpha = 20
+happened to step over it.  A motion that crosses the curve with the legs turning relative to
+each other has no velocity along the tilted branch, so the physical motion stays on the
+platform-parallel sheet and is smooth; only the description is singular.
+
+``closure="regular"`` (default) describes that sheet by six constraints that stay independent
+on it (:func:`regular_closure`): the tip position (3) and yaw (1) of the weld, and for each
+clinging leg the tilt of its tibia axis (theta4) from its hip axis (theta1) about its pitch axis
+(theta2), ``(z_4 x z_1) . z_2`` (= sin(theta2 + theta3) for the DH table of Kamambare I).  Both
+tilts zero and the tip position and yaw on target is the weld with the platform parallel to the
+surface.  Off the singular curve the two descriptions give the same accelerations; the weld
+residuals (position, orientation, ``J_c qd``) are still evaluated along the simulation as the
+independent full-coordinate check.  ``closure="weld"`` keeps the 6-D weld (the old model).
+
+What the verification reports
+-----------------------------
+* the drift over the whole horizon (joints, platform centre, final errors);
+* the one-step defects: each segment (a collocation interval, or the stretch between two points
+  with linear voltages) re-simulated from the saved state at its start and compared with the
+  saved states in it -- the local error of the saved motion, meaningful whatever the stability;
+* the stability of the open-loop chain along the saved path: the eigenvalues of the linearised
+  dynamics restricted to the constraint manifold (frozen in time; the largest real part is the
+  local growth rate, 1/s) and the amplification of the linearised flow from each point to the
+  end (largest singular value of the state-transition matrix on that manifold).  With passive
+  hips the chain is open-loop unstable over parts of the workspace, and the drift over the whole
+  stage is the one-step defects amplified by that.
+
+Voltages (``voltages=``): ``"collocation"`` uses on each interval the polynomial through the
+points where the scheme evaluates the dynamics (Radau: its collocation points, degree d - 1, as
+:func:`kamambare_ocp.transcription.collocation_errors`); ``"linear"`` interpolates linearly
+between points; ``"auto"`` takes ``"collocation"`` when the saved time column is the grid of the
+problem's transcription, ``"linear"`` otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import expm, null_space
+
+from ..closed_chain import ClosedChain
+from ..robot import Robot
+from ..spatial import position, rotation, rotation_log
+from ..spec import Problem
+from ..transcription import make_grid
+from .pushing import PushingSetup, setup_pushing
+
+BAUMGARTE = 5.0  # 1/s, simulation only
+CLOSURES = ("regular", "weld")
+VOLTAGE_INTERPOLATIONS = ("auto", "collocation", "linear")
+#: Largest residual of the regular constraints on a saved path that they may describe (rad, m).
+SHEET_TOL = 1e-6
+CVODES_OPTIONS = {"abstol": 1e-9, "reltol": 1e-9, "max_num_steps": 20000}
+
+
+# ------------------------------------------------------------------------------ the model
+def regular_closure(cc: ClosedChain) -> ca.Function:
+    """``q -> g (6)``: the closed chain with the platform parallel to the surface, by constraints
+    that stay independent where the clinging legs are parallel (module docstring).
+
+    ``g = [p_A(q) - A_a (3), yaw residual of the cut gripper, tilt of the root leg, tilt of the
+    other leg]``; a leg's tilt is ``(z_4 x z_1) . z_2`` of its joint axes (tibia roll, hip, first
+    pitch joint).
+    """
+    q = ca.SX.sym("q", 8)
+    fr = cc._frames(q)  # tree order: root 4, 3, 2, 1; other 1, 2, 3, 4; tip
+    T = fr[-1]
+    Rt = ca.DM(cc.T_O_target[:3, :3])
+
+    def z(F: ca.SX) -> ca.SX:
+        return F[:3, 2]
+
+    tilt_root = ca.dot(ca.cross(z(fr[0]), z(fr[3])), z(fr[2]))
+    tilt_other = ca.dot(ca.cross(z(fr[7]), z(fr[4])), z(fr[5]))
+    g = ca.vertcat(
+        position(T) - ca.DM(cc.T_O_target[:3, 3]),
+        rotation_log(rotation(T) @ Rt.T)[2],
+        tilt_root,
+        tilt_other,
+    )
+    return ca.Function("regular_closure", [q], [g], ["q"], ["g"])
+
+
+def constraint_functions(cc: ClosedChain, closure: str = "regular") -> tuple[ca.Function, ...]:
+    """``(g, G)``: ``q -> g (6)`` and ``q -> dg/dq (6, 8)`` of the chosen closure."""
+    if closure not in CLOSURES:
+        raise ValueError(f"closure must be one of {CLOSURES}, got {closure!r}")
+    q = ca.SX.sym("q", 8)
+    if closure == "weld":
+        return cc.closure, cc.constraint_jacobian
+    gf = regular_closure(cc)
+    G = ca.Function("G", [q], [ca.jacobian(gf(q), q)], ["q"], ["G"])
+    return gf, G
+
+
+def simulation_chain(st: PushingSetup) -> ClosedChain:
+    """The closed chain of the setup with the reflected rotor inertia as armature."""
+    return ClosedChain(
+        st.robot, st.footholds, st.locked, st.foothold_yaw, armature=st.drive.reflected_inertia()
+    )
+
+
+def _joint_torques(st: PushingSetup, i: ca.SX, qd: ca.SX) -> ca.SX:
+    """Torques on the links from the motors (driven joints) and the joint friction."""
+    drv = st.drive
+    tau = []
+    for k in range(8):
+        if k in st.passive:
+            tau.append(-drv.friction_torque(qd[k]))
+        else:
+            r = int(np.where(st.driven == k)[0][0])
+            tau.append(
+                drv.gear_torque(i[r])
+                - drv.gear_loss_torque(i[r], qd[k])
+                - drv.friction_torque(qd[k])
+            )
+    return ca.vertcat(*tau)
+
+
+def closed_chain_ode(
+    st: PushingSetup,
+    full: bool,
+    alpha: float = BAUMGARTE,
+    closure: str = "regular",
+    cc: ClosedChain | None = None,
+) -> ca.Function:
+    """``(x, V) -> xdot`` of the closed chain driven by the motor voltages.
+
+    Independent of the collocation: the KKT forward dynamics ``[M G^T; G 0] [qdd; -mu] =
+    [tau - b; -Gdot qd - 2 alpha G qd - alpha^2 g]`` with the reflected rotor inertia as
+    armature, ``g`` the constraints of ``closure`` (module docstring) and Baumgarte
+    stabilisation ``alpha`` (1/s).  ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static).
+    """
+    cc = cc or simulation_chain(st)
+    drv = st.drive
+    nd = len(st.driven)
+    gf, Gf = constraint_functions(cc, closure)
+    q, qd, V = ca.SX.sym("q", 8), ca.SX.sym("qd", 8), ca.SX.sym("V", nd)
+    qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
+    i = ca.SX.sym("i", nd) if full else drv.quasi_static_current(V, qd_d)
+    tau = _joint_torques(st, i, qd)
+    G = Gf(q)
+    Gqd = G @ qd
+    rhs_c = -ca.jacobian(Gqd, q) @ qd
+    if alpha:
+        rhs_c = rhs_c - 2 * alpha * Gqd - alpha**2 * gf(q)
+    K = ca.blockcat([[cc.mass_matrix(q), G.T], [G, ca.SX.zeros(6, 6)]])
+    qdd = ca.solve(K, ca.vertcat(tau - cc.bias(q, qd), rhs_c))[:8]
+    if full:
+        x = ca.vertcat(q, qd, i)
+        xdot = ca.vertcat(qd, qdd, drv.current_rate(V, i, qd_d))
+    else:
+        x = ca.vertcat(q, qd)
+        xdot = ca.vertcat(qd, qdd)
+    return ca.Function("closed_chain_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
+
+
+def project_state(
+    gf: ca.Function, Gf: ca.Function, x: np.ndarray, tol: float = 1e-13, max_iter: int = 30
+) -> np.ndarray:
+    """``x`` with ``q`` moved onto ``g(q) = 0`` (Gauss-Newton, minimum-norm steps) and ``qd``
+    onto ``G qd = 0`` (minimum-norm correction); the currents are kept."""
+    x = np.array(x, float)
+    q = x[:8]
+    for _ in range(max_iter):
+        r = np.array(gf(q), float).ravel()
+        if np.abs(r).max() < tol:
+            break
+        q = q + np.linalg.lstsq(np.array(Gf(q), float), -r, rcond=None)[0]
+    G = np.array(Gf(q), float)
+    x[:8] = q
+    x[8:16] = x[8:16] - np.linalg.lstsq(G, G @ x[8:16], rcond=None)[0]
+    return x
+
+
+# ------------------------------------------------------------------------------ voltages
+@dataclass(frozen=True)
+class Segments:
+    """The saved voltages as polynomials in the normalised time ``s`` of each segment.
+
+    Segment ``k`` starts at point ``start[k]``, lasts ``duration[k]`` s and ends at point
+    ``points[k, -1]``; ``points[k]`` (m,) are the points inside it at the fractions
+    ``fractions`` (m,) of the segment; ``V(s) = coeffs[k] @ [1, s, s^2, ...]`` (nd, degree + 1).
+    """
+
+    kind: str
+    start: np.ndarray
+    points: np.ndarray
+    fractions: np.ndarray
+    duration: np.ndarray
+    coeffs: np.ndarray
+
+
+def voltage_segments(problem: Problem, t: np.ndarray, V: np.ndarray, kind: str) -> Segments:
+    """Cut the saved voltages ``V`` (nd, P) on the time column ``t`` into :class:`Segments`."""
+    if kind not in VOLTAGE_INTERPOLATIONS:
+        raise ValueError(f"voltages must be one of {VOLTAGE_INTERPOLATIONS}, got {kind!r}")
+    grid = None
+    if kind != "linear":
+        tr = problem.transcription
+        g = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+        if g.points == len(t) and np.allclose(g.t, t, rtol=0, atol=1e-9):
+            grid = g
+        elif kind == "collocation":
+            raise ValueError("the saved time column is not the grid of the problem")
+    if grid is None:
+        n = len(t) - 1
+        idx = np.arange(n)
+        coeffs = np.stack([V[:, :-1], V[:, 1:] - V[:, :-1]], axis=2).transpose(1, 0, 2)
+        return Segments("linear", idx, (idx + 1)[:, None], np.ones(1), np.diff(t), coeffs)
+    m = grid.per_interval
+    tau = grid.tau
+    # the points where the scheme evaluates the dynamics (Radau: not the interval's start)
+    ev = np.arange(1, m + 1) if grid.method == "radau" else np.arange(m + 1)
+    Vinv = np.linalg.inv(np.vander(tau[ev], increasing=True))
+    N = grid.intervals
+    start = np.arange(N) * m
+    pts = start[:, None] + np.arange(1, m + 1)[None]
+    coeffs = np.stack([V[:, start[k] + ev] @ Vinv.T for k in range(N)])
+    return Segments("collocation", start, pts, tau[1:], np.full(N, grid.duration / N), coeffs)
+
+
+def _segment_integrator(f: ca.Function, nx: int, nd: int, seg: Segments) -> ca.Function:
+    deg = seg.coeffs.shape[2] - 1
+    x = ca.SX.sym("x", nx)
+    p = ca.SX.sym("p", nd * (deg + 1) + 1)
+    s = ca.SX.sym("s")
+    C = ca.reshape(p[: nd * (deg + 1)], nd, deg + 1)
+    Vs = C @ ca.vertcat(*[s**j for j in range(deg + 1)])
+    ode = {"x": x, "p": p, "t": s, "ode": p[-1] * f(x, Vs)}
+    return ca.integrator(
+        "sim_pushing", "cvodes", ode, 0.0, [float(v) for v in seg.fractions], CVODES_OPTIONS
+    )
+
+
+def _segment_parameters(seg: Segments, k: int) -> np.ndarray:
+    return np.r_[seg.coeffs[k].ravel(order="F"), seg.duration[k]]
+
+
+# ------------------------------------------------------------------------------ stability
+def linearised_growth(
+    f: ca.Function,
+    Gf: ca.Function,
+    t: np.ndarray,
+    X: np.ndarray,
+    V: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """Stability of the open-loop chain along the saved states ``X`` (nx, P).
+
+    At each point the linearisation ``A = df/dx`` is restricted to the tangent space of the
+    constraint manifold ``{g = 0, G qd = 0}`` (an invariant subspace of the Baumgarte-stabilised
+    dynamics, so the stabilisation's own eigenvalues -alpha drop out).  Returns ``growth_rate``
+    (P,), the largest real part of its eigenvalues (1/s), ``eigenvalues`` (P, n), and
+    ``amplification`` (P,), the largest singular value of the state-transition matrix of the
+    linearised flow from each point to the end (products of ``expm`` of the mean of ``A`` over
+    each stretch), restricted at the start to the tangent space.
+    """
+    nx = X.shape[0]
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("V", V.shape[0])
+    q, qd = x[:8], x[8:16]
+    G = Gf(q)
+    C = ca.vertcat(
+        ca.horzcat(G, ca.SX.zeros(6, nx - 8)),
+        ca.horzcat(ca.jacobian(G @ qd, q), G, ca.SX.zeros(6, nx - 16)),
+    )
+    lin = ca.Function("lin", [x, u], [ca.jacobian(f(x, u), x), C])
+    P = X.shape[1]
+    A = []
+    bases = []
+    eig = []
+    for k in range(P):
+        Ak, Ck = (np.array(v, float) for v in lin(X[:, k], V[:, k]))
+        B = null_space(Ck)
+        e = np.linalg.eigvals(B.T @ Ak @ B)
+        eig.append(e[np.argsort(-e.real)])
+        A.append(Ak)
+        bases.append(B)
+    eig = np.array(eig)
+    amp = np.zeros(P)
+    Psi = np.eye(nx)
+    amp[-1] = 1.0
+    for k in range(P - 2, -1, -1):
+        Psi = Psi @ expm(0.5 * (A[k] + A[k + 1]) * (t[k + 1] - t[k]))
+        amp[k] = np.linalg.svd(Psi @ bases[k], compute_uv=False)[0]
+    return {"growth_rate": eig[:, 0].real, "eigenvalues": eig, "amplification": amp}
+
+
+# ------------------------------------------------------------------------------ simulation
+def simulate_pushing(
+    problem: Problem,
+    robot: Robot,
+    columns: dict[str, np.ndarray],
+    until: float | None = None,
+    *,
+    voltages: str = "auto",
+    closure: str = "regular",
+    alpha: float = BAUMGARTE,
+    defects: bool = True,
+    stability: bool = True,
+) -> dict[str, Any]:
+    """Re-simulate the saved voltages with CVODES and compare with the saved motion.
+
+    Uses only the columns ``time``, ``<joint>``, ``<joint>_rate``, ``<motor>_current``,
+    ``<motor>_voltage`` and ``platform_x/y/z``.  ``until`` (s) stops the simulation over the
+    horizon early (the one-step defects and the stability analysis still cover every point).
+    ``voltages``, ``closure``: module docstring; ``defects``, ``stability``: compute the one-step
+    defects and the linearised stability (otherwise their keys are ``None``).
+
+    Returns (arrays: ``time``, ``q_sim`` (8, n), ``defect_time``, ``defect_joint``,
+    ``defect_platform``, ``growth_rate``, ``amplification``):
+
+    * over the horizon (from the saved initial state): ``max_joint_drift`` (rad),
+      ``max_platform_drift`` (m), ``final_joint_error``, ``final_platform_error``, and the
+      independent check on the 6-D weld ``max_closure_residual`` (m, position),
+      ``max_closure_orientation_residual`` (the weld's orientation rows) and
+      ``max_closure_rate_residual`` (``|J_c qd|``); ``simulated_until`` (s) and ``failed_at``
+      (s, the start of the segment on which CVODES failed, else ``None``);
+    * one-step defects: ``max_defect_joint`` (rad), ``max_defect_platform`` (m),
+      ``max_defect_rate`` (rad/s), ``max_defect_time`` (s, start of the worst segment),
+      ``defect_failures`` (segments on which CVODES failed);
+    * stability: ``max_growth_rate`` (1/s) and its time, ``unstable_duration`` (s, time with a
+      positive growth rate), ``max_amplification`` and ``max_amplification_from`` (s);
+    * ``weld_jacobian_min_sv`` (and its time): the smallest singular value of ``J_c`` along the
+      saved path (near 0 where the legs are parallel), ``constraint_jacobian_min_sv`` of the
+      constraints used; ``closure``, ``voltages``, ``baumgarte``.
+    """
+    st = setup_pushing(problem, robot)
+    full = problem.electrical_model == "full"
+    cc = simulation_chain(st)
+    names = st.joint_names
+    mot = st.motor_names
+    nd = len(mot)
+    t = np.asarray(columns["time"], float)
+    V = np.array([columns[f"{k}_voltage"] for k in mot], float)
+    q_saved = np.array([columns[k] for k in names], float)
+    qd_saved = np.array([columns[f"{k}_rate"] for k in names], float)
+    X_saved = np.vstack([q_saved, qd_saved])
+    if full:
+        X_saved = np.vstack([X_saved, [columns[f"{k}_current"] for k in mot]])
+    P_saved = np.array([columns[f"platform_{a}"] for a in "xyz"], float)
+    nx = X_saved.shape[0]
+    P = len(t)
+
+    # the regular constraints describe the saved path only if its platform stays parallel
+    gf, Gf = constraint_functions(cc, closure)
+    if closure == "regular":
+        res = max(np.abs(np.array(gf(q_saved[:, k]), float)).max() for k in range(P))
+        if res > SHEET_TOL:
+            closure = "weld"
+            gf, Gf = constraint_functions(cc, closure)
+    f = closed_chain_ode(st, full, alpha, closure, cc)
+    seg = voltage_segments(problem, t, V, voltages)
+    F = _segment_integrator(f, nx, nd, seg)
+
+    def platform(q: np.ndarray) -> np.ndarray:
+        return np.array(cc.kinematics(q)[0], float)[:3, 3]
+
+    # ---- over the horizon
+    x = project_state(gf, Gf, X_saved[:, 0])
+    got = [0]
+    xs = [x]
+    failed_at = None
+    for k in range(len(seg.start)):
+        if until is not None and t[seg.start[k]] >= until - 1e-12:
+            break
+        try:
+            r = np.array(F(x0=xs[-1], p=_segment_parameters(seg, k))["xf"], float)
+        except RuntimeError:
+            failed_at = float(t[seg.start[k]])
+            break
+        got.extend(int(j) for j in seg.points[k])
+        xs.extend(r[:, j] for j in range(r.shape[1]))
+    got_a = np.array(got)
+    X = np.array(xs).T
+    q_sim = X[:8]
+    P_sim = np.array([platform(q_sim[:, j]) for j in range(len(got_a))]).T
+    dj = np.abs(q_sim - q_saved[:, got_a]).max(axis=0)
+    dp = np.linalg.norm(P_sim - P_saved[:, got_a], axis=0)
+    weld = np.array([np.array(cc.closure(q_sim[:, j]), float).ravel() for j in range(len(got_a))])
+    wrate = np.array(
+        [
+            np.abs(np.array(cc.constraint_jacobian(q_sim[:, j]), float) @ X[8:16, j]).max()
+            for j in range(len(got_a))
+        ]
+    )
+    out: dict[str, Any] = {
+        "time": t[got_a],
+        "q_sim": q_sim,
+        "max_joint_drift": float(dj.max()),
+        "max_platform_drift": float(dp.max()),
+        "max_closure_residual": float(np.linalg.norm(weld[:, :3], axis=1).max()),
+        "final_joint_error": float(dj[-1]),
+        "final_platform_error": float(dp[-1]),
+        "simulated_until": float(t[got_a[-1]]),
+        "failed_at": failed_at,
+        "max_closure_orientation_residual": float(np.abs(weld[:, 3:]).max()),
+        "max_closure_rate_residual": float(wrate.max()),
+        "closure": closure,
+        "voltages": seg.kind,
+        "baumgarte": float(alpha),
+    }
+
+    # ---- one-step defects: every segment from its saved start state
+    out.update(dict.fromkeys(("defect_time", "defect_joint", "defect_platform"), None))
+    if defects:
+        n = len(seg.start)
+        d_q, d_p, d_qd = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+        for k in range(n):
+            x0 = project_state(gf, Gf, X_saved[:, seg.start[k]])
+            try:
+                r = np.array(F(x0=x0, p=_segment_parameters(seg, k))["xf"], float)
+            except RuntimeError:
+                continue
+            pts = seg.points[k]
+            d_q[k] = np.abs(r[:8] - q_saved[:, pts]).max()
+            d_qd[k] = np.abs(r[8:16] - qd_saved[:, pts]).max()
+            d_p[k] = max(
+                np.linalg.norm(platform(r[:8, j]) - P_saved[:, pts[j]]) for j in range(len(pts))
+            )
+        ok = ~np.isnan(d_q)
+        worst = int(np.nanargmax(d_q)) if ok.any() else None
+        out.update(
+            {
+                "defect_time": t[seg.start],
+                "defect_joint": d_q,
+                "defect_platform": d_p,
+                "max_defect_joint": float(np.nanmax(d_q)) if ok.any() else None,
+                "max_defect_platform": float(np.nanmax(d_p)) if ok.any() else None,
+                "max_defect_rate": float(np.nanmax(d_qd)) if ok.any() else None,
+                "max_defect_time": float(t[seg.start[worst]]) if worst is not None else None,
+                "defect_failures": int((~ok).sum()),
+            }
+        )
+
+    # ---- stability of the open-loop chain along the saved path
+    out.update(dict.fromkeys(("growth_rate", "amplification"), None))
+    if stability:
+        Xc = np.array([project_state(gf, Gf, X_saved[:, k]) for k in range(P)]).T
+        lg = linearised_growth(f, Gf, t, Xc, V)
+        gr, amp = lg["growth_rate"], lg["amplification"]
+        pos = gr > 0
+        dt = np.diff(t)
+        ka, kg = int(np.argmax(amp)), int(np.argmax(gr))
+        out.update(
+            {
+                "growth_rate": gr,
+                "amplification": amp,
+                "max_growth_rate": float(gr[kg]),
+                "max_growth_rate_time": float(t[kg]),
+                "unstable_duration": float(dt[pos[:-1] & pos[1:]].sum()),
+                "max_amplification": float(amp[ka]),
+                "max_amplification_from": float(t[ka]),
+            }
+        )
+
+    # ---- conditioning of the two constraint descriptions along the saved path
+    sv_w = np.array(
+        [
+            np.linalg.svd(np.array(cc.constraint_jacobian(q_saved[:, k])), compute_uv=False)[-1]
+            for k in range(P)
+        ]
+    )
+    sv_g = np.array(
+        [np.linalg.svd(np.array(Gf(q_saved[:, k])), compute_uv=False)[-1] for k in range(P)]
+    )
+    out.update(
+        {
+            "weld_jacobian_min_sv": float(sv_w.min()),
+            "weld_jacobian_min_sv_time": float(t[int(np.argmin(sv_w))]),
+            "constraint_jacobian_min_sv": float(sv_g.min()),
+        }
+    )
+    return out
+
+
+__all__ = [
+    "BAUMGARTE",
+    "CLOSURES",
+    "VOLTAGE_INTERPOLATIONS",
+    "Segments",
+    "closed_chain_ode",
+    "constraint_functions",
+    "linearised_growth",
+    "project_state",
+    "regular_closure",
+    "simulate_pushing",
+    "simulation_chain",
+    "voltage_segments",
+]
