@@ -164,6 +164,12 @@ class PushingStage(_Spec):
     )
     passive_joints: tuple[int, ...] = (1,)
     torque_split: Literal["optimal", "pseudo_inverse"] = "optimal"
+    coordinates: Literal["minimal", "full"] = Field(
+        default="minimal",
+        description="closed-chain formulation: 'minimal' (the two coordinates of the four-bar, "
+        "closure exact by construction) or 'full' (8 joint angles with the 6 loop-closure "
+        "equations, stabilised index-2 form)",
+    )
     clearance: Clearance = Clearance()
 
     @field_validator("clinging")

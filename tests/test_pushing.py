@@ -1,9 +1,12 @@
 """The pushing stage (kamambare_ocp.stages.pushing): problem file, geometry, guess and small
 solves with their re-simulation.
 
-The small solve uses N = 10 intervals of the paper's case with the full drive (gear-mesh loss
-and Coulomb joint friction, set-valued with friction modes: PushingOCP(friction="coulomb"));
-the guess-only checks use the smooth drive model (gear efficiency 1, no Coulomb friction).
+The small solves use N = 10 intervals of the paper's case with the full drive (gear-mesh loss
+and Coulomb joint friction): the default formulation (minimal coordinates, smoothed friction
+reached by the friction continuation) and the full-coordinate one with set-valued friction
+modes (PushingOCP(coordinates="full", friction="coulomb")); the cross-check of the two
+formulations and the guess-only checks use the smooth drive model (gear efficiency 1, no
+Coulomb friction).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -27,8 +31,8 @@ from kamambare_ocp.stages.pushing import (
     pushing_columns,
     pushing_energies,
     setup_pushing,
-    simulate_pushing,
 )
+from kamambare_ocp.stages.pushing_simulation import simulate_pushing
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
 SMALL = {
@@ -140,14 +144,29 @@ def test_guess_paths(problem):
 # ------------------------------------------------------------------------------ small solves
 @pytest.fixture(scope="module")
 def solved(problem):
+    """The default formulation: minimal coordinates, smoothed friction by continuation."""
     p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
-    ocp = PushingOCP(p, friction="coulomb")
+    ocp = PushingOCP(p)
     sol = ocp.solve()
     return p, ocp, sol, ocp.columns(sol)
 
 
-def test_solve_status_and_constraints(solved):
-    p, ocp, sol, cols = solved
+@pytest.fixture(scope="module")
+def solved_full(problem):
+    """The full-coordinate formulation (GGL closure) with set-valued Coulomb friction."""
+    p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
+    ocp = PushingOCP(p, friction="coulomb", coordinates="full")
+    sol = ocp.solve()
+    return p, ocp, sol, ocp.columns(sol)
+
+
+@pytest.fixture(params=["solved", "solved_full"])
+def each_solve(request):
+    return request.getfixturevalue(request.param)
+
+
+def test_solve_status_and_constraints(each_solve):
+    p, ocp, sol, cols = each_solve
     assert sol.success, sol.status
     assert sol.max_constraint_violation < 1e-6
     assert cols["closure_residual"].max() < 1e-8
@@ -172,23 +191,57 @@ def test_solve_status_and_constraints(solved):
     np.testing.assert_allclose(cols["platform_theta"], math.pi / 2, atol=1e-8)
 
 
-def test_passive_joints_carry_no_motor_torque(solved):
+def test_passive_joints_carry_no_motor_torque(each_solve):
     """theta1 of both legs: no current, no voltage; the link torque is only the joint
-    friction (Coulomb sign sigma) and the rotor inertia of the unpowered motor."""
-    _, ocp, sol, cols = solved
+    friction (smoothed sign, or the Coulomb sign sigma of the friction modes) and the rotor
+    inertia of the unpowered motor."""
+    _, ocp, sol, cols = each_solve
     drv = ocp.setup.drive
     f = ocp.robot.friction
-    sig = ocp.split(sol)["sigma"]
+    sig = ocp.split(sol).get("sigma")
     for leg in (1, 3):
         n = f"leg{leg}_theta1"
         assert n not in ocp.motors()
         assert np.all(cols[f"{n}_current"] == 0.0)
         assert np.all(cols[f"{n}_voltage"] == 0.0)
         qd, qdd = cols[f"{n}_rate"], cols[f"{n}_acc"]
-        fr = f.coulomb * sig[ocp.setup.joint_names.index(n)] + f.viscous * qd
+        if sig is None:
+            fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qd)))).ravel()
+        else:
+            fr = f.coulomb * sig[ocp.setup.joint_names.index(n)] + f.viscous * qd
         np.testing.assert_allclose(
             cols[f"{n}_torque"], -fr - drv.reflected_inertia() * qdd, atol=1e-7
         )
+
+
+def test_default_is_minimal_with_friction_continuation(solved):
+    """The default solve runs the friction continuation; its rounds add up."""
+    _, ocp, sol, _ = solved
+    assert ocp.coordinates == "minimal" and ocp.friction == "smooth"
+    rounds = sol.stats["homotopy"]
+    assert [r["fraction"] for r in rounds] == [*ocp.friction_homotopy, 1.0]
+    assert all(r["status"] == "Solve_Succeeded" for r in rounds)
+    assert sol.iterations == sum(r["iterations"] for r in rounds)
+
+
+def test_minimal_and_full_coordinates_agree(problem):
+    """Cross-check of the two formulations of the closed chain on the frictionless drive: the
+    same optimum to the discretisation difference at N = 10 (the full form's velocity
+    correction gamma is O(h^k), not zero, on 4 s intervals): the objective, and the hanging
+    pose where the chain waits at zero current (4-32 s); the final climb lasts two intervals
+    and differs by centimetres between the two discretisations."""
+    p = problem.with_overrides(horizon={"nodes": 10}, **SMALL)
+    res = {}
+    for c in ("minimal", "full"):
+        ocp = PushingOCP(p, coordinates=c)
+        sol = ocp.solve()
+        assert sol.success, (c, sol.status)
+        res[c] = (sol.objective, ocp.columns(sol))
+    (j_m, c_m), (j_f, c_f) = res["minimal"], res["full"]
+    assert j_m == pytest.approx(j_f, rel=0.01)
+    hold = (c_m["time"] > 4.0) & (c_m["time"] < 32.0)
+    for a in "xyz":
+        assert np.abs(c_m[f"platform_{a}"] - c_f[f"platform_{a}"])[hold].max() < 1e-3
 
 
 def test_wrench_columns_balance_gravity_at_rest(solved):
@@ -213,10 +266,10 @@ def test_wrench_columns_balance_gravity_at_rest(solved):
     np.testing.assert_allclose(n, 0.0, atol=1e-9)
 
 
-def test_coulomb_friction_law_holds(solved):
+def test_coulomb_friction_law_holds(solved_full):
     """Every point obeys Coulomb's law with stiction: sigma = sgn(qd) where the joint moves,
     |sigma| <= 1 where it stands; the friction modes are consistent with the rates."""
-    _, ocp, sol, _ = solved
+    _, ocp, sol, _ = solved_full
     assert ocp.friction == "coulomb"
     assert sol.stats["friction_law_violation"] < 1e-9
     sp = ocp.split(sol)
@@ -227,8 +280,8 @@ def test_coulomb_friction_law_holds(solved):
     assert sol.iterations == sum(r["iterations"] for r in sol.stats["rounds"])
 
 
-def test_optimal_split_beats_pseudo_inverse(solved):
-    _, ocp, sol, _ = solved
+def test_optimal_split_beats_pseudo_inverse(each_solve):
+    _, ocp, sol, _ = each_solve
     b = ocp.baseline()
     assert b["objective"] >= sol.objective * (1 - 1e-6)
     assert b["saving_percent"] >= -1e-4
@@ -236,14 +289,14 @@ def test_optimal_split_beats_pseudo_inverse(solved):
     assert e["copper"] == pytest.approx(sol.objective, rel=1e-9)
 
 
-def test_simulation_of_the_solution_keeps_the_closure(solved):
-    """Re-simulating the optimum's voltages (CVODES, Baumgarte) keeps the loop closed.  Its
-    drift from the optimum is large at N = 10 (the velocity correction gamma of the GGL form
-    is O(h^k) and large on 4 s intervals); docs/closed_chain.md reports it against N."""
-    p, ocp, _, cols = solved
+def test_simulation_of_the_solution_keeps_the_closure(each_solve):
+    """Re-simulating the optimum's voltages keeps the loop closed over the whole stage.  Its
+    drift from the optimum is large at N = 10 (4 s intervals); the paper's case at N = 100
+    stays within millimetres (docs/closed_chain.md)."""
+    p, ocp, _, cols = each_solve
     sim = simulate_columns(p, ocp.robot, cols)
     assert sim["max_closure_residual"] < 1e-6
-    assert sim["simulated_until"] > 0.0
+    assert sim["failed_at"] is None and sim["simulated_until"] == pytest.approx(40.0)
 
 
 def _tree_com(cc, q: np.ndarray) -> np.ndarray:
@@ -286,13 +339,15 @@ def test_simulation_follows_a_consistent_motion_and_converges(problem):
     assert drift[1] < 0.5 * drift[0]
 
 
-def test_pseudo_inverse_constraints_equal_min_norm_split(problem):
-    """The KKT form of the minimum-norm split in the DAE (tau_a = S w, J_c w = 0) holds on the
-    guess built by closed_chain.min_norm_split, and the baseline of that path equals its cost."""
+@pytest.mark.parametrize("coordinates", ["minimal", "full"])
+def test_pseudo_inverse_constraints_equal_min_norm_split(problem, coordinates):
+    """The KKT form of the minimum-norm split in the DAE (tau_a = S w with w a feasible
+    velocity: J_c w = 0, or w = G alpha in minimal coordinates) holds on the guess built by
+    closed_chain.min_norm_split, and the baseline of that path equals its cost."""
     p = problem.with_overrides(
         horizon={"nodes": 4}, pushing_stage={"torque_split": "pseudo_inverse"}, **SMALL
     )
-    ocp = PushingOCP(p)
+    ocp = PushingOCP(p, coordinates=coordinates)
     g = ocp.initial_guess()
     for k in range(g.x.shape[1]):
         r = np.array(ocp.dae.alg(g.x[:, k], g.z[:, k], g.u[:, k], 0.0)).ravel()

@@ -59,6 +59,7 @@ import casadi as ca
 import numpy as np
 
 from ..closed_chain import ROOT, ClosedChain, min_norm_split
+from ..coupler import CouplerCoordinates, choose_crank_leg
 from ..errors import InputError, UnreachableError
 from ..kinematics import LegKinematics
 from ..motor import CURRENT_ABS_EPS, JointDrive, smooth_abs
@@ -87,7 +88,11 @@ QDD_SCALE = 0.005
 LAMBDA_SCALE = np.array([50.0, 50.0, 50.0, 10.0, 10.0, 10.0])
 LAMBDA_MAX = 1e4
 COST_SCALE = 1000.0  # J
-BAUMGARTE = 5.0  # 1/s, simulation only
+#: formulations of the closed chain (module docstring)
+COORDINATES = ("minimal", "full")
+#: least ``sin^2`` of the angle between the coupler and the follower's crank allowed by the
+#: minimal-coordinate chart (coupler.CouplerCoordinates.margin; 0.005: 4 deg)
+CHART_MARGIN = 0.005
 
 
 def _wrap(a: float) -> float:
@@ -308,6 +313,7 @@ class PushingOCP(StageOCP):
         gamma_max: float | None = None,
         *,
         friction: str = "smooth",
+        coordinates: str | None = None,
     ) -> None:
         t0 = time.perf_counter()
         if friction not in FRICTION_MODELS:
@@ -315,15 +321,34 @@ class PushingOCP(StageOCP):
         self.friction = friction
         self.problem = problem
         self.setup = setup_pushing(problem)
+        coordinates = coordinates or self.setup.spec.coordinates
+        if coordinates not in COORDINATES:
+            raise ValueError(f"coordinates must be one of {COORDINATES}, got {coordinates!r}")
+        if coordinates == "minimal" and friction == "coulomb":
+            raise ValueError(
+                "Coulomb friction modes need coordinates='full' (bounds on joint rates)"
+            )
+        self.coordinates = coordinates
+        self.coupler: CouplerCoordinates | None = None
+        if coordinates == "minimal":
+            st = self.setup
+            leg = choose_crank_leg(st.chain, [st.q_start, st.q_target])
+            self.coupler = CouplerCoordinates(st.chain, st.q_start, leg)
         self.robot = self.setup.robot
         self.full = problem.electrical_model == "full"
         self.pinv = self.setup.spec.torque_split == "pseudo_inverse"
         self._best: Solution | None = None
         self._lift: float | None = None
         self._last: Solution | None = None
+        self._wrench_fn: dict[int, ca.Function] = {}
+        self._homotopy_cache: dict[float, PushingOCP] = {}
+        self._ipopt_options = ipopt_options
         if gamma_max is not None:
             self.gamma_max = gamma_max
-        self.dae, self.boundary, self.layout = self._build_dae()
+        if self.coupler is None:
+            self.dae, self.boundary, self.layout = self._build_dae()
+        else:
+            self.dae, self.boundary, self.layout = self._build_dae_minimal()
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
         self.nlp = CollocationNLP(
@@ -352,6 +377,9 @@ class PushingOCP(StageOCP):
 
     #: bound on the velocity correction gamma (see :meth:`_build_dae`)
     gamma_max = float(np.inf)
+    #: minimal coordinates: scales of the rates (rad/s) and accelerations (rad/s^2)
+    rate_scale = QD_SCALE
+    acc_scale = QDD_SCALE
 
     @property
     def n_joints(self) -> int:
@@ -463,11 +491,7 @@ class PushingOCP(StageOCP):
         # stay L4 + L5 up, their hips and joints 2 at the platform height, each point of a
         # locked leg at a fixed offset.  One row (the lowest point) keeps them all clear;
         # separate rows would be duplicates and break LICQ when active.
-        offsets = [0.0]
-        for leg, ql in st.locked.items():
-            outs = LegKinematics(rb, leg).fk_air(ca.DM(ql))
-            offsets += [float(np.array(p_, float).ravel()[2]) for p_ in outs[1:]]
-        self.lowest_offset = min(offsets)
+        self.lowest_offset = self._lowest_offset()
         T_P = cc.kinematics(q)[0]
         add(T_P[2, 3] + self.lowest_offset, cl.surface, np.inf, 0.05)
         if self.problem.singularity_margin is not None:
@@ -567,6 +591,222 @@ class PushingOCP(StageOCP):
         if coul:
             layout["sig"] = sig_off
         return dae, bnd, layout
+
+    # ------------------------------------------------------------------ minimal coordinates
+    def _build_dae_minimal(self) -> tuple[DAE, Boundary, dict[str, Any]]:
+        """The DAE in the chain's two coordinates ``xi = [theta2, psi]`` (:mod:`..coupler`).
+
+        The map ``q(xi)``, ``qd = G xi_rate``, ``qdd = G xi_acc + Gdot xi_rate`` satisfies the
+        loop closure identically, so there are neither closure rows nor a velocity correction;
+        the dynamics are the virtual-work equations of the paper (eqs. 61-64) in these
+        coordinates, ``G^T (M qdd + b - tau_joint) = 0``: the constraint wrench does no work on
+        the feasible motions and drops out.  Carried as algebraic variables (a lifted form: the
+        Hessians are those of the RNEA and of the map, not of their composition) the joint
+        motion ``q, qd, qdd`` (8 each) is tied to the map by 24 equations::
+
+            xi' = xi_rate,  xi_rate' = xi_acc,  L i' = V - R i - k_e n qd     (driven joints)
+            0   = G(xi)^T (RNEA(q, qd, qdd) - tau_joint(i, qd, qdd))           (2)
+            0   = q - q(xi),  qd - G xi_rate,  qdd - G xi_acc - Gdot xi_rate    (24)
+
+        index 1 (``G^T M G`` is positive definite on the chart), with no singularity where the
+        weld's Jacobian ``J_c`` loses rank (the two legs parallel).  The gripper wrenches are
+        recovered after the solve (:meth:`constraint_wrench`).  Joint limits and rates of
+        theta1 and theta4 are path rows; theta2 = -theta3 is bounded through ``xi``.
+        """
+        st = self.setup
+        cc = st.chain
+        rb = st.robot
+        drv = st.drive
+        m = rb.motor
+        cp = self.coupler
+        assert cp is not None
+        nd = len(st.driven)
+        lim = self.problem.limits
+        rs, acs = self.rate_scale, self.acc_scale
+        xi, xid, xidd = ca.SX.sym("xi", 2), ca.SX.sym("xi_rate", 2), ca.SX.sym("xi_acc", 2)
+        q, qd, qdd = (ca.SX.sym(k, 8) for k in ("q", "qd", "qdd"))
+        i = ca.SX.sym("i", nd)
+        V = ca.SX.sym("V", nd)
+        al = ca.SX.sym("alpha", 2)
+        s = ca.SX.sym("s")
+        q_m, qd_m, qdd_m = cp.motion(xi, xid, xidd)
+        G = cp.velocity_map(xi)
+        tau_rb, _, _ = cc.rnea_expr(q, qd, qdd, None)
+        tau_j = self.joint_torques(i, qd, qdd)
+        qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
+        emf = drv.back_emf(qd_d)
+        names, mot = st.joint_names, st.motor_names
+        crank = f"leg{cp.crank_leg}_crank_angle"
+        x_names = ["femur_angle", crank, "femur_angle_rate", f"{crank}_rate"]
+        z_names = ["femur_angle_acc", f"{crank}_acc"]
+        z_names += names + [f"{n}_rate" for n in names] + [f"{n}_acc" for n in names]
+        z_parts = [xidd, q, qd, qdd]
+        alg = [G.T @ (tau_rb - tau_j), q - q_m, qd - qd_m, qdd - qdd_m]
+        alg_scale = [np.ones(2), np.ones(8), np.full(8, rs), np.full(8, acs)]
+        layout: dict[str, Any] = {"nd": nd, "coordinates": "minimal", "q": 2, "qd": 10}
+        if self.full:
+            x = ca.vertcat(xi, xid, i)
+            rhs = ca.vertcat(xid, xidd, V - m.resistance * i - emf)
+            mass = np.r_[np.ones(4), np.full(nd, m.inductance)]
+            x_names += [f"{n}_current" for n in mot]
+        else:
+            x = ca.vertcat(xi, xid)
+            layout["i"] = 26
+            z_parts.append(i)
+            rhs = ca.vertcat(xid, xidd)
+            mass = np.ones(4)
+            alg.append(V - m.resistance * i - emf)
+            alg_scale.append(np.ones(nd))
+            z_names += [f"{n}_current" for n in mot]
+        if self.pinv:
+            tau_a = ca.vertcat(*[tau_j[int(k)] for k in st.driven])
+            alg.append(tau_a - ca.DM(_selection(st.driven)) @ G @ al)
+            alg_scale.append(np.ones(nd))
+            layout["alpha"] = sum(int(v.numel()) for v in z_parts)
+            z_parts.append(al)
+            z_names += ["alpha_0", "alpha_1"]
+        z = ca.vertcat(*z_parts)
+        u_names = [f"{n}_voltage" for n in mot]
+        # ---- path constraints
+        path, plb, pub, psc = [], [], [], []
+
+        def add(expr: ca.SX, lb: float | np.ndarray, ub: float | np.ndarray, scale) -> None:
+            n = expr.numel()
+            path.append(expr)
+            plb.append(np.broadcast_to(lb, (n,)))
+            pub.append(np.broadcast_to(ub, (n,)))
+            psc.append(np.broadcast_to(scale, (n,)))
+
+        jl = np.array(rb.joint_limits.as_list() * 2)
+        rows = [0, 3, 4, 7]  # theta1 and theta4 of both legs
+        add(cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
+        cl = st.spec.clearance
+        self.lowest_offset = self._lowest_offset()
+        add(cc.kinematics(q)[0][2, 3] + self.lowest_offset, cl.surface, np.inf, 0.05)
+        if self.problem.singularity_margin is not None:
+            from ..singularity import clinging_leg_singularity_margin_function
+
+            for k, leg in enumerate(cc.legs):
+                f = clinging_leg_singularity_margin_function(rb, leg)
+                mg = self.problem.singularity_margin
+                add(f(q[4 * k : 4 * k + 4]), mg, np.inf, max(mg, 1e-3))
+        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
+        args, argn = [x, z, V, s], ["x", "z", "u", "s"]
+        ode = ca.Function("ode", args, [rhs], argn, ["rhs"])
+        algf = ca.Function("alg", args, [ca.vertcat(*alg)], argn, ["res"])
+        pathf = ca.Function("path", args, [ca.vertcat(*path)], argn, ["h"])
+        costf = ca.Function("cost", args, [cost], argn, ["l"])
+        # ---- bounds (the joint limits and rate bounds act on the lifted q, qd) and scales
+        th_lo = max(jl[1, 0], -jl[2, 1])
+        th_hi = min(jl[1, 1], -jl[2, 0])
+        I, Vm = lim.current_max, lim.voltage_max
+        nz = z.numel()
+        z_lb, z_ub = np.full(nz, -np.inf), np.full(nz, np.inf)
+        z_lb[:2], z_ub[:2] = -QDD_MAX, QDD_MAX
+        z_lb[2 + np.array(rows)], z_ub[2 + np.array(rows)] = jl[rows, 0], jl[rows, 1]
+        z_lb[10:18], z_ub[10:18] = -QD_MAX, QD_MAX
+        z_scale = np.r_[np.full(2, acs), np.ones(8), np.full(8, rs), np.full(8, acs)]
+        x_lb = np.r_[th_lo, -np.inf, np.full(2, -QD_MAX)]
+        x_ub = np.r_[th_hi, np.inf, np.full(2, QD_MAX)]
+        x_scale = np.r_[np.ones(2), np.full(2, rs)]
+        ode_scale = np.r_[np.full(2, rs), np.full(2, acs)]
+        if self.full:
+            x_lb, x_ub = np.r_[x_lb, np.full(nd, -I)], np.r_[x_ub, np.full(nd, I)]
+            x_scale = np.r_[x_scale, np.ones(nd)]
+            ode_scale = np.r_[ode_scale, np.full(nd, m.resistance)]
+        else:
+            o = layout["i"]
+            z_lb[o : o + nd], z_ub[o : o + nd] = -I, I
+            z_scale = np.r_[z_scale, np.ones(nd)]
+        if self.pinv:
+            z_scale = np.r_[z_scale, np.full(2, 10.0)]
+        dae = DAE(
+            tuple(x_names),
+            tuple(z_names),
+            tuple(u_names),
+            ode,
+            algf,
+            pathf,
+            costf,
+            mass,
+            x_lb,
+            x_ub,
+            z_lb,
+            z_ub,
+            np.full(nd, -Vm),
+            np.full(nd, Vm),
+            np.concatenate(plb),
+            np.concatenate(pub),
+            x_scale,
+            z_scale,
+            np.full(nd, 5.0),
+            ode_scale,
+            np.concatenate(alg_scale),
+            np.concatenate(psc),
+        )
+        # ---- boundary conditions: at rest at both ends, steady currents at the start
+        nx = x.numel()
+        xi0 = cp.coordinates(st.q_start)
+        xi1 = cp.coordinates(st.q_target)
+        self.xi_ends = (xi0, xi1)
+        x0 = np.full(nx, np.nan)
+        x0[:4] = np.r_[xi0, 0.0, 0.0]
+        xs, zs, us = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("u", nd)
+        initial = None
+        if self.full:
+            initial = ca.Function("initial", [xs, zs, us], [us - m.resistance * xs[4:]])
+        term = ca.vertcat(xs[:2] - ca.DM(xi1), xs[2:4] / rs)
+        terminal = ca.Function("terminal", [xs, zs, us], [term])
+        bnd = Boundary(x0, initial, np.ones(nd) if self.full else None, terminal, np.ones(4))
+        return dae, bnd, layout
+
+    def constraint_wrench(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, i: np.ndarray
+    ) -> np.ndarray:
+        """The surface wrench on the cut gripper, ``lambda`` (6, P) (N, N m, {O} axes at its
+        gripping point), from ``J_c^T lambda = M qdd + b - tau_joint`` by least squares (the
+        minimum-norm wrench where ``J_c`` loses rank: there the rigid model leaves one moment
+        component statically indeterminate)."""
+        cc = self.setup.chain
+        P = q.shape[1]
+        if P not in self._wrench_fn:
+            qs, qds, qdds = (ca.SX.sym(k, 8) for k in ("q", "qd", "qdd"))
+            i_s = ca.SX.sym("i", len(self.setup.driven))
+            r = cc.rnea_expr(qs, qds, qdds, None)[0] - self.joint_torques(i_s, qds, qdds)
+            self._wrench_fn[P] = ca.Function(
+                "wrench_residual", [qs, qds, qdds, i_s], [r, cc.constraint_jacobian(qs)]
+            ).map(P)
+        r, J = (np.array(v, float) for v in self._wrench_fn[P](q, qd, qdd, i))
+        lam = np.zeros((6, P))
+        for k in range(P):
+            lam[:, k] = np.linalg.lstsq(J[:, 8 * k : 8 * k + 8].T, r[:, k], rcond=None)[0]
+        return lam
+
+    def _lowest_offset(self) -> float:
+        """Height (m) of the lowest point of the platform and the locked legs below the
+        platform plane (on the closure manifold every such point keeps its offset)."""
+        rb = self.setup.robot
+        offsets = [0.0]
+        for leg, ql in self.setup.locked.items():
+            outs = LegKinematics(rb, leg).fk_air(ca.DM(ql))
+            offsets += [float(np.array(p_, float).ravel()[2]) for p_ in outs[1:]]
+        return min(offsets)
+
+    def _minimal_guess(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple:
+        """``xi, xi_rate, xi_acc`` (2, P) of a joint motion on the closure (least squares on
+        ``qd = G xi_rate`` and ``qdd - Gdot xi_rate = G xi_acc``)."""
+        cp = self.coupler
+        assert cp is not None
+        P = q.shape[1]
+        xi = np.array([cp.coordinates(q[:, k]) for k in range(P)]).T
+        xi[1] = np.unwrap(xi[1])
+        xid, xidd = np.zeros((2, P)), np.zeros((2, P))
+        for k in range(P):
+            G = np.array(cp.velocity_map(xi[:, k]), float)
+            xid[:, k] = np.linalg.lstsq(G, qd[:, k], rcond=None)[0]
+            gd = np.array(cp.motion(xi[:, k], xid[:, k], np.zeros(2))[2], float).ravel()
+            xidd[:, k] = np.linalg.lstsq(G, qdd[:, k] - gd, rcond=None)[0]
+        return xi, xid, xidd
 
     # ------------------------------------------------------------------ reference path
     #: ``"constant_height"`` (default): the plain coupler curve; ``"lifted"``: the coupler path
@@ -782,6 +1022,22 @@ class PushingOCP(StageOCP):
         m = self.robot.motor
         i = sp["i"]
         V = m.resistance * i + m.emf_constant * m.gear_ratio * qd[self.setup.driven]
+        if self.coupler is not None:
+            xi, xid, xidd = self._minimal_guess(q, qd, qdd)
+            P = len(t)
+            zm = [xidd, *(np.array(v, float) for v in self.coupler.motion.map(P)(xi, xid, xidd))]
+            if self.full:
+                xm = np.vstack([xi, xid, i])
+            else:
+                xm = np.vstack([xi, xid])
+                zm.append(i)
+            if self.pinv:
+                al = np.zeros((2, P))
+                for k in range(P):
+                    G = np.array(self.coupler.velocity_map(xi[:, k]), float)
+                    al[:, k] = np.linalg.lstsq(G, sp["w"][:, k], rcond=None)[0]
+                zm.append(al)
+            return Guess(xm, np.vstack(zm), V)
         z = [qdd, sp["lambda"], np.zeros((6, len(t)))]
         if self.full:
             x = np.vstack([q, qd, i])
@@ -805,14 +1061,76 @@ class PushingOCP(StageOCP):
         ``solve_time`` add up the rounds; ``stats["rounds"]`` lists them.
         """
         g = guess if guess is not None else self.initial_guess()
-        if self.friction != "coulomb":
-            sol = self.nlp.solve(g)
-        else:
+        if self.friction == "coulomb":
             sol = self._solve_modes(g)
+        elif g.lam_x is None and self._homotopy_fractions():
+            sol = self._solve_homotopy(g)
+        else:
+            sol = self.nlp.solve(g)
         self._last = sol
         if sol.success and (self._best is None or sol.objective < self._best.objective):
             self._best = sol
         return sol
+
+    #: Friction continuation (smooth friction): the Coulomb joint friction and the gear-mesh
+    #: loss are scaled by these fractions in turn, each solve warm-started (primal and dual)
+    #: from the one before, then the problem itself.  A cold solve of the paper's case
+    #: wanders for 500-1000+ iterations among local optima of 48-76 J (N = 25) because the
+    #: optimum holds the chain still at zero current, inside the friction law's smoothing band;
+    #: the frictionless problem solves in about 25 iterations and the continuation reaches a
+    #: better optimum (35.3 J at N = 25, 35.8 J at N = 100) in about 160 and 370 iterations.
+    friction_homotopy: tuple[float, ...] = (0.0, 0.5)
+
+    def _homotopy_fractions(self) -> tuple[float, ...]:
+        rb = self.robot
+        lossy = rb.friction.coulomb > 0 or rb.motor.gear_efficiency < 1
+        return tuple(self.friction_homotopy) if lossy else ()
+
+    def _homotopy_ocp(self, a: float) -> PushingOCP:
+        """The same problem with the Coulomb friction and the gear-mesh loss scaled by ``a``."""
+        if a not in self._homotopy_cache:
+            rb = self.robot
+            ov = {
+                "friction": {"coulomb": a * rb.friction.coulomb},
+                "motor": {"gear_efficiency": 1.0 - a * (1.0 - rb.motor.gear_efficiency)},
+            }
+            sub = PushingOCP(
+                self.problem.with_overrides(robot=ov),
+                self._ipopt_options,
+                self.gamma_max if np.isfinite(self.gamma_max) else None,
+                coordinates=self.coordinates,
+            )
+            sub.friction_homotopy = ()
+            self._homotopy_cache[a] = sub
+        return self._homotopy_cache[a]
+
+    def _solve_homotopy(self, g: Guess) -> Solution:
+        """:attr:`friction_homotopy`, then the problem; if a step fails, a cold solve."""
+        t0 = time.perf_counter()
+        rounds = []
+        cur = g
+        sol = None
+        for a in self._homotopy_fractions():
+            sub = self._homotopy_ocp(a)
+            sol = sub.nlp.solve(cur, None if cur.lam_x is None else dict(WARM_OPTIONS))
+            rounds.append({**_round_info(sol, 0), "fraction": a})
+            if not sol.success:
+                break
+            cur = Guess(sol.x, sol.z, sol.u, lam_x=sol.lam_x, lam_g=sol.lam_g)
+        if sol is not None and sol.success:
+            sol = self.nlp.solve(cur, dict(WARM_OPTIONS))
+            rounds.append({**_round_info(sol, 0), "fraction": 1.0})
+        if sol is None or not sol.success:
+            sol = self.nlp.solve(g)
+            rounds.append({**_round_info(sol, 0), "fraction": 1.0, "cold": True})
+        stats = dict(sol.stats)
+        stats["homotopy"] = rounds
+        return dataclasses.replace(
+            sol,
+            iterations=sum(r["iterations"] for r in rounds),
+            solve_time=time.perf_counter() - t0,
+            stats=stats,
+        )
 
     def _solve_modes(self, g: Guess) -> Solution:
         t0 = time.perf_counter()
@@ -910,6 +1228,25 @@ class PushingOCP(StageOCP):
         ``w`` (8, P) with the pseudo-inverse split, ``sigma`` (8, P) the friction signs with
         the Coulomb model."""
         nd = self.layout["nd"]
+        lay = self.layout
+        if self.coupler is not None:
+            P = sol.x.shape[1]
+            q, qd, qdd = sol.z[2:10], sol.z[10:18], sol.z[18:26]
+            i = sol.x[4 : 4 + nd] if self.full else sol.z[lay["i"] : lay["i"] + nd]
+            out = {
+                "q": q,
+                "qd": qd,
+                "qdd": qdd,
+                "lambda": self.constraint_wrench(q, qd, qdd, i),
+                "gamma": np.zeros((6, P)),
+                "V": sol.u,
+                "i": i,
+            }
+            if self.pinv:
+                Gm = np.array(self.coupler.velocity_map.map(P)(sol.x[:2]), float)
+                al = sol.z[lay["alpha"] : lay["alpha"] + 2]
+                out["w"] = np.array([Gm[:, 2 * k : 2 * k + 2] @ al[:, k] for k in range(P)]).T
+            return out
         out = {
             "q": sol.x[:8],
             "qd": sol.x[8:16],
@@ -1091,126 +1428,9 @@ def pushing_energies(
     return e
 
 
-def closed_chain_ode(st: PushingSetup, full: bool, alpha: float = BAUMGARTE) -> ca.Function:
-    """``(x, V) -> xdot`` of the closed chain driven by the motor voltages.
-
-    Independent of the collocation: the KKT forward dynamics of :class:`ClosedChain` with the
-    reflected rotor inertia as armature and Baumgarte stabilisation ``alpha`` (1/s) of the
-    position and velocity closure.  ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static).
-    """
-    cc = ClosedChain(
-        st.robot, st.footholds, st.locked, st.foothold_yaw, armature=st.drive.reflected_inertia()
-    )
-    drv = st.drive
-    nd = len(st.driven)
-    q, qd, V = ca.SX.sym("q", 8), ca.SX.sym("qd", 8), ca.SX.sym("V", nd)
-    qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
-    i = ca.SX.sym("i", nd) if full else drv.quasi_static_current(V, qd_d)
-    tau = []
-    for k in range(8):
-        if k in st.passive:
-            tau.append(-drv.friction_torque(qd[k]))
-        else:
-            r = int(np.where(st.driven == k)[0][0])
-            tau.append(
-                drv.gear_torque(i[r])
-                - drv.gear_loss_torque(i[r], qd[k])
-                - drv.friction_torque(qd[k])
-            )
-    qdd, _ = cc.kkt(q, qd, ca.vertcat(*tau), alpha)
-    if full:
-        x = ca.vertcat(q, qd, i)
-        xdot = ca.vertcat(qd, qdd, drv.current_rate(V, i, qd_d))
-    else:
-        x = ca.vertcat(q, qd)
-        xdot = ca.vertcat(qd, qdd)
-    return ca.Function("closed_chain_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
-
-
-def simulate_pushing(
-    problem: Problem, robot: Robot, columns: dict[str, np.ndarray], until: float | None = None
-) -> dict[str, Any]:
-    """Re-simulate the saved voltages (piecewise linear in time) with CVODES on the index-1
-    KKT dynamics with Baumgarte stabilisation.
-
-    Returns the simulated joint angles (8, P) and the drift from the saved motion: largest joint
-    error (rad), platform-centre error (m), loop-closure position residual (m) along the
-    simulation, and the errors at the end.  ``until`` (s) stops the simulation early.  The
-    chain with passive hip joints is open-loop unstable in parts of the workspace, so the drift
-    over a whole stage measures that instability as much as the collocation error; an
-    integration failure ends the simulation and is reported as ``failed_at`` (s).
-    """
-    st = setup_pushing(problem, robot)
-    full = problem.electrical_model == "full"
-    f = closed_chain_ode(st, full)
-    names = st.joint_names
-    mot = st.motor_names
-    t = np.asarray(columns["time"], float)
-    V = np.array([columns[f"{k}_voltage"] for k in mot])
-    q_saved = np.array([columns[k] for k in names])
-    qd_saved = np.array([columns[f"{k}_rate"] for k in names])
-    i_saved = np.array([columns[f"{k}_current"] for k in mot])
-    nd = len(mot)
-    x = ca.SX.sym("x", f.size1_in(0))
-    p = ca.SX.sym("p", 2 * nd + 1)
-    tau = ca.SX.sym("tau")
-    Vt = p[:nd] + tau * (p[nd : 2 * nd] - p[:nd])
-    ode = {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, Vt)}
-    F = ca.integrator(
-        "sim_pushing",
-        "cvodes",
-        ode,
-        0.0,
-        1.0,
-        {"abstol": 1e-9, "reltol": 1e-9, "max_num_steps": 20000},
-    )
-    q0 = st.chain.project(q_saved[:, 0])
-    x0 = np.r_[q0, qd_saved[:, 0], i_saved[:, 0]] if full else np.r_[q0, qd_saved[:, 0]]
-    xs = [x0]
-    failed_at = None
-    for k in range(len(t) - 1):
-        if until is not None and t[k] >= until - 1e-12:
-            break
-        try:
-            r = F(x0=xs[-1], p=np.r_[V[:, k], V[:, k + 1], t[k + 1] - t[k]])
-        except RuntimeError:
-            failed_at = float(t[k])
-            break
-        xs.append(np.array(r["xf"], float).ravel())
-    X = np.array(xs).T
-    n = X.shape[1]
-    t = t[:n]
-    q_saved = q_saved[:, :n]
-    columns = {k: np.asarray(v)[:n] for k, v in columns.items()}
-    q_sim = X[:8]
-    cc = st.chain
-    P_sim = np.array(
-        [np.array(cc.kinematics(q_sim[:, k])[0], float)[:3, 3] for k in range(len(t))]
-    ).T
-    P_saved = np.array([columns[f"platform_{a}"] for a in "xyz"])
-    clos = np.array(
-        [
-            np.linalg.norm(np.array(cc.closure(q_sim[:, k]), float).ravel()[:3])
-            for k in range(len(t))
-        ]
-    )
-    return {
-        "time": t,
-        "q_sim": q_sim,
-        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
-        "max_platform_drift": float(np.linalg.norm(P_sim - P_saved, axis=0).max()),
-        "max_closure_residual": float(clos.max()),
-        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
-        "final_platform_error": float(np.linalg.norm(P_sim[:, -1] - P_saved[:, -1])),
-        "simulated_until": float(t[-1]),
-        "failed_at": failed_at,
-    }
-
-
 __all__ = [
     "PushingOCP",
     "PushingSetup",
-    "closed_chain_ode",
     "derive_foothold_yaw",
     "derive_locked",
     "derive_target_yaw",
@@ -1218,5 +1438,4 @@ __all__ = [
     "pushing_columns",
     "pushing_energies",
     "setup_pushing",
-    "simulate_pushing",
 ]
