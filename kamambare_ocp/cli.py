@@ -7,7 +7,8 @@ A thin shell over the Python API.  Exit codes, the same for every command:
      without ``--force``): one line on stderr naming the field and the reason
 * 3  the solver failed (not converged or infeasible): the solver's status in words; the failed
      attempt is written to ``<out>/<name>.failed`` and never replaces a good result
-* 4  verification failed (the re-simulated states drift from the saved ones beyond tolerance)
+* 4  verification failed (the re-simulated states drift from the saved ones beyond tolerance,
+     or the re-simulation stopped before the end of the stage)
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ EPILOG = """exit codes:
   0 success
   2 bad input (one line naming the field and the reason)
   3 solver failure (status in words; a good result is never overwritten)
-  4 verification drift above the tolerance"""
+  4 verification failed (drift above the tolerance, or the re-simulation stopped early)"""
 FMT = argparse.RawDescriptionHelpFormatter
 
 
@@ -144,6 +145,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     report = verify_result(args.results)
     print(json.dumps(report, indent=2))
     drift = report.get("max_joint_drift", 0.0)
+    if report.get("failed_at") is not None:
+        _err(f"the re-simulation stopped at t = {report['failed_at']:.3g} s (integrator failure)")
+        return EXIT_VERIFY_FAILED
     if drift > args.tolerance:
         _err(f"max joint drift {drift:.3g} rad exceeds the tolerance {args.tolerance:.3g} rad")
         return EXIT_VERIFY_FAILED

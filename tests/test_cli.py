@@ -11,7 +11,13 @@ import pytest
 import yaml
 
 from kamambare_ocp.cli import main
-from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, InputError
+from kamambare_ocp.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    EXIT_SOLVER_FAILED,
+    EXIT_VERIFY_FAILED,
+    InputError,
+)
 from kamambare_ocp.spec import load_problem, problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -251,3 +257,17 @@ def test_console_script_no_traceback(tmp_path: Path) -> None:
     )
     assert r.returncode == EXIT_BAD_INPUT
     assert "Traceback" not in r.stderr and "YAML mapping" in r.stderr
+
+
+def test_verify_fails_when_the_simulation_stops(monkeypatch, capsys) -> None:  # noqa: ANN001
+    """An integrator failure before the end of the stage is a failed verification (exit 4),
+    whatever the drift up to that point."""
+    import kamambare_ocp.results as results
+
+    def stopped(_directory):  # noqa: ANN001, ANN202
+        return {"max_joint_drift": 1e-6, "simulated_until": 30.0, "failed_at": 30.0}
+
+    monkeypatch.setattr(results, "verify_result", stopped)
+    code, _, err = _run(["verify", "results/anything"], capsys)
+    assert code == EXIT_VERIFY_FAILED
+    assert "stopped at t = 30" in err and len(err.strip().splitlines()) == 1
