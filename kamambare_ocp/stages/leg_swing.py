@@ -45,10 +45,11 @@ J = 3.840 J (N = 400: 3.822 J) (``benchmarks/bench_swing.py``).
    fixed pattern the NLP is smooth (Ipopt needs no inertia correction on the paper's case) and
    every solution obeys Coulomb's law at every point; only variable bounds depend on ``M``.
    The pattern starts from the guess (moving where the guess moves) and is improved by an
-   active-set iteration on the bound multipliers (:meth:`LegSwingOCP._update_modes`): a joint
-   in a moving mode that stands still (slower than :data:`STAND_TOL`) and is pushed towards
-   less friction, or backwards, becomes stuck; a stuck joint on the verge of slipping
-   (``|sigma| = 1``) and pushed that way starts moving.  Each round is a warm-started solve;
+   active-set iteration on the bound multipliers (:meth:`LegSwingOCP._update_modes`,
+   :mod:`.friction_modes`): a joint in a moving mode that stands still (slower than
+   ``friction_modes.STAND_TOL``) and is pushed towards less friction, or backwards, becomes
+   stuck; a stuck joint on the verge of slipping (``|sigma| = 1``) and pushed that way starts
+   moving.  Each round is a warm-started solve;
    an infeasible pattern has its moving windows widened.  The result is a local optimum in the
    modes too.  ``|i|`` keeps the model's smoothing (``CURRENT_ABS_EPS``); theta4 (held) is
    always stuck.  ``friction="smooth"`` solves the tanh model as written.  Side effect: the
@@ -101,6 +102,12 @@ from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
+from .friction_modes import (
+    friction_law_violation,
+    mode_bounds,
+    update_modes,
+    widen_modes,
+)
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
 QD_MAX = 3.0  # rad/s, generous bound on joint rates (no-load speed at 12 V: 1.71 rad/s)
@@ -125,11 +132,6 @@ CURRENT_MARGIN = 1.0
 SCREEN_TOL = 1e-7
 #: most solves of one :meth:`LegSwingOCP.solve` (friction-mode and screening rounds)
 MAX_ROUNDS = 8
-#: multiplier threshold of a friction-mode switch (scaled NLP)
-MODE_TOL = 1e-6
-#: a joint in a moving mode slower than this (rad/s) counts as standing for a mode switch
-#: (1e-7: 25 iterations, 3.93 J; 1e-4: 31 iterations in 2 rounds, 3.84 J; N = 100, both legs)
-STAND_TOL = 1e-4
 #: peak rate of a guess move as a fraction of the no-load speed at V_max (1: the moves, and so
 #: the windows of moving friction modes, are as short as the motors allow; slower guess moves
 #: leave joints standing without friction assist inside their window until the mode rounds
@@ -700,74 +702,27 @@ class LegSwingOCP(StageOCP):
         """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
         self.modes = np.asarray(M, int)
         nw, P, iqd, isg = self._layout()
-        lbx = self._base_lbx.reshape((nw, P), order="F").copy()
-        ubx = self._base_ubx.reshape((nw, P), order="F").copy()
-        pos, neg, still = M > 0, M < 0, M == 0
-        lbx[iqd] = np.where(pos | still, 0.0, lbx[iqd])
-        ubx[iqd] = np.where(neg | still, 0.0, ubx[iqd])
-        lbx[isg] = np.where(pos, 1.0, -1.0)
-        ubx[isg] = np.where(neg, -1.0, 1.0)
-        self.nlp.lbx = lbx.ravel("F")
-        self.nlp.ubx = ubx.ravel("F")
+        self.nlp.lbx, self.nlp.ubx = mode_bounds(
+            self._base_lbx, self._base_ubx, (nw, P), iqd, isg, self.modes
+        )
 
     def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
-        """One active-set step on the friction modes from a solution's bound multipliers.
-
-        A joint in a moving mode that stands still (``qd = 0``) and whose fixed friction sign
-        is pushed towards less friction becomes stuck; a stuck joint on the verge of slipping
-        (``sigma = +-1``) whose rate is pushed in that direction starts moving.  Returns the new
-        modes and the number of changes.
-        """
-        M = self.modes
+        """One active-set step on the friction modes (:func:`.friction_modes.update_modes`)."""
         nw, P, iqd, isg = self._layout()
-        lam = sol.lam_x.reshape((nw, P), order="F")
-        lq, ls_ = lam[iqd], lam[isg]
         nm = self.n_moving
         qd = sol.x[nm : 2 * nm]
         sg = sol.z[nm:][self._moving_index()]
-        at0 = np.abs(qd) < STAND_TOL
-        M2 = M.copy()
-        M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
-        M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
-        M2[(M == 0) & (sg > 1 - 1e-6) & (lq > MODE_TOL)] = 1
-        M2[(M == 0) & (sg < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
-        M2[:, 0] = 0
-        return M2, int((M2 != M).sum())
-
-    def _widen_modes(self, M: np.ndarray, factor: int) -> np.ndarray:
-        """Each run of a moving mode extended by ``factor`` times its length on both sides
-        (into stuck points only)."""
-        out = M.copy()
-        P = M.shape[1]
-        for r in range(M.shape[0]):
-            row = M[r]
-            k = 0
-            while k < P:
-                if row[k] == 0:
-                    k += 1
-                    continue
-                e = k
-                while e < P and row[e] == row[k]:
-                    e += 1
-                ext = factor * (e - k)
-                lo, hi = max(1, k - ext), min(P, e + ext)
-                seg = out[r, lo:hi]
-                seg[seg == 0] = row[k]
-                k = e
-        return out
+        return update_modes(self.modes, sol.lam_x, (nw, P), iqd, isg, qd, sg)
 
     def friction_law_violation(self, sol: Solution) -> float:
-        """Largest deviation from Coulomb's law at the points: ``|sigma - sgn(qd)|`` where the
-        joint moves (|qd| > 1e-7 rad/s), ``max(|sigma| - 1, 0)`` where it stands still."""
+        """Largest deviation from Coulomb's law at the points
+        (:func:`.friction_modes.friction_law_violation`)."""
         if self.friction != "coulomb":
             return 0.0
         nm = self.n_moving
         qd = sol.x[nm : 2 * nm]
         sg = sol.z[nm:][self._moving_index()]
-        mov = np.abs(qd) > 1e-7
-        e1 = np.abs(sg - np.sign(qd))[mov].max(initial=0.0)
-        e2 = np.maximum(np.abs(sol.z[nm:]) - 1, 0).max(initial=0.0)
-        return float(max(e1, e2))
+        return friction_law_violation(qd, sg, sol.z[nm:])
 
     # ------------------------------------------------------------------------- guesses
     def reference_motion(
@@ -1037,7 +992,7 @@ class LegSwingOCP(StageOCP):
         widen = 0
         while self.friction == "coulomb" and not sol.success and widen < 2:
             widen += 1
-            self._apply_modes(self._widen_modes(self.modes, widen))
+            self._apply_modes(widen_modes(self.modes, widen))
             sol = self.nlp.solve(g)
             rounds.append(self._round_info(sol, -widen))
         for _ in range(MAX_ROUNDS - 1):

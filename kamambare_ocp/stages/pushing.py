@@ -72,14 +72,8 @@ from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
-from .leg_swing import (
-    FRICTION_MODELS,
-    MAX_ROUNDS,
-    MODE_TOL,
-    STAND_TOL,
-    WARM_OPTIONS,
-    LegSwingOCP,
-)
+from .friction_modes import friction_law_violation, mode_bounds, update_modes, widen_modes
+from .leg_swing import FRICTION_MODELS, MAX_ROUNDS, WARM_OPTIONS
 
 QD_MAX = 1.0  # rad/s, generous bound on joint rates (the stage moves 0.39 m in 40 s)
 QDD_MAX = 20.0  # rad/s^2
@@ -1140,8 +1134,7 @@ class PushingOCP(StageOCP):
         widen = 0
         while not sol.success and widen < 2:
             widen += 1
-            # LegSwingOCP._widen_modes does not use its instance: shared, not copied
-            self._apply_modes(LegSwingOCP._widen_modes(self, self.modes, widen))
+            self._apply_modes(widen_modes(self.modes, widen))
             sol = self.nlp.solve(g)
             rounds.append(_round_info(sol, -widen))
         for _ in range(MAX_ROUNDS - len(rounds)):
@@ -1183,45 +1176,24 @@ class PushingOCP(StageOCP):
         """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
         self.modes = np.asarray(M, int)
         nw, P, iqd, isg = self._mode_index()
-        lbx = self._base_lbx.reshape((nw, P), order="F").copy()
-        ubx = self._base_ubx.reshape((nw, P), order="F").copy()
-        pos, neg, still = M > 0, M < 0, M == 0
-        lbx[iqd] = np.where(pos | still, 0.0, lbx[iqd])
-        ubx[iqd] = np.where(neg | still, 0.0, ubx[iqd])
-        lbx[isg] = np.where(pos, 1.0, -1.0)
-        ubx[isg] = np.where(neg, -1.0, 1.0)
-        self.nlp.lbx = lbx.ravel("F")
-        self.nlp.ubx = ubx.ravel("F")
+        self.nlp.lbx, self.nlp.ubx = mode_bounds(
+            self._base_lbx, self._base_ubx, (nw, P), iqd, isg, self.modes
+        )
 
     def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
-        """One active-set step on the friction modes (the rule of
-        :meth:`.LegSwingOCP._update_modes`, on all 8 joints)."""
-        M = self.modes
+        """One active-set step on the friction modes of all 8 joints
+        (:func:`.friction_modes.update_modes`)."""
         nw, P, iqd, isg = self._mode_index()
-        lam = sol.lam_x.reshape((nw, P), order="F")
-        lq, ls_ = lam[iqd], lam[isg]
-        qd = sol.x[8:16]
         sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
-        at0 = np.abs(qd) < STAND_TOL
-        M2 = M.copy()
-        M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
-        M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
-        M2[(M == 0) & (sg > 1 - 1e-6) & (lq > MODE_TOL)] = 1
-        M2[(M == 0) & (sg < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
-        M2[:, 0] = 0
-        return M2, int((M2 != M).sum())
+        return update_modes(self.modes, sol.lam_x, (nw, P), iqd, isg, sol.x[8:16], sg)
 
     def friction_law_violation(self, sol: Solution) -> float:
-        """Largest deviation from Coulomb's law at the points: ``|sigma - sgn(qd)|`` where the
-        joint moves (|qd| > 1e-7 rad/s), ``max(|sigma| - 1, 0)`` everywhere."""
+        """Largest deviation from Coulomb's law at the points
+        (:func:`.friction_modes.friction_law_violation`)."""
         if self.friction != "coulomb":
             return 0.0
-        qd = sol.x[8:16]
         sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
-        mov = np.abs(qd) > 1e-7
-        e1 = np.abs(sg - np.sign(qd))[mov].max(initial=0.0)
-        e2 = np.maximum(np.abs(sg) - 1, 0).max(initial=0.0)
-        return float(max(e1, e2))
+        return friction_law_violation(sol.x[8:16], sg)
 
     def split(self, sol: Solution) -> dict[str, np.ndarray]:
         """Named arrays ``q, qd, qdd`` (8, P), ``i, V`` (6, P), ``lambda, gamma`` (6, P);
