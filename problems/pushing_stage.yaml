@@ -23,7 +23,9 @@
 # Mobility 2 (8 joints, 6 loop-closure equations): the platform moves on the coupler surface of
 # a four-bar (its height and one crank angle), so the straight line P(0) -> P(1) of the paper's
 # Fig. 16 is not a possible path at constant height; the optimiser chooses the path between
-# the two end configurations.
+# the two end configurations.  The OCP is written in those two coordinates (coordinates:
+# minimal, kamambare_ocp/coupler.py; docs/closed_chain.md section 4), the loop closed exactly by
+# construction; "full" is the 8-joint-angle form with the closure as constraints.
 name: pushing_stage
 stage: pushing_stage
 description: Energy-optimal push of the platform 0.39 m along the climbing direction on legs 1 and 3.
@@ -55,5 +57,6 @@ pushing_stage:
   locked_lift: 0.05                            # m
   passive_joints: [1]                          # theta1 of both clinging legs (condition 3)
   torque_split: optimal                        # pseudo_inverse: the paper's minimum-norm split
+  coordinates: minimal                         # full: 8 joint angles + 6 closure equations
   clearance:
     surface: 0.02    # m, knees, joints, hips, platform and locked legs above the surface

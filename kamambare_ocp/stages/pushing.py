@@ -2,49 +2,51 @@
 
 Model (docs/closed_chain.md): the spanning tree of :mod:`kamambare_ocp.closed_chain` (root at
 the first clinging leg's gripper, the platform with the two locked legs in the air, the second
-clinging leg cut at its gripper) with the 6-D weld of the cut gripper as loop closure.
+clinging leg cut at its gripper) with the 6-D weld of the cut gripper as loop closure.  The two
+hip joints theta1 are passive (section 5, condition 3): only friction and the rotor inertia of
+the unpowered motor act there; ``n_d`` = 6 joints are driven.
 
-Variables per point of the time grid (``n_d`` = 6 driven joints, the two hip joints theta1 are
-passive, section 5 condition 3):
+Two formulations (``pushing_stage.coordinates``), cross-checked in the tests:
 
-* states ``q`` (8), ``qd`` (8) and, with the full electrical model, the currents ``i`` (n_d);
-* algebraic: ``qdd`` (8), the constraint wrench ``lambda`` (6, the surface on the cut gripper at
-  its gripping point, {O} axes), the velocity correction ``gamma`` (6), the currents in the
-  quasi-static model, and the multiplier ``w`` (8) of the minimum-norm split when
-  ``torque_split: pseudo_inverse``;
-* controls: the voltages ``V`` (n_d).
+``minimal`` (default, :meth:`PushingOCP._build_dae_minimal`)
+    The chain's two coordinates ``xi = [theta2, psi]`` (:mod:`kamambare_ocp.coupler`: the femur
+    angle and one crank angle of the four-bar), ``q = q(xi)`` in closed form, the loop closed
+    identically.  Virtual-work dynamics ``G^T (M qdd + b - tau_joint) = 0`` (eqs. 61-64 in
+    these coordinates) with the joint motion lifted as algebraic variables; states ``xi``,
+    ``xi_rate`` and the currents; the gripper wrenches by least squares after the solve.
+    Index 1, no closure rows, no velocity correction, regular where the weld's Jacobian loses
+    rank (legs parallel).
 
-Dynamics (GGL / Posa-style stabilised index-2 form, solved by Radau collocation)::
+``full`` (:meth:`PushingOCP._build_dae`)
+    States ``q`` (8), ``qd`` (8), currents; algebraic ``qdd`` (8), the constraint wrench
+    ``lambda`` (6, the surface on the cut gripper at its gripping point, {O} axes), the velocity
+    correction ``gamma`` (6); GGL / Posa-style stabilised index-2 form::
 
-    q'  = qd + J_c(q)^T gamma
-    qd' = qdd
-    L i' = V - R i - k_e n qd                                   (driven joints)
-    0   = RNEA(q, qd, qdd; lambda) - tau_joint(i, qd, qdd)      (8, tau = M qdd + b - J_c^T lambda)
-    0   = Phi(q),  0 = J_c(q) qd                                 (path equalities, every point)
+        q'  = qd + J_c(q)^T gamma
+        qd' = qdd
+        L i' = V - R i - k_e n qd                                   (driven joints)
+        0   = RNEA(q, qd, qdd; lambda) - tau_joint(i, qd, qdd)      (8)
+        0   = Phi(q),  0 = J_c(q) qd                                 (path equalities)
 
-with ``tau_joint = n k_t i - tau_gear - tau_friction - n^2 J_m qdd`` at the driven joints and
-``-tau_friction - n^2 J_m qdd`` at the passive ones (unpowered motor: no current, no gear-mesh
-loss, the joint friction of eq. 60 and the reflected rotor inertia remain).  At the first point
-(not a collocation point) the acceleration-level closure ``J_c qdd + Jdot qd = 0`` and
-``gamma = 0`` are imposed instead.  Boundary conditions fix only the two independent
-coordinates of the mobility-2 chain: ``N^T (q - q_ref) = 0`` and ``N^T qd = 0`` at both ends
-(``N`` an orthonormal basis of ker J_c at the reference configuration); with the path
-equalities this is "at rest in the configuration" without redundant (LICQ-breaking) rows.
+    At the first point (not a collocation point) ``J_c qdd + Jdot qd = 0`` and ``gamma = 0``.
+    Boundary conditions ``N^T (q - q_ref) = 0``, ``N^T qd = 0`` at both ends (``N`` a basis of
+    ker J_c at the reference).  Supports the set-valued Coulomb friction modes.
+
+``tau_joint = n k_t i - tau_gear - tau_friction - n^2 J_m qdd`` at the driven joints and
+``-tau_friction - n^2 J_m qdd`` at the passive ones.
 
 Torque split: ``optimal`` leaves the 6 currents free (4 internal-force directions);
-``pseudo_inverse`` adds ``tau_a = S w``, ``J_c w = 0`` -- the KKT conditions of the paper's
-minimum-norm actuator torques (eq. 64 with the pseudo-inverse).  :meth:`PushingOCP.baseline`
-evaluates that split along the optimised path and reports what the optimal split saves.
+``pseudo_inverse`` adds the KKT conditions of the paper's minimum-norm actuator torques
+(eq. 64 with the pseudo-inverse): ``tau_a = S w`` with ``w`` a feasible velocity (``J_c w = 0``;
+``w = G alpha`` in minimal coordinates).  :meth:`PushingOCP.baseline` evaluates that split along
+the optimised path and reports what the optimal split saves.
 
-Friction (``friction="coulomb"``, opt-in; as in :mod:`.leg_swing`, item 1): the sign in the
-Coulomb joint friction and in the gear-mesh loss is the set-valued Coulomb sign, a friction-sign
-variable ``sigma`` (algebraic, one per joint, passive ones included) with a per-point friction
-mode ``M``: ``M = +-1`` fixes ``sigma = +-1`` and ``+-qd >= 0``; ``M = 0`` (stuck) fixes
-``qd = 0`` and leaves ``-1 <= sigma <= 1``.  The modes start from the guess's rate signs and
-are updated by an active-set iteration on the bound multipliers (warm-started rounds, the
-update rule of :meth:`.LegSwingOCP._update_modes`).  ``friction="smooth"``: the robot file's
-``tanh(qd / w)`` as written (default: with Coulomb modes N = 25 and 50 converge, 305 and 297
-iterations, but the paper case N = 100 does not: 1889 iterations over 5 rounds, 804 s).
+Friction: ``friction="smooth"`` (default) uses the robot file's ``tanh(qd / w)`` sign and the
+smoothed ``|i|`` of the gear-mesh loss; the solve runs a continuation in the Coulomb friction
+and the gear-mesh loss (:attr:`PushingOCP.friction_homotopy`), because the optimum holds the
+chain at zero current inside the smoothing band, where cold solves wander.
+``friction="coulomb"`` (full coordinates only) makes the sign a set-valued variable ``sigma``
+per joint with per-point friction modes (:mod:`.friction_modes`, as in :mod:`.leg_swing`).
 """
 
 from __future__ import annotations
