@@ -292,6 +292,67 @@ def setup_pushing(problem: Problem, robot: Robot | None = None) -> PushingSetup:
     )
 
 
+@dataclass
+class _PathRows:
+    """Path-constraint rows of a DAE being built: expressions, bounds and scales."""
+
+    expr: list[ca.SX] = field(default_factory=list)
+    lb: list[np.ndarray] = field(default_factory=list)
+    ub: list[np.ndarray] = field(default_factory=list)
+    scale: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, expr: ca.SX, lb: float | np.ndarray, ub: float | np.ndarray, scale) -> None:
+        """Rows ``lb <= expr <= ub`` (broadcast to the size of ``expr``), scaled by ``scale``."""
+        n = expr.numel()
+        self.expr.append(expr)
+        self.lb.append(np.broadcast_to(lb, (n,)))
+        self.ub.append(np.broadcast_to(ub, (n,)))
+        self.scale.append(np.broadcast_to(scale, (n,)))
+
+
+def _assemble_dae(
+    names: tuple[list[str], list[str], list[str]],
+    symbols: tuple[ca.SX, ca.SX, ca.SX, ca.SX],
+    exprs: tuple[ca.SX, ca.SX, ca.SX],
+    rows: _PathRows,
+    mass: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float],
+    scales: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> DAE:
+    """The :class:`DAE` from the symbols ``(x, z, V, s)``, the right-hand side, algebraic
+    residuals and cost integrand, the path rows, the mass diagonal, the bounds
+    ``(x_lb, x_ub, z_lb, z_ub, V_max)`` and the scales ``(x, z, ode, alg)`` (voltages: 5 V)."""
+    args, argn = list(symbols), ["x", "z", "u", "s"]
+    rhs, alg, cost = exprs
+    x_lb, x_ub, z_lb, z_ub, Vm = bounds
+    x_scale, z_scale, ode_scale, alg_scale = scales
+    nu = symbols[2].numel()
+    return DAE(
+        tuple(names[0]),
+        tuple(names[1]),
+        tuple(names[2]),
+        ca.Function("ode", args, [rhs], argn, ["rhs"]),
+        ca.Function("alg", args, [alg], argn, ["res"]),
+        ca.Function("path", args, [ca.vertcat(*rows.expr)], argn, ["h"]),
+        ca.Function("cost", args, [cost], argn, ["l"]),
+        mass,
+        x_lb,
+        x_ub,
+        z_lb,
+        z_ub,
+        np.full(nu, -Vm),
+        np.full(nu, Vm),
+        np.concatenate(rows.lb),
+        np.concatenate(rows.ub),
+        x_scale,
+        z_scale,
+        np.full(nu, 5.0),
+        ode_scale,
+        alg_scale,
+        np.concatenate(rows.scale),
+    )
+
+
 def _selection(idx: np.ndarray, n: int = 8) -> np.ndarray:
     S = np.zeros((len(idx), n))
     S[np.arange(len(idx)), idx] = 1.0
@@ -470,39 +531,11 @@ class PushingOCP(StageOCP):
         z = ca.vertcat(*z_parts)
         u_names = [f"{n}_voltage" for n in mot]
         # ---- path constraints
-        path, plb, pub, psc = [], [], [], []
-
-        def add(expr: ca.SX, lb: float | np.ndarray, ub: float | np.ndarray, scale) -> None:
-            n = expr.numel()
-            path.append(expr)
-            plb.append(np.broadcast_to(lb, (n,)))
-            pub.append(np.broadcast_to(ub, (n,)))
-            psc.append(np.broadcast_to(scale, (n,)))
-
+        rows = _PathRows()
+        add = rows.add
         add(cc.closure(q), 0.0, 0.0, 1e-3)
         add(J @ qd, 0.0, 0.0, 1e-3)
-        cl = st.spec.clearance
-        # Clearances.  On the closure manifold the platform is parallel to the surface, so every
-        # point's height is the platform height plus a constant: the knees of the clinging legs
-        # stay L4 + L5 up, their hips and joints 2 at the platform height, each point of a
-        # locked leg at a fixed offset.  One row (the lowest point) keeps them all clear;
-        # separate rows would be duplicates and break LICQ when active.
-        self.lowest_offset = self._lowest_offset()
-        T_P = cc.kinematics(q)[0]
-        add(T_P[2, 3] + self.lowest_offset, cl.surface, np.inf, 0.05)
-        if self.problem.singularity_margin is not None:
-            from ..singularity import clinging_leg_singularity_margin_function
-
-            for k, leg in enumerate(cc.legs):
-                f = clinging_leg_singularity_margin_function(rb, leg)
-                mg = self.problem.singularity_margin
-                add(f(q[4 * k : 4 * k + 4]), mg, np.inf, max(mg, 1e-3))
-        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
-        args, argn = [x, z, V, s], ["x", "z", "u", "s"]
-        ode = ca.Function("ode", args, [rhs], argn, ["rhs"])
-        algf = ca.Function("alg", args, [ca.vertcat(*alg)], argn, ["res"])
-        pathf = ca.Function("path", args, [ca.vertcat(*path)], argn, ["h"])
-        costf = ca.Function("cost", args, [cost], argn, ["l"])
+        self._pose_rows(rows, q)
         # ---- bounds and scales
         jl = np.array(rb.joint_limits.as_list() * 2)
         I, Vm = lim.current_max, lim.voltage_max
@@ -533,29 +566,15 @@ class PushingOCP(StageOCP):
         if coul:
             z_lb[sig_off : sig_off + 8], z_ub[sig_off : sig_off + 8] = -1.0, 1.0
             z_scale = np.r_[z_scale, np.ones(8)]
-        dae = DAE(
-            tuple(x_names),
-            tuple(z_names),
-            tuple(u_names),
-            ode,
-            algf,
-            pathf,
-            costf,
+        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
+        dae = _assemble_dae(
+            (x_names, z_names, u_names),
+            (x, z, V, s),
+            (rhs, ca.vertcat(*alg), cost),
+            rows,
             mass,
-            x_lb,
-            x_ub,
-            z_lb,
-            z_ub,
-            np.full(nd, -Vm),
-            np.full(nd, Vm),
-            np.concatenate(plb),
-            np.concatenate(pub),
-            x_scale,
-            z_scale,
-            np.full(nd, 5.0),
-            ode_scale,
-            np.concatenate(alg_scale),
-            np.concatenate(psc),
+            (x_lb, x_ub, z_lb, z_ub, Vm),
+            (x_scale, z_scale, ode_scale, np.concatenate(alg_scale)),
         )
         # ---- boundary conditions
         nx = x.numel()
@@ -664,34 +683,12 @@ class PushingOCP(StageOCP):
         z = ca.vertcat(*z_parts)
         u_names = [f"{n}_voltage" for n in mot]
         # ---- path constraints
-        path, plb, pub, psc = [], [], [], []
-
-        def add(expr: ca.SX, lb: float | np.ndarray, ub: float | np.ndarray, scale) -> None:
-            n = expr.numel()
-            path.append(expr)
-            plb.append(np.broadcast_to(lb, (n,)))
-            pub.append(np.broadcast_to(ub, (n,)))
-            psc.append(np.broadcast_to(scale, (n,)))
-
+        rows = _PathRows()
+        add = rows.add
         jl = np.array(rb.joint_limits.as_list() * 2)
-        rows = [0, 3, 4, 7]  # theta1 and theta4 of both legs
+        jrows = [0, 3, 4, 7]  # theta1 and theta4 of both legs
         add(cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
-        cl = st.spec.clearance
-        self.lowest_offset = self._lowest_offset()
-        add(cc.kinematics(q)[0][2, 3] + self.lowest_offset, cl.surface, np.inf, 0.05)
-        if self.problem.singularity_margin is not None:
-            from ..singularity import clinging_leg_singularity_margin_function
-
-            for k, leg in enumerate(cc.legs):
-                f = clinging_leg_singularity_margin_function(rb, leg)
-                mg = self.problem.singularity_margin
-                add(f(q[4 * k : 4 * k + 4]), mg, np.inf, max(mg, 1e-3))
-        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
-        args, argn = [x, z, V, s], ["x", "z", "u", "s"]
-        ode = ca.Function("ode", args, [rhs], argn, ["rhs"])
-        algf = ca.Function("alg", args, [ca.vertcat(*alg)], argn, ["res"])
-        pathf = ca.Function("path", args, [ca.vertcat(*path)], argn, ["h"])
-        costf = ca.Function("cost", args, [cost], argn, ["l"])
+        self._pose_rows(rows, q)
         # ---- bounds (the joint limits and rate bounds act on the lifted q, qd) and scales
         th_lo = max(jl[1, 0], -jl[2, 1])
         th_hi = min(jl[1, 1], -jl[2, 0])
@@ -699,7 +696,7 @@ class PushingOCP(StageOCP):
         nz = z.numel()
         z_lb, z_ub = np.full(nz, -np.inf), np.full(nz, np.inf)
         z_lb[:2], z_ub[:2] = -QDD_MAX, QDD_MAX
-        z_lb[2 + np.array(rows)], z_ub[2 + np.array(rows)] = jl[rows, 0], jl[rows, 1]
+        z_lb[2 + np.array(jrows)], z_ub[2 + np.array(jrows)] = jl[jrows, 0], jl[jrows, 1]
         z_lb[10:18], z_ub[10:18] = -QD_MAX, QD_MAX
         z_scale = np.r_[np.full(2, acs), np.ones(8), np.full(8, rs), np.full(8, acs)]
         x_lb = np.r_[th_lo, -np.inf, np.full(2, -QD_MAX)]
@@ -716,29 +713,15 @@ class PushingOCP(StageOCP):
             z_scale = np.r_[z_scale, np.ones(nd)]
         if self.pinv:
             z_scale = np.r_[z_scale, np.full(2, 10.0)]
-        dae = DAE(
-            tuple(x_names),
-            tuple(z_names),
-            tuple(u_names),
-            ode,
-            algf,
-            pathf,
-            costf,
+        cost = objective_integrand(self.problem.objective, drv, V, i, qd_d)
+        dae = _assemble_dae(
+            (x_names, z_names, u_names),
+            (x, z, V, s),
+            (rhs, ca.vertcat(*alg), cost),
+            rows,
             mass,
-            x_lb,
-            x_ub,
-            z_lb,
-            z_ub,
-            np.full(nd, -Vm),
-            np.full(nd, Vm),
-            np.concatenate(plb),
-            np.concatenate(pub),
-            x_scale,
-            z_scale,
-            np.full(nd, 5.0),
-            ode_scale,
-            np.concatenate(alg_scale),
-            np.concatenate(psc),
+            (x_lb, x_ub, z_lb, z_ub, Vm),
+            (x_scale, z_scale, ode_scale, np.concatenate(alg_scale)),
         )
         # ---- boundary conditions: at rest at both ends, steady currents at the start
         nx = x.numel()
@@ -777,6 +760,28 @@ class PushingOCP(StageOCP):
         for k in range(P):
             lam[:, k] = np.linalg.lstsq(J[:, 8 * k : 8 * k + 8].T, r[:, k], rcond=None)[0]
         return lam
+
+    def _pose_rows(self, rows: _PathRows, q: ca.SX) -> None:
+        """Rows that depend on the configuration only, common to both formulations.
+
+        Clearance: on the closure manifold the platform is parallel to the surface, so every
+        point's height is the platform height plus a constant: the knees of the clinging legs
+        stay L4 + L5 up, their hips and joints 2 at the platform height, each point of a locked
+        leg at a fixed offset.  One row (the lowest point) keeps them all clear; separate rows
+        would be duplicates and break LICQ when active.  Then the optional
+        ``singularity_margin`` on both clinging legs.
+        """
+        st = self.setup
+        self.lowest_offset = self._lowest_offset()
+        T_P = st.chain.kinematics(q)[0]
+        rows.add(T_P[2, 3] + self.lowest_offset, st.spec.clearance.surface, np.inf, 0.05)
+        if self.problem.singularity_margin is not None:
+            from ..singularity import clinging_leg_singularity_margin_function
+
+            mg = self.problem.singularity_margin
+            for k, leg in enumerate(st.chain.legs):
+                f = clinging_leg_singularity_margin_function(st.robot, leg)
+                rows.add(f(q[4 * k : 4 * k + 4]), mg, np.inf, max(mg, 1e-3))
 
     def _lowest_offset(self) -> float:
         """Height (m) of the lowest point of the platform and the locked legs below the
