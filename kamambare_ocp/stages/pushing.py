@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -427,6 +428,7 @@ class PushingOCP(StageOCP):
                 **({"mumps_pivtol": 1e-4} if problem.solver.linear_solver == "mumps" else {}),
                 **(ipopt_options or {}),
             },
+            parallel=self.map_threads,
         )
         self._base_lbx, self._base_ubx = self.nlp.lbx.copy(), self.nlp.ubx.copy()
         self.modes: np.ndarray | None = None
@@ -434,6 +436,10 @@ class PushingOCP(StageOCP):
 
     #: bound on the velocity correction gamma (see :meth:`_build_dae`)
     gamma_max = float(np.inf)
+    #: threads of the mapped per-point evaluations (CasADi "thread" map; the evaluations are
+    #: about 3/4 of the solve time: N = 50 took 32.3 s with 1 thread, 21.6 s with 2, the same
+    #: iterates)
+    map_threads = min(4, os.cpu_count() or 1)
     #: minimal coordinates: scales of the rates (rad/s) and accelerations (rad/s^2)
     rate_scale = QD_SCALE
     acc_scale = QDD_SCALE
