@@ -169,6 +169,9 @@ def summarize(
         "objective": sol.objective,
         "energies_J": energies,
         "motors": _limits_report(ocp, columns),
+        # Ipopt's own outcome of every solve behind this one (friction continuation or
+        # friction-mode rounds): iterations, status, objective per round
+        "solver_rounds": sol.stats.get("homotopy") or sol.stats.get("rounds") or [],
         "max_constraint_violation": sol.max_constraint_violation,
         "max_scaled_defect": sol.max_defect,
         "collocation_error_estimate": col_err.max,

@@ -34,3 +34,7 @@ def test_regression_value(name: str) -> None:
     s = res.summary
     assert s["status"] == ref["status"]
     assert s["objective"] == pytest.approx(ref["objective_J"], rel=ref["rel_tol"])
+    rounds = s["solver_rounds"]
+    if rounds:  # every round's own Ipopt outcome is in the summary
+        assert sum(r["iterations"] for r in rounds) == s["iterations"]
+        assert rounds[-1]["status"] == s["status"]
