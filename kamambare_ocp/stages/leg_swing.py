@@ -102,12 +102,7 @@ from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
-from .friction_modes import (
-    friction_law_violation,
-    mode_bounds,
-    update_modes,
-    widen_modes,
-)
+from .friction_modes import FrictionModeMixin, widen_modes
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
 QD_MAX = 3.0  # rad/s, generous bound on joint rates (no-load speed at 12 V: 1.71 rad/s)
@@ -265,7 +260,7 @@ class _Row:
     kind: str = "geometry"
 
 
-class LegSwingOCP(StageOCP):
+class LegSwingOCP(FrictionModeMixin, StageOCP):
     """The swing OCP built from a :class:`Problem` with ``stage: leg_on_air``.
 
     Parameters
@@ -683,46 +678,16 @@ class LegSwingOCP(StageOCP):
             self._apply_modes(self.modes)
 
     # ------------------------------------------------------------------------- friction modes
-    def _layout(self) -> tuple[int, int, np.ndarray, np.ndarray]:
+    def _mode_layout(self) -> tuple[int, int, np.ndarray, np.ndarray]:
         d = self.dae
         nw = d.nx + d.nz + d.nu
         nm = self.n_moving
         return nw, self.grid.points, np.arange(nm, 2 * nm), d.nx + nm + self._moving_index()
 
-    def modes_of(self, g: Guess | Solution, tol: float = 1e-9) -> np.ndarray:
-        """Friction modes (n_moving, P) read off a trajectory: the sign of the rate, 0 where
-        the joint stands still."""
+    def _mode_values(self, sol: Solution | Guess) -> tuple[np.ndarray, ...]:
+        """Rates and friction signs (n_moving, P) of the moving joints, and every sign."""
         nm = self.n_moving
-        qd = g.x[nm : 2 * nm]
-        M = np.where(np.abs(qd) > tol, np.sign(qd), 0).astype(int)
-        M[:, 0] = 0
-        return M
-
-    def _apply_modes(self, M: np.ndarray) -> None:
-        """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
-        self.modes = np.asarray(M, int)
-        nw, P, iqd, isg = self._layout()
-        self.nlp.lbx, self.nlp.ubx = mode_bounds(
-            self._base_lbx, self._base_ubx, (nw, P), iqd, isg, self.modes
-        )
-
-    def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
-        """One active-set step on the friction modes (:func:`.friction_modes.update_modes`)."""
-        nw, P, iqd, isg = self._layout()
-        nm = self.n_moving
-        qd = sol.x[nm : 2 * nm]
-        sg = sol.z[nm:][self._moving_index()]
-        return update_modes(self.modes, sol.lam_x, (nw, P), iqd, isg, qd, sg)
-
-    def friction_law_violation(self, sol: Solution) -> float:
-        """Largest deviation from Coulomb's law at the points
-        (:func:`.friction_modes.friction_law_violation`)."""
-        if self.friction != "coulomb":
-            return 0.0
-        nm = self.n_moving
-        qd = sol.x[nm : 2 * nm]
-        sg = sol.z[nm:][self._moving_index()]
-        return friction_law_violation(qd, sg, sol.z[nm:])
+        return sol.x[nm : 2 * nm], sol.z[nm:][self._moving_index()], sol.z[nm:]
 
     # ------------------------------------------------------------------------- guesses
     def reference_motion(

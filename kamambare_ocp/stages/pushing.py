@@ -75,7 +75,7 @@ from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
-from .friction_modes import friction_law_violation, mode_bounds, update_modes, widen_modes
+from .friction_modes import FrictionModeMixin, widen_modes
 from .leg_swing import FRICTION_MODELS, MAX_ROUNDS, WARM_OPTIONS
 
 QD_MAX = 1.0  # rad/s, generous bound on joint rates (the stage moves 0.39 m in 40 s)
@@ -361,7 +361,7 @@ def _selection(idx: np.ndarray, n: int = 8) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ the OCP
-class PushingOCP(StageOCP):
+class PushingOCP(FrictionModeMixin, StageOCP):
     """The pushing-stage OCP built from a :class:`Problem` with ``stage: pushing_stage``."""
 
     def __init__(
@@ -1172,41 +1172,16 @@ class PushingOCP(StageOCP):
         )
 
     # ------------------------------------------------------------------ friction modes
-    def _mode_index(self) -> tuple[int, int, np.ndarray, np.ndarray]:
+    def _mode_layout(self) -> tuple[int, int, np.ndarray, np.ndarray]:
         d = self.dae
         nw = d.nx + d.nz + d.nu
         off = d.nx + self.layout["sig"]
         return nw, self.grid.points, np.arange(8, 16), np.arange(off, off + 8)
 
-    def modes_of(self, g: Guess | Solution, tol: float = 1e-9) -> np.ndarray:
-        """Friction modes (8, P) read off a trajectory: the sign of the rate, 0 where the
-        joint stands still (and at the first point, at rest by the boundary conditions)."""
-        M = np.sign(coulomb_sign(g.x[8:16], tol)).astype(int)
-        M[:, 0] = 0
-        return M
-
-    def _apply_modes(self, M: np.ndarray) -> None:
-        """Bounds of the rates and friction signs for the modes ``M`` (module docstring)."""
-        self.modes = np.asarray(M, int)
-        nw, P, iqd, isg = self._mode_index()
-        self.nlp.lbx, self.nlp.ubx = mode_bounds(
-            self._base_lbx, self._base_ubx, (nw, P), iqd, isg, self.modes
-        )
-
-    def _update_modes(self, sol: Solution) -> tuple[np.ndarray, int]:
-        """One active-set step on the friction modes of all 8 joints
-        (:func:`.friction_modes.update_modes`)."""
-        nw, P, iqd, isg = self._mode_index()
-        sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
-        return update_modes(self.modes, sol.lam_x, (nw, P), iqd, isg, sol.x[8:16], sg)
-
-    def friction_law_violation(self, sol: Solution) -> float:
-        """Largest deviation from Coulomb's law at the points
-        (:func:`.friction_modes.friction_law_violation`)."""
-        if self.friction != "coulomb":
-            return 0.0
-        sg = sol.z[self.layout["sig"] : self.layout["sig"] + 8]
-        return friction_law_violation(sol.x[8:16], sg)
+    def _mode_values(self, sol: Solution | Guess) -> tuple[np.ndarray, np.ndarray, None]:
+        """Rates and friction signs (8, P) of all joints (full coordinates)."""
+        o = self.layout["sig"]
+        return sol.x[8:16], sol.z[o : o + 8], None
 
     def split(self, sol: Solution) -> dict[str, np.ndarray]:
         """Named arrays ``q, qd, qdd`` (8, P), ``i, V`` (6, P), ``lambda, gamma`` (6, P);
