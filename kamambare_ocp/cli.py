@@ -96,11 +96,13 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         f"violation      {s['max_constraint_violation']:.2e} "
         f"(collocation error {s['collocation_error_estimate']:.2e}, worst on {t0:.3g}-{t1:.3g} s)",
     ]
+    if "max_closure_residual_m" in s:
+        lines.append(f"loop closure   {s['max_closure_residual_m']:.1e} m at worst")
     if s.get("saving_vs_baseline"):
         sv = s["saving_vs_baseline"]
         lines.append(
             f"baseline       {s['baseline']['kind']}: {sv['baseline_J']:.6g} J "
-            f"(saving {sv['saving_percent']:.1f} %)"
+            f"(saving {sv['saving_percent']:.3g} %)"
         )
     if s.get("verification"):
         v = s["verification"]

@@ -190,6 +190,8 @@ def summarize(
         "robot": ocp.robot.model_dump(mode="json"),
         "units": {k: column_unit(k) for k in columns},
     }
+    if "closure_residual" in columns:  # pushing stage: the loop closure at every point, m
+        summary["max_closure_residual_m"] = float(np.max(columns["closure_residual"]))
     if baseline and baseline.get("objective"):
         b = float(baseline["objective"])
         summary["saving_vs_baseline"] = {

@@ -34,6 +34,8 @@ def test_regression_value(name: str) -> None:
     s = res.summary
     assert s["status"] == ref["status"]
     assert s["objective"] == pytest.approx(ref["objective_J"], rel=ref["rel_tol"])
+    if s["stage"] == "pushing_stage":  # the loop closes at every point of the saved motion
+        assert s["max_closure_residual_m"] < 1e-8
     rounds = s["solver_rounds"]
     if rounds:  # every round's own Ipopt outcome is in the summary
         assert sum(r["iterations"] for r in rounds) == s["iterations"]
