@@ -664,7 +664,8 @@ class PushingOCP(FrictionModeMixin, StageOCP):
         z_parts = [xidd, q, qd, qdd]
         alg = [G.T @ (tau_rb - tau_j), q - q_m, qd - qd_m, qdd - qdd_m]
         alg_scale = [np.ones(2), np.ones(8), np.full(8, rs), np.full(8, acs)]
-        layout: dict[str, Any] = {"nd": nd, "coordinates": "minimal", "q": 2, "qd": 10}
+        # offsets in z of the lifted joint motion
+        layout: dict[str, Any] = {"nd": nd, "coordinates": "minimal", "q": 2, "qd": 10, "qdd": 18}
         if self.full:
             x = ca.vertcat(xi, xid, i)
             rhs = ca.vertcat(xid, xidd, V - m.resistance * i - emf)
@@ -1191,7 +1192,7 @@ class PushingOCP(FrictionModeMixin, StageOCP):
         lay = self.layout
         if self.coupler is not None:
             P = sol.x.shape[1]
-            q, qd, qdd = sol.z[2:10], sol.z[10:18], sol.z[18:26]
+            q, qd, qdd = (sol.z[lay[k] : lay[k] + 8] for k in ("q", "qd", "qdd"))
             i = sol.x[4 : 4 + nd] if self.full else sol.z[lay["i"] : lay["i"] + nd]
             out = {
                 "q": q,
