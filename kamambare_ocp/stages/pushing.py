@@ -1083,10 +1083,11 @@ class PushingOCP(FrictionModeMixin, StageOCP):
     #: Friction continuation (smooth friction): the Coulomb joint friction and the gear-mesh
     #: loss are scaled by these fractions in turn, each solve warm-started (primal and dual)
     #: from the one before, then the problem itself.  A cold solve of the paper's case
-    #: wanders for 500-1000+ iterations among local optima of 48-76 J (N = 25) because the
-    #: optimum holds the chain still at zero current, inside the friction law's smoothing band;
-    #: the frictionless problem solves in about 25 iterations and the continuation reaches a
-    #: better optimum (35.3 J at N = 25, 35.8 J at N = 100) in about 160 and 370 iterations.
+    #: wanders for 500-630 iterations to local optima of 48-63 J (N = 25) because the optimum
+    #: holds the chain still at zero current, inside the friction law's smoothing band; the
+    #: frictionless problem solves in about 25 iterations and the continuation reaches a better
+    #: optimum (35.3 J at N = 25, 35.8 J at N = 100) in 218 and 444 iterations in all
+    #: (docs/closed_chain.md, section 9).
     friction_homotopy: tuple[float, ...] = (0.0, 0.5)
 
     def _homotopy_fractions(self) -> tuple[float, ...]:
