@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import time
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -89,4 +93,21 @@ def quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         10 * s**3 - 15 * s**4 + 6 * s**5,
         30 * s**2 - 60 * s**3 + 30 * s**4,
         60 * s - 180 * s**2 + 120 * s**3,
+    )
+
+
+def combine_rounds(
+    sol: Any, rounds: list[dict[str, Any]], t0: float, key: str = "rounds", **extra: Any
+) -> Any:
+    """The last :class:`~kamambare_ocp.transcription.Solution` of a sequence of solves with
+    the iterations of all ``rounds`` added up, the wall time since ``t0`` (``time.perf_counter``)
+    and the rounds (and ``extra``) in its stats under ``key``."""
+    stats = dict(sol.stats)
+    stats[key] = rounds
+    stats.update(extra)
+    return dataclasses.replace(
+        sol,
+        iterations=sum(r["iterations"] for r in rounds),
+        solve_time=time.perf_counter() - t0,
+        stats=stats,
     )

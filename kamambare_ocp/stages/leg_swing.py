@@ -84,7 +84,6 @@ points, so the objective converges slowly in N (0.5 % from N = 100 to 400).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -101,7 +100,14 @@ from ..spec import LegOnAir, Problem
 from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
-from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
+from .common import (
+    combine_rounds,
+    energy_terms,
+    objective_integrand,
+    quadrature_weights,
+    quintic,
+    smooth_bump,
+)
 from .friction_modes import FrictionModeMixin, widen_modes
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
@@ -984,15 +990,12 @@ class LegSwingOCP(FrictionModeMixin, StageOCP):
                 opts.pop("warm_start_init_point", None)
             sol = self.nlp.solve(warm, opts)
             rounds.append(self._round_info(sol, nch))
-        stats = dict(sol.stats)
-        stats["rounds"] = rounds
-        stats["friction"] = self.friction
-        stats["friction_law_violation"] = self.friction_law_violation(sol)
-        return dataclasses.replace(
+        return combine_rounds(
             sol,
-            iterations=sum(r["iterations"] for r in rounds),
-            solve_time=time.perf_counter() - t0,
-            stats=stats,
+            rounds,
+            t0,
+            friction=self.friction,
+            friction_law_violation=self.friction_law_violation(sol),
         )
 
     def _round_info(self, sol: Solution, mode_changes: int) -> dict[str, Any]:

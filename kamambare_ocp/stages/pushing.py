@@ -51,7 +51,6 @@ per joint with per-point friction modes (:mod:`.friction_modes`, as in :mod:`.le
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -74,7 +73,14 @@ from ..spec import Problem, PushingStage
 from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
-from .common import energy_terms, objective_integrand, quadrature_weights, quintic, smooth_bump
+from .common import (
+    combine_rounds,
+    energy_terms,
+    objective_integrand,
+    quadrature_weights,
+    quintic,
+    smooth_bump,
+)
 from .friction_modes import FrictionModeMixin, widen_modes
 from .leg_swing import FRICTION_MODELS, MAX_ROUNDS, WARM_OPTIONS
 
@@ -1132,14 +1138,7 @@ class PushingOCP(FrictionModeMixin, StageOCP):
         if sol is None or not sol.success:
             sol = self.nlp.solve(g)
             rounds.append({**_round_info(sol, 0), "fraction": 1.0, "cold": True})
-        stats = dict(sol.stats)
-        stats["homotopy"] = rounds
-        return dataclasses.replace(
-            sol,
-            iterations=sum(r["iterations"] for r in rounds),
-            solve_time=time.perf_counter() - t0,
-            stats=stats,
-        )
+        return combine_rounds(sol, rounds, t0, "homotopy")
 
     def _solve_modes(self, g: Guess) -> Solution:
         t0 = time.perf_counter()
@@ -1162,15 +1161,12 @@ class PushingOCP(FrictionModeMixin, StageOCP):
             warm = Guess(sol.x, sol.z, sol.u, lam_x=sol.lam_x, lam_g=sol.lam_g)
             sol = self.nlp.solve(warm, dict(WARM_OPTIONS))
             rounds.append(_round_info(sol, nch))
-        stats = dict(sol.stats)
-        stats["rounds"] = rounds
-        stats["friction"] = self.friction
-        stats["friction_law_violation"] = self.friction_law_violation(sol)
-        return dataclasses.replace(
+        return combine_rounds(
             sol,
-            iterations=sum(r["iterations"] for r in rounds),
-            solve_time=time.perf_counter() - t0,
-            stats=stats,
+            rounds,
+            t0,
+            friction=self.friction,
+            friction_law_violation=self.friction_law_violation(sol),
         )
 
     # ------------------------------------------------------------------ friction modes
