@@ -111,3 +111,40 @@ def combine_rounds(
         solve_time=time.perf_counter() - t0,
         stats=stats,
     )
+
+
+#: which energy term each objective of the problem file minimises (see :func:`energy_terms`)
+OBJECTIVE_TERMS = {
+    "copper": "copper",
+    "copper_friction": "copper_friction",
+    "electrical": "electrical",
+    "electrical_no_regen": "electrical_positive",
+}
+
+
+def baseline_report(
+    kind: str,
+    problem: Any,
+    drive: JointDrive,
+    w: np.ndarray,
+    V: np.ndarray,
+    i: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    tol: float = 0.0,
+) -> dict[str, Any]:
+    """The energy report of a reference motion (a stage's baseline): its objective value (J,
+    the problem's objective), every energy term, the peak current (A) and voltage (V), and
+    whether they are within the problem's limits (to ``tol``).  Arrays as in
+    :func:`energy_terms`."""
+    e = energy_terms(drive, w, V, i, qd, qdd)
+    lim = problem.limits
+    i_max, v_max = float(np.abs(i).max()), float(np.abs(V).max())
+    return {
+        "kind": kind,
+        "objective": e[OBJECTIVE_TERMS[problem.objective]],
+        "energies": e,
+        "max_abs_current": i_max,
+        "max_abs_voltage": v_max,
+        "within_limits": bool(i_max <= lim.current_max + tol and v_max <= lim.voltage_max + tol),
+    }

@@ -101,6 +101,7 @@ from ..stance import PlanarPose, clinging_pose_ik, tibia_normal_ik
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import (
+    baseline_report,
     combine_rounds,
     energy_terms,
     objective_integrand,
@@ -1091,24 +1092,7 @@ class LegSwingOCP(FrictionModeMixin, StageOCP):
         V = m.resistance * i + m.emf_constant * m.gear_ratio * qd
         w = np.full(len(t), t[1] - t[0])
         w[0] = w[-1] = 0.5 * (t[1] - t[0])
-        e = energy_terms(st.drive, w, V, i, qd, qdd)
-        obj = {
-            "copper": e["copper"],
-            "copper_friction": e["copper_friction"],
-            "electrical": e["electrical"],
-            "electrical_no_regen": e["electrical_positive"],
-        }[self.problem.objective]
-        lim = self.problem.limits
-        return {
-            "kind": "quintic joint trajectory",
-            "objective": obj,
-            "energies": e,
-            "max_abs_current": float(np.abs(i).max()),
-            "max_abs_voltage": float(np.abs(V).max()),
-            "within_limits": bool(
-                np.abs(i).max() <= lim.current_max and np.abs(V).max() <= lim.voltage_max
-            ),
-        }
+        return baseline_report("quintic joint trajectory", self.problem, st.drive, w, V, i, qd, qdd)
 
 
 def explicit_leg_dynamics(

@@ -74,6 +74,7 @@ from ..stance import PlanarPose, clinging_pose_ik, foothold_radius, hip_in_world
 from ..transcription import DAE, Boundary, CollocationNLP, Guess, Solution, make_grid
 from .base import StageOCP
 from .common import (
+    baseline_report,
     combine_rounds,
     energy_terms,
     objective_integrand,
@@ -1269,25 +1270,10 @@ class PushingOCP(FrictionModeMixin, StageOCP):
         di = np.gradient(i, t, axis=1)
         V = m.resistance * i + m.inductance * di + m.emf_constant * m.gear_ratio * qd[st.driven]
         w = quadrature_weights(self.grid)
-        e = energy_terms(st.drive, w, V, i, qd[st.driven], qdd[st.driven])
-        obj = {
-            "copper": e["copper"],
-            "copper_friction": e["copper_friction"],
-            "electrical": e["electrical"],
-            "electrical_no_regen": e["electrical_positive"],
-        }[self.problem.objective]
-        lim = self.problem.limits
-        out: dict[str, Any] = {
-            "kind": kind,
-            "objective": obj,
-            "energies": e,
-            "max_abs_current": float(np.abs(i).max()),
-            "max_abs_voltage": float(np.abs(V).max()),
-            "within_limits": bool(
-                np.abs(i).max() <= lim.current_max + 1e-9
-                and np.abs(V).max() <= lim.voltage_max + 1e-9
-            ),
-        }
+        out = baseline_report(
+            kind, self.problem, st.drive, w, V, i, qd[st.driven], qdd[st.driven], tol=1e-9
+        )
+        obj = out["objective"]
         if sol is not None:
             out["optimum_objective"] = sol.objective
             out["saving_percent"] = 100.0 * (obj - sol.objective) / obj if obj else None
