@@ -31,8 +31,10 @@ from .errors import InputError
 class DAE:
     """A semi-explicit DAE with bounds, path constraints and a Lagrange cost.
 
-    Every function has the signature ``(x, z, u, s)``; ``x`` is ``(nx,)``, ``z`` ``(nz,)``,
-    ``u`` ``(nu,)`` and ``s`` the normalised time in [0, 1].
+    Every function has the signature ``(x, z, u, s)``, or ``(x, z, u, s, p)`` when the DAE has
+    NLP parameters (``p_names``); ``x`` is ``(nx,)``, ``z`` ``(nz,)``, ``u`` ``(nu,)``, ``s``
+    the normalised time in [0, 1] and ``p`` ``(np,)`` values fixed during one solve and changed
+    between solves without rebuilding (e.g. a continuation parameter).
 
     Attributes
     ----------
@@ -72,6 +74,20 @@ class DAE:
     node_path_lb: np.ndarray | None = None
     node_path_ub: np.ndarray | None = None
     node_path_scale: np.ndarray | None = None
+    p_names: tuple[str, ...] = ()
+    p_default: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def np(self) -> int:
+        """Number of NLP parameters ``p`` (a fifth input of every function when > 0)."""
+        return len(self.p_names)
+
+    def args(self, p: np.ndarray | None = None) -> tuple[Any, ...]:
+        """The trailing arguments of a DAE function call: ``(p,)`` when the DAE has parameters
+        (``p`` or :attr:`p_default`), else ``()``."""
+        if not self.p_names:
+            return ()
+        return (self.p_default if p is None else np.asarray(p, float),)
 
     @property
     def nx(self) -> int:
@@ -90,7 +106,8 @@ class DAE:
 class Boundary:
     """Boundary conditions.
 
-    ``initial(x0, z0, u0) == 0`` and ``terminal(xN, zN, uN) == 0``; either may be ``None``.
+    ``initial(x0, z0, u0) == 0`` and ``terminal(xN, zN, uN) == 0`` (a fourth input ``p`` when
+    the DAE has parameters); either may be ``None``.
     ``x0_fixed`` (nx with NaN for free entries) fixes initial states by bounds.
     """
 
@@ -302,6 +319,7 @@ class Solution:
     stats: dict[str, Any] = field(default_factory=dict)
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
+    p: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def _triplets(sp: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
@@ -395,9 +413,15 @@ class CollocationNLP:
     over the points, and a constant sparse matrix that scatters (and, for the defects,
     combines with the quadrature matrix) their nonzeros into the NLP's.  Ipopt gets these as
     ``jac_g``, ``hess_lag`` and ``grad_f``; CasADi never differentiates the whole NLP graph,
-    which is what made the construction slow (an SX graph of P copies of the dynamics and a
-    symbolic Hessian of it: 12 s at P = 301 for the swing, against ~0.2 s now).
+    which is what made the construction slow.
+
+    Parameters ``p`` of the DAE (``dae.p_names``) are parameters of the NLP: their values
+    (:attr:`p_value`, :meth:`set_parameter`) change between solves without a rebuild, as do the
+    variable bounds :attr:`lbx`, :attr:`ubx` (point-major, scaled).
     """
+
+    #: number of NLPs constructed in this process (tests count rebuilds with it)
+    constructions: int = 0
 
     def __init__(
         self,
@@ -410,6 +434,7 @@ class CollocationNLP:
         parallel: int = 1,
     ) -> None:
         t0 = time.perf_counter()
+        CollocationNLP.constructions += 1
         self.dae, self.boundary, self.grid = dae, boundary, grid
         self.cost_scale = cost_scale
         P = grid.points
@@ -430,22 +455,26 @@ class CollocationNLP:
         # ---------------------------------------------------------------- point functions
         ws = ca.SX.sym("w", nw)
         s = ca.SX.sym("s")
+        n_par = dae.np
+        ps = ca.SX.sym("p", n_par)
+        self.p_value = np.array(dae.p_default, float).reshape(n_par)
+        pa = (ps,) if n_par else ()
         xa, za, ua = ws[:nx] * ca.DM(sx), ws[nx : nx + nz] * ca.DM(sz), ws[nx + nz :] * ca.DM(su)
-        Fp = dae.ode(xa, za, ua, s)
-        Gp = dae.alg(xa, za, ua, s) / ca.DM(dae.alg_scale)
-        Hp = dae.path(xa, za, ua, s) / ca.DM(dae.path_scale)
-        Lp = dae.cost(xa, za, ua, s)
+        Fp = dae.ode(xa, za, ua, s, *pa)
+        Gp = dae.alg(xa, za, ua, s, *pa) / ca.DM(dae.alg_scale)
+        Hp = dae.path(xa, za, ua, s, *pa) / ca.DM(dae.path_scale)
+        Lp = dae.cost(xa, za, ua, s, *pa)
         ng_alg, nh = Gp.numel(), Hp.numel()
         outp = ca.vertcat(Fp, Gp, Hp)
         nout = outp.numel()
         lam_o = ca.SX.sym("lam", nout)
         lam_l = ca.SX.sym("lam_l")
-        pt_eval = ca.Function("pt_eval", [ws, s], [Fp, Gp, Hp, Lp])
-        pt_jac = ca.Function("pt_jac", [ws, s], [ca.jacobian(outp, ws)])
-        pt_cost = ca.Function("pt_cost", [ws, s], [Lp])
-        pt_grad = ca.Function("pt_grad", [ws, s], [ca.densify(ca.gradient(Lp, ws))])
+        pt_eval = ca.Function("pt_eval", [ws, s, ps], [Fp, Gp, Hp, Lp])
+        pt_jac = ca.Function("pt_jac", [ws, s, ps], [ca.jacobian(outp, ws)])
+        pt_cost = ca.Function("pt_cost", [ws, s, ps], [Lp])
+        pt_grad = ca.Function("pt_grad", [ws, s, ps], [ca.densify(ca.gradient(Lp, ws))])
         Hpt = ca.triu(ca.hessian(ca.dot(lam_o, outp) + lam_l * Lp, ws)[0])
-        pt_hess = ca.Function("pt_hess", [ws, s, lam_o, lam_l], [Hpt])
+        pt_hess = ca.Function("pt_hess", [ws, s, ps, lam_o, lam_l], [Hpt])
 
         def mapped(f: ca.Function, n: int) -> ca.Function:
             if parallel > 1 and n > 1:
@@ -456,13 +485,13 @@ class CollocationNLP:
         nn_pts = len(nodes)
         has_node = dae.node_path is not None
         if has_node:
-            Np = dae.node_path(xa, za, ua, s) / ca.DM(np.asarray(dae.node_path_scale, float))
+            Np = dae.node_path(xa, za, ua, s, *pa) / ca.DM(np.asarray(dae.node_path_scale, float))
             n_node = Np.numel()
             lam_n = ca.SX.sym("lam_n", n_node)
-            nd_eval = ca.Function("nd_eval", [ws, s], [Np])
-            nd_jac = ca.Function("nd_jac", [ws, s], [ca.jacobian(Np, ws)])
+            nd_eval = ca.Function("nd_eval", [ws, s, ps], [Np])
+            nd_jac = ca.Function("nd_jac", [ws, s, ps], [ca.jacobian(Np, ws)])
             nd_hess = ca.Function(
-                "nd_hess", [ws, s, lam_n], [ca.triu(ca.hessian(ca.dot(lam_n, Np), ws)[0])]
+                "nd_hess", [ws, s, ps, lam_n], [ca.triu(ca.hessian(ca.dot(lam_n, Np), ws)[0])]
             )
         else:
             n_node = 0
@@ -470,13 +499,13 @@ class CollocationNLP:
         def boundary_fns(fn: ca.Function | None, scale: np.ndarray | None, name: str):
             if fn is None:
                 return None
-            r = fn(xa, za, ua) / ca.DM(np.asarray(scale, float))
+            r = fn(xa, za, ua, *pa) / ca.DM(np.asarray(scale, float))
             lam = ca.SX.sym("lam_" + name, r.numel())
             return (
-                ca.Function(name, [ws], [r]),
-                ca.Function(name + "_jac", [ws], [ca.jacobian(r, ws)]),
+                ca.Function(name, [ws, ps], [r]),
+                ca.Function(name + "_jac", [ws, ps], [ca.jacobian(r, ws)]),
                 ca.Function(
-                    name + "_hess", [ws, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]
+                    name + "_hess", [ws, ps, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]
                 ),
                 r.numel(),
             )
@@ -488,15 +517,16 @@ class CollocationNLP:
 
         # ---------------------------------------------------------------- NLP in MX
         W = ca.MX.sym("w", nw * P)
+        Pm = ca.MX.sym("p", n_par)
         Wm = ca.reshape(W, nw, P)
         S_dm = ca.DM(S).T
-        F, G, H, _ = mapped(pt_eval, P)(Wm, S_dm)
+        F, G, H, _ = mapped(pt_eval, P)(Wm, S_dm, Pm)
         Xs = Wm[:nx, :]
         lin = ca.DM(E * sx / dscale)
         defect = ca.repmat(lin, 1, ncol) * (Xs @ Dx_dm) - (F @ Df_dm) / ca.repmat(
             ca.DM(dscale), 1, ncol
         )
-        J = (mapped(pt_cost, P)(Wm, S_dm) @ w_dm) / cost_scale
+        J = (mapped(pt_cost, P)(Wm, S_dm, Pm) @ w_dm) / cost_scale
         g_parts = [ca.vec(defect), ca.vec(G), ca.vec(H)]
         n_def = nx * ncol
         lbg = [np.zeros(n_def), np.zeros(ng_alg * P)]
@@ -505,16 +535,16 @@ class CollocationNLP:
         ubg.append(np.tile(dae.path_ub / dae.path_scale, P))
         if has_node:
             sc = np.asarray(dae.node_path_scale, float)
-            Hn = mapped(nd_eval, nn_pts)(Wm[:, nodes], S_dm[:, nodes])
+            Hn = mapped(nd_eval, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm)
             g_parts.append(ca.vec(Hn))
             lbg.append(np.tile(np.asarray(dae.node_path_lb) / sc, nn_pts))
             ubg.append(np.tile(np.asarray(dae.node_path_ub) / sc, nn_pts))
         if b_init:
-            g_parts.append(b_init[0](Wm[:, 0]))
+            g_parts.append(b_init[0](Wm[:, 0], Pm))
             lbg.append(np.zeros(n_init))
             ubg.append(np.zeros(n_init))
         if b_term:
-            g_parts.append(b_term[0](Wm[:, P - 1]))
+            g_parts.append(b_term[0](Wm[:, P - 1], Pm))
             lbg.append(np.zeros(n_term))
             ubg.append(np.zeros(n_term))
         g_all = ca.vertcat(*g_parts)
@@ -529,8 +559,8 @@ class CollocationNLP:
         off_T = off_I + n_init
 
         # ---------------------------------------------------------------- constraint Jacobian
-        Jo = mapped(pt_jac, P)(Wm, S_dm)
-        gL = mapped(pt_grad, P)(Wm, S_dm)
+        Jo = mapped(pt_jac, P)(Wm, S_dm, Pm)
+        gL = mapped(pt_grad, P)(Wm, S_dm, Pm)
         rb, cb = _triplets(pt_jac.sparsity_out(0))
         nbJ = len(rb)
         e = np.arange(nbJ)
@@ -566,7 +596,7 @@ class CollocationNLP:
         sources = [_nz(Jo)]
         n_src = nbJ * P
         if has_node:
-            Jn = mapped(nd_jac, nn_pts)(Wm[:, nodes], S_dm[:, nodes])
+            Jn = mapped(nd_jac, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm)
             rn, cn = _triplets(nd_jac.sparsity_out(0))
             k = np.arange(nn_pts)
             asm.add(
@@ -579,7 +609,7 @@ class CollocationNLP:
             n_src += len(rn) * nn_pts
         for bfn, off, p in ((b_init, off_I, 0), (b_term, off_T, P - 1)):
             if bfn:
-                Jb = bfn[1](Wm[:, p])
+                Jb = bfn[1](Wm[:, p], Pm)
                 r_, c_ = _triplets(bfn[1].sparsity_out(0))
                 asm.add(off + r_, p * nw + c_, n_src + np.arange(len(r_)), 1.0)
                 sources.append(_nz(Jb))
@@ -600,7 +630,7 @@ class CollocationNLP:
         mu_H = ca.reshape(lam_g[off_H:off_N], nh, P)
         mu = ca.vertcat(mu_F, mu_G, mu_H)
         mu_L = lam_f * ca.DM(wq).T / cost_scale
-        Hb = mapped(pt_hess, P)(Wm, S_dm, mu, mu_L)
+        Hb = mapped(pt_hess, P)(Wm, S_dm, Pm, mu, mu_L)
         hr, hc = _triplets(pt_hess.sparsity_out(0))
         nbH = len(hr)
         hasm = _Assembler(nw * P, nw * P)
@@ -614,7 +644,7 @@ class CollocationNLP:
         n_hsrc = nbH * P
         if has_node:
             lamN = ca.reshape(lam_g[off_N:off_I], n_node, nn_pts)
-            Hn_b = mapped(nd_hess, nn_pts)(Wm[:, nodes], S_dm[:, nodes], lamN)
+            Hn_b = mapped(nd_hess, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm, lamN)
             r_, c_ = _triplets(nd_hess.sparsity_out(0))
             k = np.arange(nn_pts)
             hasm.add(
@@ -627,7 +657,7 @@ class CollocationNLP:
             n_hsrc += len(r_) * nn_pts
         for bfn, off, n_b, p in ((b_init, off_I, n_init, 0), (b_term, off_T, n_term, P - 1)):
             if bfn:
-                Hbb = bfn[2](Wm[:, p], lam_g[off : off + n_b])
+                Hbb = bfn[2](Wm[:, p], Pm, lam_g[off : off + n_b])
                 r_, c_ = _triplets(bfn[2].sparsity_out(0))
                 if len(r_):
                     hasm.add(p * nw + r_, p * nw + c_, n_hsrc + np.arange(len(r_)), 1.0)
@@ -651,20 +681,19 @@ class CollocationNLP:
         self.ubx = np.vstack([xub, zub, uub]).ravel("F")
 
         # ---------------------------------------------------------------- functions and solver
-        p_empty = ca.MX.sym("p", 0)
         self._fns = {
             "f": (W, J),
-            "jac_g": ca.Function("jac_g", [W, p_empty], [g_all, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "jac_g": ca.Function("jac_g", [W, Pm], [g_all, jac], ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": ca.Function(
                 "hess_lag",
-                [W, p_empty, lam_f, lam_g],
+                [W, Pm, lam_f, lam_g],
                 [hess],
                 ["x", "p", "lam_f", "lam_g"],
                 ["triu_hess_gamma_x_x"],
             ),
-            "grad_f": ca.Function("grad_f", [W, p_empty], [J, grad], ["x", "p"], ["f", "grad_f_x"]),
+            "grad_f": ca.Function("grad_f", [W, Pm], [J, grad], ["x", "p"], ["f", "grad_f_x"]),
         }
-        self._nlp = {"x": W, "f": J, "g": g_all}
+        self._nlp = {"x": W, "p": Pm, "f": J, "g": g_all}
         self._base_options: dict[str, Any] = {
             "tol": 1e-8,
             "max_iter": 1000,
@@ -678,9 +707,26 @@ class CollocationNLP:
             self._base_options.update(solver_options)
         self._solvers: dict[str, ca.Function] = {}
         self.solver = self._solver(None)
-        self._defect_fn = ca.Function("defect", [W], [ca.vec(defect)])
-        self._g_fn = ca.Function("g", [W], [g_all])
+        self._defect_fn = ca.Function("defect", [W, Pm], [ca.vec(defect)])
+        self._g_fn = ca.Function("g", [W, Pm], [g_all])
         self.build_time = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------------------- parameters
+    def set_parameter(self, name: str, value: float | np.ndarray) -> None:
+        """Set the NLP parameter ``name`` (one of ``dae.p_names``, or a block prefix
+        ``name[k]``) for the following solves; nothing is rebuilt."""
+        names = self.dae.p_names
+        if name in names:
+            self.p_value[names.index(name)] = float(np.asarray(value))
+            return
+        idx = [k for k, n in enumerate(names) if n.startswith(name + "[")]
+        if not idx:
+            raise KeyError(f"no NLP parameter {name!r} (parameters: {list(names)})")
+        self.p_value[idx] = np.broadcast_to(np.asarray(value, float), (len(idx),))
+
+    def parameter(self, name: str) -> float:
+        """The current value of the scalar NLP parameter ``name``."""
+        return float(self.p_value[self.dae.p_names.index(name)])
 
     # ----------------------------------------------------------------------------- solvers
     def _solver(self, options: dict[str, Any] | None) -> ca.Function:
@@ -738,6 +784,7 @@ class CollocationNLP:
             "ubx": self.ubx,
             "lbg": self.lbg,
             "ubg": self.ubg,
+            "p": self.p_value,
         }
         if getattr(guess, "lam_x", None) is not None:
             args["lam_x0"] = guess.lam_x
@@ -749,11 +796,11 @@ class CollocationNLP:
         stats = solver.stats()
         w = np.array(res["x"]).ravel()
         sol = self.unpack(w)
-        g = np.array(self._g_fn(w)).ravel()
+        g = np.array(self._g_fn(w, self.p_value)).ravel()
         viol = np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0.0)
         xviol = np.maximum(np.maximum(self.lbx - w, w - self.ubx), 0.0)
         max_viol = float(max(viol.max(initial=0.0), xviol.max(initial=0.0)))
-        max_defect = float(np.abs(np.array(self._defect_fn(w))).max(initial=0.0))
+        max_defect = float(np.abs(np.array(self._defect_fn(w, self.p_value))).max(initial=0.0))
         return Solution(
             grid=self.grid,
             x=sol.x,
@@ -770,6 +817,7 @@ class CollocationNLP:
             stats={k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))},
             lam_x=np.array(res["lam_x"]).ravel(),
             lam_g=np.array(res["lam_g"]).ravel(),
+            p=self.p_value.copy(),
         )
 
 
@@ -1008,7 +1056,9 @@ def _trajectory(
     x, z, u = (np.asarray(v, float) for v in (sol.x, sol.z, sol.u))
     if np.any(B["bf"]) or np.any(B["bdf"]):
         S_pts = (g.t / g.duration)[None, :]
-        F_pts = np.asarray(dae.ode.map(g.points)(x, z, u, S_pts), float).reshape(nx, g.points)
+        F_pts = np.asarray(
+            dae.ode.map(g.points)(x, z, u, S_pts, *_p_args(dae, sol)), float
+        ).reshape(nx, g.points)
     else:
         F_pts = np.zeros_like(x)
     Xc = on_intervals(x, B["bx"]) + h * on_intervals(F_pts / Es[:, None], B["bf"])
@@ -1018,6 +1068,13 @@ def _trajectory(
     Zc, Uc = on_intervals(z, B["bzu"]), on_intervals(u, B["bzu"])
     Sc = ((np.arange(N)[:, None] + s[None, :]) * h / g.duration).reshape(1, N * nc)
     return Xc, EXd, Zc, Uc, Sc
+
+
+def _p_args(dae: DAE, sol: Solution) -> tuple[Any, ...]:
+    """The parameter argument of the DAE's functions for a solution (``()`` without
+    parameters; the solution's ``p`` when it has one, else the defaults)."""
+    p = getattr(sol, "p", None)
+    return dae.args(p if p is not None and np.size(p) == dae.np else None)
 
 
 def collocation_residuals(dae: DAE, sol: Solution, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1032,8 +1089,9 @@ def collocation_residuals(dae: DAE, sol: Solution, s: np.ndarray) -> tuple[np.nd
     N, nc = sol.grid.intervals, len(s)
     Xc, EXd, Zc, Uc, Sc = _trajectory(dae, sol, s)
     n_all = N * nc
-    Fc = np.asarray(dae.ode.map(n_all)(Xc, Zc, Uc, Sc), float).reshape(dae.nx, n_all)
-    Gc = np.asarray(dae.alg.map(n_all)(Xc, Zc, Uc, Sc), float)
+    pa = _p_args(dae, sol)
+    Fc = np.asarray(dae.ode.map(n_all)(Xc, Zc, Uc, Sc, *pa), float).reshape(dae.nx, n_all)
+    Gc = np.asarray(dae.alg.map(n_all)(Xc, Zc, Uc, Sc, *pa), float)
     ng = dae.alg.size1_out(0)
     return (EXd - Fc).reshape(dae.nx, N, nc), Gc.reshape(ng, N, nc)
 
