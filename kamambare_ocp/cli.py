@@ -1,4 +1,4 @@
-"""Command line: ``kamambare-ocp {solve,verify,workspace,singularities}``.
+"""Command line: ``kamambare-ocp {solve,cycle,verify,workspace,singularities,animate,urdf}``.
 
 A thin shell over the Python API.  Exit codes, the same for every command:
 
@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .cli_animate import add_animation_parsers, animate_results
 from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED, InputError
 
 EPILOG = """exit codes:
@@ -112,6 +113,8 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         )
     lines.append(f"written        {path}")
     print("\n".join(lines))
+    if result.success and getattr(args, "animate", False):
+        animate_results(path, args.quiet)
     if not result.success:
         _err(f"the solver did not converge: {s['status']} (attempt written to {path})")
         return EXIT_SOLVER_FAILED
@@ -134,6 +137,8 @@ def cmd_cycle(args: argparse.Namespace) -> int:
         print(f"{st['name']:<16} {st['status']:<28} objective {obj:.6g} J  -> {st['directory']}")
     copper = summary["energies_J"].get("copper", 0.0)
     print(f"cycle          {summary['total_duration_s']:.0f} s, copper {copper:.6g} J")
+    if summary["success"] and getattr(args, "animate", False):
+        animate_results(Path(args.out) / summary["name"], args.quiet)
     if not summary["success"]:
         _err("a stage did not converge; the cycle stopped there")
         return EXIT_SOLVER_FAILED
@@ -201,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--multistart", type=int, help="extra solves from perturbed guesses")
     s.add_argument("--force", action="store_true", help="replace an existing result")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
+    s.add_argument(
+        "--animate", action="store_true", help="also write animation.gif and animation.html"
+    )
     s.add_argument("--quiet", action="store_true", help="no solver progress")
     s.set_defaults(func=cmd_solve)
     c = sub.add_parser(
@@ -220,6 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--multistart", type=int)
     c.add_argument("--force", action="store_true", help="replace existing results")
+    c.add_argument(
+        "--animate", action="store_true", help="also write animation.gif and animation.html"
+    )
     c.add_argument("--quiet", action="store_true", help="no solver progress")
     c.set_defaults(func=cmd_cycle)
     v = sub.add_parser(
@@ -241,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("source", help="a results directory or a configuration YAML")
     g.add_argument("--out", help="output directory (default: the results directory)")
     g.set_defaults(func=cmd_singularities)
+    add_animation_parsers(sub, EPILOG, FMT)
     return p
 
 
