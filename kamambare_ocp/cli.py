@@ -1,4 +1,4 @@
-"""Command line: ``kamambare-ocp {solve,cycle,verify,workspace,singularities,animate,urdf}``.
+"""Command line: ``kamambare-ocp {solve,cycle,sweep,verify,workspace,singularities,animate,urdf}``.
 
 A thin shell over the Python API.  Exit codes, the same for every command:
 
@@ -83,7 +83,12 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         if args.quiet
         else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
     )
-    result = solve_problem(problem, log=log)
+    if args.workers is not None or args.scheduler is not None:
+        from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
+
+        result = solve_on_cluster(problem, scheduler=args.scheduler, workers=args.workers, log=log)
+    else:
+        result = solve_problem(problem, log=log)
     path = save_result(result, out, force=args.force, plots=not args.no_plots)
     s = result.summary
     tr = s["transcription"]
@@ -104,6 +109,12 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         lines.append(
             f"baseline       {s['baseline']['kind']}: {sv['baseline_J']:.6g} J "
             f"(saving {sv['saving_percent']:.3g} %)"
+        )
+    if s.get("multistart"):
+        m = s["multistart"]
+        lines.append(
+            f"multi-start    {m['converged']} of {m['runs']} starts converged, best run "
+            f"{m['best_run']}, spread {m.get('spread_J') or 0.0:.3g} J"
         )
     if s.get("verification"):
         v = s["verification"]
@@ -143,6 +154,12 @@ def cmd_cycle(args: argparse.Namespace) -> int:
         _err("a stage did not converge; the cycle stopped there")
         return EXIT_SOLVER_FAILED
     return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import cli_sweep
+
+    return cli_sweep(args)
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -204,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
     )
     s.add_argument("--multistart", type=int, help="extra solves from perturbed guesses")
+    s.add_argument("--workers", type=int, help="multi-start on K local Dask workers")
+    s.add_argument("--scheduler", help="multi-start on the Dask scheduler at ADDRESS")
     s.add_argument("--force", action="store_true", help="replace an existing result")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.add_argument(
@@ -233,6 +252,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--quiet", action="store_true", help="no solver progress")
     c.set_defaults(func=cmd_cycle)
+    sw = sub.add_parser(
+        "sweep", help="solve many points of a problem on Dask", epilog=EPILOG, formatter_class=FMT
+    )
+    sw.add_argument("file", help="sweep file, e.g. problems/sweep_gear_ratio.yaml")
+    sw.add_argument("--out", default="results", help="results root (default: results)")
+    sw.add_argument("--scheduler", help="Dask scheduler ADDRESS (default: a local cluster)")
+    sw.add_argument("--workers", type=int, help="local workers (default: one per core)")
+    sw.add_argument("--resume", action="store_true", help="keep the points already complete")
+    sw.add_argument("--force", action="store_true", help="discard an earlier run of the sweep")
+    sw.add_argument("--cold", action="store_true", help="no warm starts from solved neighbours")
+    sw.add_argument("--plots", action="store_true", help="figures in every point's directory")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
     v = sub.add_parser(
         "verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT
     )

@@ -16,7 +16,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ from .errors import InputError
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages.base import StageOCP, holding_currents, make_ocp, simulate_columns
-from .transcription import Solution, collocation_errors
+from .transcription import Guess, Solution, collocation_errors
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -63,10 +63,15 @@ def column_unit(name: str) -> str:
 
 @dataclass
 class StageResult:
-    """A solved (or failed) stage: what ``summary.json`` and ``trajectory.csv`` hold."""
+    """A solved (or failed) stage: what ``summary.json`` and ``trajectory.csv`` hold.
+
+    ``solution`` is the solver's own :class:`Solution` when the result was just solved (not
+    saved; ``None`` after :meth:`load`), e.g. to warm-start a neighbouring problem.
+    """
 
     summary: dict[str, Any]
     columns: dict[str, np.ndarray]
+    solution: Solution | None = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -233,15 +238,24 @@ def solve_problem(
     *,
     verify: bool = True,
     log: Callable[[str], None] | None = None,
+    guess: Guess | Callable[[StageOCP], Guess] | None = None,
 ) -> StageResult:
-    """Build, solve (with the problem's multi-start), verify and summarise a problem."""
+    """Build, solve (with the problem's multi-start), verify and summarise a problem.
+
+    ``guess`` replaces the stage's default initial guess of the first solve: a :class:`Guess` on
+    the OCP's point grid, or a function of the built OCP that returns one (e.g. a neighbouring
+    solution interpolated onto ``ocp.grid``, or a perturbed ``ocp.initial_guess``).
+    """
     say = log or (lambda _msg: None)
     t0 = time.perf_counter()
     ocp = make_ocp(problem)
     construction = time.perf_counter() - t0
     check_static_limits(ocp)
     say(f"built {problem.stage} NLP in {construction:.2f} s ({ocp.grid.points} points)")
-    guess = ocp.initial_guess()
+    if guess is None:
+        guess = ocp.initial_guess()
+    elif callable(guess):
+        guess = guess(ocp)
     sol = ocp.solve(guess)
     say(f"solve: {sol.status}, {sol.iterations} iterations, objective {sol.objective:.6g} J")
     ms = problem.multistart
@@ -266,6 +280,7 @@ def solve_problem(
             "median_J": float(np.median(ok)) if ok else None,
             "worst_J": max(ok) if ok else None,
             "best_run": objs.index(min(ok)) if ok else None,
+            "spread_J": max(ok) - min(ok) if ok else None,
         }
         sol = best
     columns = ocp.columns(sol)
@@ -290,7 +305,7 @@ def solve_problem(
         summary["singularity"] = singularity_summary(summary, columns)
     except Exception as exc:  # noqa: BLE001 - a report, never a reason to lose a solve
         summary["singularity"] = {"error": f"{exc.__class__.__name__}: {exc}"}
-    return StageResult(summary, columns)
+    return StageResult(summary, columns, solution=sol)
 
 
 def save_result(
