@@ -118,7 +118,8 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
     A configuration file is YAML with ``leg`` (1..4), ``q`` (4 angles, rad, or a list of such)
     and optionally ``robot`` overrides.
     """
-    from .plots_workspace import plot_closed_chain_singularity_measures, plot_singularity_measures
+    from .plots_singularity import stage_singularity_figure
+    from .plots_workspace import plot_singularity_measures
     from .results import StageResult
     from .singularity import leg_singularity_measures
 
@@ -126,19 +127,11 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
     if src.is_dir():
         res = StageResult.load(src)
         meas = singularity_measures(res.summary, res.columns)
-        t = res.columns["time"]
         d = out or src
         d.mkdir(parents=True, exist_ok=True)
         fig = d / "singularities.png"
-        if res.summary["stage"] == "pushing_stage":
-            plot_closed_chain_singularity_measures(meas, fig, t)
-        else:
-            keys = [
-                k
-                for k in meas
-                if k.split("_", 1)[1] in ("det_J_pos", "margin", "rho", "cos_theta3")
-            ]
-            plot_singularity_measures(meas, fig, keys, t, "Leg in the air: singularity measures")
+        figure = stage_singularity_figure(res.summary, res.columns, meas)
+        figure.savefig(fig, dpi=110)
     else:
         try:
             data = yaml.safe_load(src.read_text())

@@ -323,14 +323,16 @@ def still(
     directory: str | Path,
     out: str | Path,
     *,
-    fraction: float = 0.5,
+    at: float | None = None,
     view: str = "iso",
     width: int = 640,
 ) -> Path:
-    """One frame of the animation as a PNG (``fraction`` of the way through the frames)."""
+    """One frame of the animation as a PNG: the frame nearest to time ``at`` (s on the scene's
+    clock; default the middle of the motion)."""
     scene = load_scene(directory)
     frames = frame_schedule(scene, default_timing(scene))
-    ref = frames[min(len(frames) - 1, int(fraction * len(frames)))]
+    t = np.array([scene.phases[f.phase].t0 + scene.phases[f.phase].time[f.k] for f in frames])
+    ref = frames[int(np.argmin(np.abs(t - (0.5 * scene.duration if at is None else at))))]
     r = Renderer(scene, view, width)
     try:
         r.draw(ref)

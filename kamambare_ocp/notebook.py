@@ -15,7 +15,9 @@ Environment variables (read by the notebook through :func:`results_root`, :func:
 ``KAMAMBARE_RESULTS``
     comma-separated result directories, replacing the notebook's ``RESULTS``;
 ``KAMAMBARE_COMPARE``
-    two comma-separated result directories, replacing the notebook's ``COMPARE``.
+    two comma-separated result directories, replacing the notebook's ``COMPARE``;
+``KAMAMBARE_ANIMATE``
+    the result directory whose animation is shown, replacing the notebook's ``ANIMATE``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from .plots import (
     gripper_path_figure,
     joint_space_figure,
     joint_torque_figure,
+    name_stage,
     platform_figure,
     voltage_figure,
     wrench_figure,
@@ -46,6 +49,7 @@ RESULTS_DIR_ENV = "KAMAMBARE_RESULTS_DIR"
 FIGURES_DIR_ENV = "KAMAMBARE_FIGURES_DIR"
 RESULTS_ENV = "KAMAMBARE_RESULTS"
 COMPARE_ENV = "KAMAMBARE_COMPARE"
+ANIMATE_ENV = "KAMAMBARE_ANIMATE"
 
 #: The paper's cases, in the order of the paper's figures.
 DEFAULT_RESULTS = ("leg_on_air", "pushing_stage")
@@ -311,60 +315,22 @@ def _limits(result: StageResult) -> dict:
 
 
 def singularity_figure(result: StageResult, log: Log | None = print) -> Figure | None:
-    """The stage's singularity measures along the motion (legs overlaid per measure), or
-    ``None`` with a printed reason when they cannot be computed."""
+    """The stage's normalised singularity measures along the motion
+    (:func:`kamambare_ocp.plots_singularity.stage_singularity_figure`), or ``None`` with a
+    printed reason when they cannot be computed."""
     from .analysis import singularity_measures
-    from .plots_workspace import CHAIN_KEYS, LEG_KEYS
+    from .plots_singularity import stage_singularity_figure
 
     say = log or (lambda _m: None)
-    t = result.columns["time"]
     try:
         meas = singularity_measures(result.summary, result.columns)
+        return stage_singularity_figure(result.summary, result.columns, meas)
     except Exception as exc:  # noqa: BLE001 - a report; the other figures still matter
         say(
             f"singularity measures of {result.summary.get('name')} unavailable: "
             f"{exc.__class__.__name__}: {exc}"
         )
         return None
-
-    def usable(v: object) -> bool:
-        a = np.asarray(v, dtype=float)
-        return a.ndim == 1 and a.shape == t.shape and bool(np.all(np.isfinite(a)))
-
-    panels: dict[str, dict[str, np.ndarray]] = {}
-    if result.summary.get("stage") == "pushing_stage":
-        keys = [k for k in meas if k.startswith("det_Jq_leg") and not k.endswith("closed_form")]
-        keys += [k for k in CHAIN_KEYS if k in meas]
-        for k in keys:
-            if usable(meas[k]):
-                panels[k] = {"": np.asarray(meas[k], float)}
-    else:
-        for k in LEG_KEYS:
-            for name, v in meas.items():
-                m = re.match(rf"^(leg\d)_{re.escape(k)}$", name)
-                if m and usable(v):
-                    panels.setdefault(k, {})[m.group(1)] = np.asarray(v, float)
-    if not panels:
-        say(f"no finite singularity measure for {result.summary.get('name')}")
-        return None
-    n = len(panels)
-    ncol = 2 if n > 1 else 1
-    nrow = int(np.ceil(n / ncol))
-    fig, axes = _figure(nrow, ncol, (5.0 * ncol, 2.6 * nrow))
-    for ax, (k, curves) in zip(axes, panels.items(), strict=False):
-        for leg, v in curves.items():
-            ax.plot(t, v, label=leg or None)
-        ax.axhline(0.0, color="0.5", lw=0.7)
-        ax.set_title(k, fontsize=9)
-        ax.grid(True, alpha=0.3)
-        if any(curves):
-            ax.legend(fontsize=7)
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    for ax in axes[max(0, n - ncol) : n]:
-        ax.set_xlabel("time (s)")
-    fig.suptitle(f"Singularity measures ({result.summary.get('name')})")
-    return fig
 
 
 def stage_figures(result: StageResult, log: Log | None = print) -> dict[str, Figure]:
@@ -393,6 +359,8 @@ def stage_figures(result: StageResult, log: Log | None = print) -> dict[str, Fig
     sing = singularity_figure(result, log)
     if sing is not None:
         figs["singularities"] = sing
+    for fig in figs.values():
+        name_stage(fig, result.summary)
     return figs
 
 
@@ -489,16 +457,49 @@ def save_figures(figs: Mapping[str, Figure], directory: str | Path, dpi: int = 1
     return out
 
 
+def animation_files(
+    name: str | Path, root: str | Path, figures: str | Path, log: Log | None = print
+) -> tuple[Path, Path] | None:
+    """The GIF and the interactive HTML viewer of a result, or ``None`` with a printed reason.
+
+    A result saved with its animation (``animation.gif``, ``animation.html``, e.g. from
+    ``solve --animate``) is shown as it is; otherwise both are rendered into
+    ``figures/<name>/`` (the result directory is never written).
+    """
+    from .animate import animate
+    from .viewer import write_viewer
+
+    say = log or (lambda _m: None)
+    d = _resolve(name, root)
+    gif, html = d / "animation.gif", d / "animation.html"
+    if gif.is_file() and html.is_file():
+        return gif, html
+    out = Path(figures) / Path(str(name)).name
+    try:
+        return animate(d, out / "animation.gif"), write_viewer(d, out / "animation.html")
+    except InputError as exc:
+        say(f"no animation of {name}: {exc}")
+        return None
+
+
+def env_animate(default: str | None, name: str = ANIMATE_ENV) -> str | None:
+    """The result to animate: ``$KAMAMBARE_ANIMATE`` if set, else ``default``."""
+    return os.environ.get(name, "").strip() or default
+
+
 __all__ = [
+    "ANIMATE_ENV",
     "COMPARE_ENV",
     "DEFAULT_RESULTS",
     "FIGURES_DIR_ENV",
     "RESULTS_DIR_ENV",
     "RESULTS_ENV",
+    "animation_files",
     "compare_figures",
     "energy_comparison_figure",
     "energy_rows",
     "energy_table",
+    "env_animate",
     "env_list",
     "env_pair",
     "figures_dir",

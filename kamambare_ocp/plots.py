@@ -96,26 +96,67 @@ def gripper_path_figure(columns: dict[str, np.ndarray]) -> Figure:
     return fig
 
 
+def platform_tilt(columns: dict[str, np.ndarray]) -> np.ndarray | None:
+    """Angle between the platform's normal z_P and the surface normal z_O (rad), or None.
+
+    From the saved Z-Y-Z angles in the rotated frame of Fig. 8(b) (``platform_phi/theta/psi``,
+    ``^O R_P = R_ref Rz(phi) Ry(theta) Rz(psi)``): ``tilt = angle(z_P, z_O)``.
+    """
+    from .singularity import ROTATED_EULER_FRAME
+
+    if not all(f"platform_{a}" in columns for a in ("phi", "theta", "psi")):
+        return None
+    phi, th, psi = (np.asarray(columns[f"platform_{a}"], float) for a in ("phi", "theta", "psi"))
+    # z_P in {O}: R_ref Rz(phi) Ry(theta) e_z (psi turns about z_P itself)
+    z_P = ROTATED_EULER_FRAME @ np.stack(
+        [np.cos(phi) * np.sin(th), np.sin(phi) * np.sin(th), np.cos(th)]
+    )
+    return np.arctan2(np.hypot(z_P[0], z_P[1]), z_P[2])
+
+
 def platform_figure(columns: dict[str, np.ndarray]) -> Figure:
-    """Platform position and orientation against time (Fig. 16)."""
+    """Platform centre and orientation against time (Fig. 16).
+
+    The orientation is the yaw about the surface normal and the tilt of the platform from the
+    surface (which the mobility of two clinging legs keeps at 0), in degrees; not Euler angles,
+    which are at their singularity for a platform parallel to the surface.
+    """
     t = columns["time"]
     fig, axes = _figure(2, 1, (9, 6))
+    names = {"x": "x (across)", "y": "y (climbing direction)", "z": "z (off the surface)"}
     for a in "xyz":
         k = f"platform_{a}"
         if k in columns:
-            axes[0].plot(t, columns[k], label=a)
+            axes[0].plot(t, columns[k], label=names[a])
     axes[0].set_ylabel("position (m)")
-    axes[0].set_title("Platform centre in {O}")
-    axes[0].legend()
-    for k in columns:
-        if k.startswith("platform_") and column_is_angle(k):
-            axes[1].plot(t, columns[k], label=k.replace("platform_", ""))
-    axes[1].set_ylabel("angle (rad)")
+    axes[0].set_title("Platform centre P in the surface frame {O}")
+    axes[0].legend(fontsize=8)
+    if "platform_yaw" in columns:
+        axes[1].plot(t, np.degrees(columns["platform_yaw"]), label="yaw about the surface normal")
+    tilt = platform_tilt(columns)
+    if tilt is not None:
+        axes[1].plot(
+            t,
+            np.degrees(tilt),
+            label=f"tilt from the surface (max {np.degrees(tilt).max():.2g} deg)",
+        )
+    axes[1].set_ylabel("angle (deg)")
     axes[1].set_xlabel("time (s)")
     axes[1].set_title("Platform orientation")
-    axes[1].legend()
+    axes[1].legend(fontsize=8)
     for ax in axes:
         ax.grid(True, alpha=0.3)
+    return fig
+
+
+def name_stage(fig: Figure, summary: dict) -> Figure:
+    """Put the result's name and stage above a figure (every saved figure names its stage)."""
+    from .plots_singularity import stage_label
+
+    label = stage_label(summary)
+    old = fig.get_suptitle()
+    if label not in old:
+        fig.suptitle(f"{label}: {old}" if old else label, fontsize=11)
     return fig
 
 
@@ -190,6 +231,7 @@ def plot_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - 
         figs["gripper_wrenches.png"] = wrench_figure(cols)
     out = []
     for name, fig in figs.items():
+        name_stage(fig, result.summary)
         path = d / name
         fig.savefig(path, dpi=110)
         out.append(path)
@@ -202,6 +244,8 @@ __all__ = [
     "gripper_path_figure",
     "joint_space_figure",
     "joint_torque_figure",
+    "name_stage",
+    "platform_tilt",
     "platform_figure",
     "plot_result",
     "voltage_figure",

@@ -210,3 +210,15 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, args, needle) -
     assert code == EXIT_BAD_INPUT
     assert len(err) == 1 and needle in err[0], err
     assert not list(tmp_path.glob("*.gif")) and not list(tmp_path.glob(".tmp*"))
+
+
+@pytest.mark.parametrize("name", ["leg_on_air", "pushing_stage"])
+def test_shipped_results_carry_their_animation(name: str) -> None:
+    d = RESULTS / name
+    gif = d / "animation.gif"
+    assert gif.stat().st_size < 3_000_000
+    with Image.open(gif) as im:
+        assert im.size[0] == 480 and im.n_frames > 20
+    html = (d / "animation.html").read_text()
+    assert "data-robot-rendered" in html and f"{name}: Kamambare I" in html
+    assert (d / "animation_frame.png").read_bytes()[:4] == b"\x89PNG"

@@ -181,7 +181,10 @@ def test_stage_figures_leg_on_air(radau: StageResult) -> None:
         assert len(ys) == 4
         np.testing.assert_array_equal(ys[0], radau.columns[f"{leg}_theta1"])
     sing = [ax for ax in figs["singularities"].axes if ax.get_visible()]
-    assert {ax.get_title() for ax in sing} >= {"det_J_pos", "margin", "rho", "cos_theta3"}
+    titles = " ".join(ax.get_title() for ax in sing)
+    for measure in ("|det J_pos|", "1 / cond(J_pos)", "cos θ3 ρ"):  # normalised measures
+        assert measure in titles
+    assert {line.get_label() for line in sing[0].get_lines()} >= {"leg2", "leg4"}
 
 
 def test_stage_figures_follow_the_columns(radau: StageResult) -> None:
@@ -295,5 +298,25 @@ def test_notebook_runs_headless(
     for p in written:
         assert p.stat().st_size > 1000 and p.read_bytes()[:8] == PNG_MAGIC
     assert not (figures / "pushing_stage").exists()
+    # the animation of the selected result (the first of RESULTS) inline: GIF and viewer
+    gifs = [o for o in outputs if o.output_type == "display_data" and "image/gif" in o.data]
+    assert len(gifs) == 1
+    assert (figures / RADAU / "animation.gif").read_bytes()[:6] == b"GIF89a"
+    assert "plotly" in (figures / RADAU / "animation.html").read_text()
+    assert any("animation.html" in str(o.data.get("text/html", "")) for o in outputs if "data" in o)
     after = sorted((p.relative_to(root), p.stat().st_mtime_ns) for p in root.rglob("*"))
     assert after == before  # nothing re-solved or rewritten
+
+
+def test_animation_files_prefer_the_saved_ones(root: Path, tmp_path: Path) -> None:
+    saved = tmp_path / "res"
+    import shutil
+
+    shutil.copytree(root / RADAU, saved / RADAU)
+    (saved / RADAU / "animation.gif").write_bytes(b"GIF89a")
+    (saved / RADAU / "animation.html").write_text("<html></html>")
+    gif, html = nb.animation_files(RADAU, saved, tmp_path / "figs")
+    assert gif == saved / RADAU / "animation.gif" and not (tmp_path / "figs").exists()
+    messages: list[str] = []
+    assert nb.animation_files("missing", saved, tmp_path / "figs", messages.append) is None
+    assert messages and "not a results directory" in messages[0]
