@@ -1,12 +1,13 @@
 """3D animation of a saved motion (a stage, a cycle or any directory of ordered phases).
 
-Frames are drawn with matplotlib (Agg) from a :class:`kamambare_ocp.scene.Scene`: the surface
-plane at its inclination with the gravity arrow, the footholds, the platform outline (the four
-hips of the robot description), every leg as its links and joints (clinging legs solid blue,
-swinging legs solid orange, locked legs dashed grey), the gripper-tip paths traced so far and a
-caption with the phase, the time, the electrical energy so far and the playback speed (holds are
-played faster, :func:`kamambare_ocp.scene.default_timing`).  The drawing frame is {O} turned so
-that gravity points down (:meth:`Scene.world_rotation`).
+Frames are drawn with matplotlib on an Agg canvas (no pyplot: the global backend is untouched)
+from a :class:`kamambare_ocp.scene.Scene`: the surface plane at its inclination with the gravity
+arrow, the footholds, the platform outline (the four hips of the robot description), every leg
+as its links and joints (clinging legs solid blue, swinging legs solid orange, locked legs
+dashed grey), the gripper-tip paths traced so far and a caption with the phase, the time, the
+electrical energy so far and the playback speed (holds are played faster,
+:func:`kamambare_ocp.scene.default_timing`).  The drawing frame is {O} turned so that gravity
+points down (:meth:`Scene.world_rotation`).
 
 The output is chosen by the file suffix: ``.gif`` (Pillow) or ``.mp4`` (H.264 through the ffmpeg
 binary of imageio-ffmpeg).
@@ -21,15 +22,13 @@ import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-
-from .errors import InputError  # noqa: E402
-from .scene import (  # noqa: E402
+from .errors import InputError
+from .scene import (
     CLINGING,
     LEGS,
     LOCKED,
@@ -101,7 +100,8 @@ class Renderer:
         h = int(16 * round(0.75 * width / 16))
         self.size = (w, h)
         dpi = 100
-        self.fig = plt.figure(figsize=(w / dpi, h / dpi), dpi=dpi)
+        self.fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
+        FigureCanvasAgg(self.fig)  # no pyplot: the global backend is never touched
         self.ax = self.fig.add_axes((0.0, 0.08, 1.0, 0.86), projection="3d")
         self._static()
         self._dynamic()
@@ -184,8 +184,8 @@ class Renderer:
         return np.array(buf[:, :, :3])
 
     def close(self) -> None:
-        """Free the figure."""
-        plt.close(self.fig)
+        """Free the figure's artists."""
+        self.fig.clear()
 
 
 # ------------------------------------------------------------------------------ writers

@@ -14,7 +14,7 @@ import pytest
 import yaml
 from PIL import Image
 
-from kamambare_ocp.animate import Renderer, animate
+from kamambare_ocp.animate import Renderer, animate, render_frames
 from kamambare_ocp.cli import main
 from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK
 from kamambare_ocp.kinematics import LegKinematics
@@ -24,6 +24,7 @@ from kamambare_ocp.scene import (
     LOCKED,
     SWINGING,
     FrameRef,
+    caption,
     default_timing,
     frame_schedule,
     load_scene,
@@ -188,6 +189,11 @@ def test_cycle_directory_plays_its_phases_in_order(tmp_path: Path) -> None:
         assert push.roles[leg] == LOCKED and swing.roles[leg] == SWINGING
     frames = frame_schedule(scene, default_timing(scene))
     assert {f.phase for f in frames} == {0, 1}
+    pictures = []
+    last = next(i for i, f in enumerate(frames) if f.phase == 1) - 1
+    render_frames(scene, [frames[last], frames[last + 1]], width=240, sink=pictures.append)
+    assert len(pictures) == 2 and np.abs(pictures[0].astype(int) - pictures[1]).max() > 0
+    assert "phase 2/2: leg_on_air" in caption(scene, frames[last + 1])
     # without the cycle summary, the sub-directories in name order
     (cyc / "cycle_summary.json").unlink()
     assert [p.name for p in load_scene(cyc).phases] == ["leg_on_air", "pushing_stage"]
@@ -222,3 +228,55 @@ def test_shipped_results_carry_their_animation(name: str) -> None:
     html = (d / "animation.html").read_text()
     assert "data-robot-rendered" in html and f"{name}: Kamambare I" in html
     assert (d / "animation_frame.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_animate_command_with_viewer(small: Path, tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    argv = ["animate", str(small), "--out", str(tmp_path / "a.gif"), "--fps", "2", "--quiet"]
+    assert main([*argv, "--view", "top", "--html", str(tmp_path / "v.html")]) == EXIT_OK
+    out = capsys.readouterr().out.split()
+    assert out == [str(tmp_path / "a.gif"), str(tmp_path / "v.html")]
+    assert "plotly" in (tmp_path / "v.html").read_text()
+
+
+def test_cycle_animate_writes_the_cycle_animation(tmp_path: Path, monkeypatch, capsys) -> None:  # noqa: ANN001
+    """``cycle --animate`` animates ``<out>/<cycle>/`` once the stages are solved (the solves
+    are replaced by the shipped results here)."""
+    import kamambare_ocp.cycle as cycle_mod
+
+    def fake_run_cycle(path, out_dir, **_kw):  # noqa: ANN001, ANN202
+        root = Path(out_dir) / "trot_cycle"
+        stages = []
+        for name in ("pushing_stage", "leg_on_air"):
+            shutil.copytree(RESULTS / name, root / name)
+            (root / name / "animation.gif").unlink()
+            stages.append(
+                {
+                    "name": name,
+                    "status": "Solve_Succeeded",
+                    "objective_J": 1.0,
+                    "directory": str(root / name),
+                }
+            )
+        summary = {
+            "name": "trot_cycle",
+            "success": True,
+            "stages": stages,
+            "total_duration_s": 100.0,
+            "energies_J": {"copper": 1.0},
+        }
+        (root / "cycle_summary.json").write_text(json.dumps(summary))
+        return summary
+
+    import kamambare_ocp.animate as animate_mod
+    import kamambare_ocp.viewer as viewer_mod
+
+    calls = []
+    monkeypatch.setattr(cycle_mod, "run_cycle", fake_run_cycle)
+    # the drawing of a cycle is tested above; here the wiring, without rendering 150 frames
+    monkeypatch.setattr(animate_mod, "animate", lambda d, **kw: calls.append(("gif", d)) or d)
+    monkeypatch.setattr(viewer_mod, "write_viewer", lambda d: calls.append(("html", d)) or d)
+    cyc = str(ROOT / "problems" / "trot_cycle.yaml")
+    assert main(["cycle", cyc, "--out", str(tmp_path), "--quiet", "--animate"]) == EXIT_OK
+    root = tmp_path / "trot_cycle"
+    assert calls == [("gif", root), ("html", root)]
+    assert len(load_scene(root).phases) == 2
