@@ -3,7 +3,7 @@
 For each N, transcription and closed-chain formulation (``--coordinates``: minimal, the default,
 or full, the GGL-stabilised 8-coordinate form; docs/closed_chain.md) the problem file is read
 and overridden, the OCP built and solved from its default guess (with the friction
-continuation of PushingOCP.friction_homotopy); one row is printed: construction time (s, from
+continuation of PushingStage.continuation); one row is printed: construction time (s, from
 the validated problem to a ready NLP), solve time (s, all continuation rounds), Ipopt
 iterations (all rounds, and per round), copper loss (J), largest constraint violation and
 Ipopt's status.  Each Ipopt call is capped by ``--max-iter`` and ``--max-wall`` (Ipopt's
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.pushing import PushingOCP
+from kamambare_ocp.stages.pushing import PushingStage
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMES = {
@@ -49,10 +49,13 @@ def run_case(
         ov["robot"] = SMOOTH
     problem = load_problem(ROOT / "problems" / "pushing_stage.yaml").with_overrides(**ov)
     t0 = time.perf_counter()
-    ocp = PushingOCP(problem, ipopt_options={"max_wall_time": max_wall}, coordinates=coordinates)
+    problem = problem.with_overrides(
+        solver={"max_wall_time": max_wall}, pushing_stage={"coordinates": coordinates}
+    )
+    ocp = PushingStage(problem)
     t1 = time.perf_counter()
     sol = ocp.solve()
-    rounds = sol.stats.get("homotopy", [])
+    rounds = sol.stats.get("rounds", [])
     return {
         "N": nodes,
         "scheme": scheme,

@@ -5,7 +5,7 @@ For each case the problem file is read and overridden (nodes, scheme), the OCP b
 solved from its default guess, and one row printed:
 
 * ``build``: seconds from the validated problem to a ready NLP (guess and screening included);
-* ``solve``: seconds in :meth:`LegSwingOCP.solve` (every friction-mode / screening round);
+* ``solve``: seconds in :meth:`SwingStage.solve` (every friction-mode / screening round);
 * ``total``: seconds from reading the YAML file to the solution;
 * ``cpu``: process CPU seconds of the same (the wall times suffer on a loaded machine);
 * ``iter``: Ipopt iterations, all rounds, and per round in brackets;
@@ -31,7 +31,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from kamambare_ocp.spec import load_problem, problem_from_dict
-from kamambare_ocp.stages.leg_swing import LegSwingOCP
+from kamambare_ocp.stages.swing import SwingStage
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMES = {
@@ -57,7 +57,7 @@ def run_case(nodes: int, scheme: str, model: str, friction: str, legs: str, max_
         data["leg_on_air"]["swing"] = data["leg_on_air"]["swing"][:1]
     problem = problem_from_dict(data)
     t1 = time.perf_counter()
-    ocp = LegSwingOCP(problem, friction=friction)
+    ocp = SwingStage(problem.with_overrides(strategy={"friction": friction}))
     t2 = time.perf_counter()
     sol = ocp.solve()
     t3 = time.perf_counter()

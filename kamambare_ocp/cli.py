@@ -89,7 +89,10 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         result = solve_on_cluster(problem, scheduler=args.scheduler, workers=args.workers, log=log)
     else:
         result = solve_problem(problem, log=log)
-    path = save_result(result, out, force=args.force, plots=not args.no_plots)
+    from .plots import render_result
+
+    render = None if args.no_plots else render_result
+    path = save_result(result, out, force=args.force, render=render)
     s = result.summary
     tr = s["transcription"]
     t0, t1 = s["collocation_error_detail"]["worst_interval_time_s"]
@@ -142,7 +145,11 @@ def cmd_cycle(args: argparse.Namespace) -> int:
         if args.quiet
         else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
     )
-    summary = run_cycle(args.cycle, args.out, overrides=ov or None, force=args.force, log=log)
+    from .plots import render_result
+
+    summary = run_cycle(
+        args.cycle, args.out, overrides=ov or None, force=args.force, log=log, render=render_result
+    )
     for st in summary["stages"]:
         obj = st["objective_J"]
         print(f"{st['name']:<16} {st['status']:<28} objective {obj:.6g} J  -> {st['directory']}")

@@ -88,8 +88,10 @@ def run_cycle(
     overrides: dict[str, Any] | None = None,
     force: bool = False,
     log: Callable[[str], None] | None = None,
+    render: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
-    """Solve every stage of a cycle and write the cycle summary; returns it."""
+    """Solve every stage of a cycle and write the cycle summary; returns it.  ``render`` adds
+    each stage's figures (:func:`kamambare_ocp.results.save_result`)."""
     from .results import save_result, solve_problem
 
     spec, problems = load_cycle(path)
@@ -106,7 +108,7 @@ def run_cycle(
     ok = True
     for pr in problems:
         res = solve_problem(pr, log=log)
-        where = save_result(res, root, force=force)
+        where = save_result(res, root, force=force, render=render)
         s = res.summary
         stages.append(
             {

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from .robot import Friction, Motor, Robot
 
@@ -87,14 +88,65 @@ class JointDrive:
         """``n^2 J_m`` seen at the joint, kg m^2."""
         return self.motor.gear_ratio**2 * self.motor.rotor_inertia
 
-    def link_torque(self, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
-        """Torque delivered to the link: ``n k_t i - tau_gear - tau_friction - n^2 J_m qdd``."""
+    def link_torque(
+        self,
+        i: ca.SX,
+        qd: ca.SX,
+        qdd: ca.SX,
+        sign: ca.SX | None = None,
+        friction_scale: ca.SX | float = 1.0,
+    ) -> ca.SX:
+        """Torque delivered to the link: ``n k_t i - tau_gear - tau_friction - n^2 J_m qdd``.
+
+        ``sign``: the friction sign; ``None`` is the smoothed ``tanh(qd / w)`` of eq. 60, a
+        variable ``sigma`` in [-1, 1] the set-valued Coulomb law (friction modes).
+        ``friction_scale`` multiplies the Coulomb friction and the gear-mesh loss (a
+        continuation parameter; 1 is the model).
+        """
+        if sign is None and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
+            return (
+                self.gear_torque(i)
+                - self.gear_loss_torque(i, qd)
+                - self.friction_torque(qd)
+                - self.reflected_inertia() * qdd
+            )
+        m, f = self.motor, self.friction
+        sg = smooth_sign(qd, f.sign_width) if sign is None else sign
+        nk = m.gear_ratio * m.torque_constant
+        gear_loss = friction_scale * (1 - m.gear_efficiency) * nk * smooth_abs(i) * sg
         return (
-            self.gear_torque(i)
-            - self.gear_loss_torque(i, qd)
-            - self.friction_torque(qd)
+            nk * i
+            - gear_loss
+            - (friction_scale * f.coulomb * sg + f.viscous * qd)
             - self.reflected_inertia() * qdd
         )
+
+    def passive_torque(
+        self, qd: ca.SX, qdd: ca.SX, sign: ca.SX | None = None, friction_scale=1.0
+    ) -> ca.SX:
+        """Torque an unpowered joint's drive delivers to the link: friction and rotor inertia
+        only, ``-tau_friction - n^2 J_m qdd`` (``sign``, ``friction_scale`` as in
+        :meth:`link_torque`)."""
+        f = self.friction
+        if sign is None and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
+            return -self.friction_torque(qd) - self.reflected_inertia() * qdd
+        sg = smooth_sign(qd, f.sign_width) if sign is None else sign
+        return -(friction_scale * f.coulomb * sg + f.viscous * qd) - self.reflected_inertia() * qdd
+
+    def current_for_torque(
+        self, torque: np.ndarray, qd: np.ndarray, qdd: np.ndarray, iterations: int = 50
+    ) -> np.ndarray:
+        """Motor currents (A) that deliver the link ``torque`` (N m) at rates ``qd`` and
+        accelerations ``qdd`` (arrays of one shape): the inverse of :meth:`link_torque` with the
+        smoothed sign, by fixed-point iteration on the (small) gear-mesh loss."""
+        fr = np.array(ca.evalf(self.friction_torque(ca.DM(qd))))
+        req = torque + fr + self.reflected_inertia() * qdd
+        kn = self.motor.gear_ratio * self.motor.torque_constant
+        i = req / kn
+        for _ in range(iterations):
+            gl = np.array(ca.evalf(self.gear_loss_torque(ca.DM(i), ca.DM(qd))))
+            i = (req + gl) / kn
+        return i
 
     # --- electrical ------------------------------------------------------------------------
     def back_emf(self, qd: ca.SX) -> ca.SX:

@@ -248,6 +248,15 @@ __all__ = [
     "platform_tilt",
     "platform_figure",
     "plot_result",
+    "render_result",
     "voltage_figure",
     "wrench_figure",
 ]
+
+
+def render_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - StageResult
+    """Every figure of a saved stage result into ``directory``: :func:`plot_result` and the
+    singularity measures (:func:`kamambare_ocp.analysis.singularity_report`)."""
+    from .analysis import singularity_report
+
+    return plot_result(result, directory) + singularity_report(Path(directory), Path(directory))

@@ -24,9 +24,11 @@ import numpy as np
 
 from . import __version__
 from .errors import InputError
+from .measures import singularity_summary
+from .ocp.stage import Stage
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
-from .stages.base import StageOCP, holding_currents, make_ocp, simulate_columns
+from .stages import make_stage, replay
 from .transcription import Guess, Solution, collocation_errors
 
 SUMMARY = "summary.json"
@@ -135,7 +137,7 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _limits_report(ocp: StageOCP, columns: dict[str, np.ndarray]) -> dict[str, Any]:
+def _limits_report(ocp: Stage, columns: dict[str, np.ndarray]) -> dict[str, Any]:
     lim = ocp.problem.limits
     out = {}
     for mname in ocp.motors():
@@ -149,7 +151,7 @@ def _limits_report(ocp: StageOCP, columns: dict[str, np.ndarray]) -> dict[str, A
 
 
 def summarize(
-    ocp: StageOCP,
+    ocp: Stage,
     sol: Solution,
     columns: dict[str, np.ndarray],
     *,
@@ -176,7 +178,7 @@ def summarize(
         "motors": _limits_report(ocp, columns),
         # Ipopt's own outcome of every solve behind this one (friction continuation or
         # friction-mode rounds): iterations, status, objective per round
-        "solver_rounds": sol.stats.get("homotopy") or sol.stats.get("rounds") or [],
+        "solver_rounds": sol.stats.get("rounds", []),
         "max_constraint_violation": sol.max_constraint_violation,
         "max_scaled_defect": sol.max_defect,
         "collocation_error_estimate": col_err.max,
@@ -187,6 +189,7 @@ def summarize(
             "intervals": ocp.grid.intervals,
             "points": ocp.grid.points,
         },
+        "resolved": ocp.resolved(),
         "verification": verification,
         "baseline": baseline,
         "multistart": multistart,
@@ -208,14 +211,14 @@ def summarize(
     return summary
 
 
-def check_static_limits(ocp: StageOCP) -> None:
+def check_static_limits(ocp: Stage) -> None:
     """Refuse limits that cannot hold the robot still at the stage's start or end.
 
     Raises :class:`InputError` naming ``limits.current_max`` / ``limits.voltage_max``.
     """
     lim = ocp.problem.limits
     R = ocp.robot.motor.resistance
-    for where, currents in holding_currents(ocp).items():
+    for where, currents in ocp.holding_currents().items():
         imax = float(np.abs(currents).max())
         k = int(np.abs(currents).argmax())
         motor = ocp.motors()[k]
@@ -238,7 +241,7 @@ def solve_problem(
     *,
     verify: bool = True,
     log: Callable[[str], None] | None = None,
-    guess: Guess | Callable[[StageOCP], Guess] | None = None,
+    guess: Guess | Callable[[Stage], Guess] | None = None,
 ) -> StageResult:
     """Build, solve (with the problem's multi-start), verify and summarise a problem.
 
@@ -248,7 +251,7 @@ def solve_problem(
     """
     say = log or (lambda _msg: None)
     t0 = time.perf_counter()
-    ocp = make_ocp(problem)
+    ocp = make_stage(problem)
     construction = time.perf_counter() - t0
     check_static_limits(ocp)
     say(f"built {problem.stage} NLP in {construction:.2f} s ({ocp.grid.points} points)")
@@ -286,7 +289,7 @@ def solve_problem(
     columns = ocp.columns(sol)
     verification = None
     if verify and sol.success:
-        verification = simulate_columns(problem, ocp.robot, columns)
+        verification = replay(problem, ocp.robot, columns)
         verification = {k: v for k, v in verification.items() if not isinstance(v, np.ndarray)}
         say(f"verification: {verification}")
     baseline = ocp.baseline()
@@ -300,8 +303,6 @@ def solve_problem(
         construction_time=construction,
     )
     try:
-        from .analysis import singularity_summary
-
         summary["singularity"] = singularity_summary(summary, columns)
     except Exception as exc:  # noqa: BLE001 - a report, never a reason to lose a solve
         summary["singularity"] = {"error": f"{exc.__class__.__name__}: {exc}"}
@@ -313,11 +314,13 @@ def save_result(
     out_dir: str | Path,
     *,
     force: bool = False,
-    plots: bool = True,
+    render: Callable[[StageResult, Path], Any] | None = None,
 ) -> Path:
     """Write a result under ``out_dir/<name>`` atomically (temporary directory, then rename).
 
-    A failed solve goes to ``out_dir/<name>.failed`` and never replaces a good result.
+    ``render(result, directory)`` (e.g. :func:`kamambare_ocp.plots.render_result`) adds the
+    figures before the result is moved into place.  A failed solve goes to
+    ``out_dir/<name>.failed`` and never replaces a good result.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -328,12 +331,8 @@ def save_result(
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=out))
     try:
         result.write(tmp)
-        if plots:
-            from .analysis import singularity_report
-            from .plots import plot_result
-
-            plot_result(result, tmp)
-            singularity_report(tmp, tmp)
+        if render is not None:
+            render(result, tmp)
         if final.exists():
             old = out / f".old-{name}-{os.getpid()}"
             final.rename(old)
@@ -352,7 +351,7 @@ def verify_result(directory: str | Path) -> dict[str, Any]:
     res = StageResult.load(directory)
     problem = res.problem
     robot = robot_from_dict(res.summary["robot"])  # exactly the parameters that were used
-    out = simulate_columns(problem, robot, res.columns)
+    out = replay(problem, robot, res.columns)
     return {k: v for k, v in out.items() if not isinstance(v, np.ndarray)}
 
 

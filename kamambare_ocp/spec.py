@@ -42,10 +42,54 @@ class Transcription(_Spec):
 
 
 class Limits(_Spec):
-    """Motor limits, the same for every driven motor."""
+    """Motor limits, the same for every driven motor, and the joints' rate and acceleration
+    bounds (``None``: the stage's default, written resolved into ``summary.json``)."""
 
     current_max: float = Field(gt=0, description="I_max, A")
     voltage_max: float = Field(gt=0, description="V_max, V")
+    joint_rate_max: float | None = Field(
+        default=None, gt=0, description="|theta'| bound, rad/s (swing 3, pushing stage 1)"
+    )
+    joint_acc_max: float | None = Field(
+        default=None, gt=0, description="|theta''| bound, rad/s^2 (swing 100, pushing stage 20)"
+    )
+
+
+class Strategy(_Spec):
+    """How the NLP is solved: the friction law and the solve strategies (README, "Solve
+    strategies").  ``None`` fields take the stage's default (written resolved into
+    ``summary.json``)."""
+
+    friction: Literal["coulomb", "smooth"] | None = Field(
+        default=None,
+        description="'coulomb': set-valued sign with friction modes (swing default); 'smooth': "
+        "the robot file's tanh(qd / sign_width) (pushing-stage default)",
+    )
+    continuation: tuple[float, ...] | None = Field(
+        default=None,
+        description="fractions of the Coulomb friction and gear-mesh loss solved in turn before "
+        "the problem itself (smooth friction; pushing-stage default [0.0, 0.5], swing [])",
+    )
+    screening: bool = Field(
+        default=True, description="only path rows near activity along the guess, verified"
+    )
+    max_rounds: int = Field(default=8, ge=1, le=50, description="solves of the active-set loop")
+    widen: int = Field(
+        default=2, ge=0, le=10, description="retries of an infeasible friction-mode pattern"
+    )
+    guess: Literal["default", "rest", "reference", "constant_height", "lifted"] = Field(
+        default="default",
+        description="initial guess: swing 'rest' (default) or 'reference'; pushing stage "
+        "'constant_height' (default) or 'lifted'",
+    )
+    threads: int = Field(default=1, ge=1, le=16, description="threads of the per-point maps")
+
+    @field_validator("continuation")
+    @classmethod
+    def _fractions(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+        if v is not None and any(not 0.0 <= a < 1.0 for a in v):
+            raise ValueError("continuation fractions must be in [0, 1)")
+        return v
 
 
 class Solver(_Spec):
@@ -55,6 +99,9 @@ class Solver(_Spec):
     tol: float = Field(default=1e-8, gt=0)
     print_level: int = Field(default=5, ge=0, le=12)
     linear_solver: str = "mumps"
+    max_wall_time: float | None = Field(
+        default=None, gt=0, description="s, Ipopt's wall-time limit per round (None: none)"
+    )
 
 
 class MultiStart(_Spec):
@@ -220,6 +267,7 @@ class Problem(_Spec):
     limits: Limits
     singularity_margin: float | None = Field(default=None, ge=0)
     solver: Solver = Solver()
+    strategy: Strategy = Strategy()
     multistart: MultiStart = MultiStart()
     leg_on_air: LegOnAir | None = None
     pushing_stage: PushingStage | None = None
@@ -289,6 +337,7 @@ __all__ = [
     "Problem",
     "PushingStage",
     "Solver",
+    "Strategy",
     "SwingLeg",
     "Transcription",
     "TranscriptionMethod",

@@ -43,7 +43,7 @@ from .transcription import Grid, Guess, interpolate_guess
 if TYPE_CHECKING:  # pragma: no cover
     from distributed import Client
 
-    from .stages.base import StageOCP
+    from .ocp.stage import Stage
 
 POINTS = "points"
 TABLE_CSV = "sweep.csv"
@@ -67,7 +67,7 @@ class Seed:
     z: np.ndarray
     u: np.ndarray
 
-    def __call__(self, ocp: StageOCP) -> Guess:
+    def __call__(self, ocp: Stage) -> Guess:
         d = ocp.dae
         if (self.x.shape[0], self.z.shape[0], self.u.shape[0]) != (d.nx, d.nz, d.nu):
             return ocp.initial_guess()
@@ -205,7 +205,12 @@ def solve_point(
 def _render(result: StageResult, plots: bool) -> tuple[dict[str, bytes], str]:
     """The result directory's files, written by :func:`save_result` into a scratch folder."""
     with tempfile.TemporaryDirectory(prefix="kamambare-point-") as tmp:
-        final = save_result(result, tmp, force=True, plots=plots)
+        render = None
+        if plots:
+            from .plots import render_result
+
+            render = render_result
+        final = save_result(result, tmp, force=True, render=render)
         files = {
             str(p.relative_to(final)): p.read_bytes()
             for p in sorted(final.rglob("*"))
@@ -666,7 +671,7 @@ class PerturbedStart:
     run: int
     scale: float
 
-    def __call__(self, ocp: StageOCP) -> Guess:
+    def __call__(self, ocp: Stage) -> Guess:
         if self.run == 0:
             return ocp.initial_guess()
         rng = np.random.default_rng(self.seed)

@@ -60,3 +60,6 @@ pushing_stage:
   coordinates: minimal                         # full: 8 joint angles + 6 closure equations
   clearance:
     surface: 0.02    # m, knees, joints, hips, platform and locked legs above the surface
+strategy:
+  continuation: [0.0, 0.5]   # Coulomb friction and gear-mesh loss scaled by 0, 0.5, then 1 (docs/closed_chain.md, 9)
+  threads: 2                 # threads of the per-point evaluations (same iterates, faster on 2 cores)

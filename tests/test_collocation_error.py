@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.base import make_ocp
+from kamambare_ocp.stages import make_stage
 from kamambare_ocp.transcription import (
     DAE,
     Boundary,
@@ -195,7 +195,7 @@ def swing(request):  # noqa: ANN001, ANN201
     p = SWING.with_overrides(
         horizon={"nodes": 12}, transcription={"method": request.param}, solver={"print_level": 0}
     )
-    ocp = make_ocp(p)
+    ocp = make_stage(p)
     sol = ocp.solve(ocp.initial_guess())
     assert sol.success, sol.status
     return ocp, sol

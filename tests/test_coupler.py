@@ -14,7 +14,7 @@ import pytest
 
 from kamambare_ocp.coupler import CouplerCoordinates, choose_crank_leg
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.pushing import PushingOCP, setup_pushing
+from kamambare_ocp.stages.pushing import PushingStage, setup_pushing
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
 
@@ -110,7 +110,7 @@ def test_minimal_dae_matches_kkt_forward_dynamics(setup):
     solved for (xi_acc, lambda), give the joint accelerations and the constraint wrench of
     the KKT forward dynamics of the full closed chain with the same joint torques."""
     problem = load_problem(PROBLEM).with_overrides(horizon={"nodes": 3})
-    ocp = PushingOCP(problem)
+    ocp = PushingStage(problem)
     assert ocp.coordinates == "minimal"
     cp = ocp.coupler
     d = ocp.dae
@@ -136,8 +136,10 @@ def test_minimal_dae_matches_kkt_forward_dynamics(setup):
         ).ravel()
         qdd_ref, lam_ref = (np.array(v, float).ravel() for v in cc_arm.forward_dynamics(q, qd, tau))
         # solve the DAE's algebraic equations by Newton for z
-        res = ca.Function("r", [z_sym], [d.alg(x, z_sym, np.zeros(nd), 0.0)])
-        jac = ca.Function("j", [z_sym], [ca.jacobian(d.alg(x, z_sym, np.zeros(nd), 0.0), z_sym)])
+        res = ca.Function("r", [z_sym], [d.alg(x, z_sym, np.zeros(nd), 0.0, *d.args())])
+        jac = ca.Function(
+            "j", [z_sym], [ca.jacobian(d.alg(x, z_sym, np.zeros(nd), 0.0, *d.args()), z_sym)]
+        )
         z = np.zeros(d.nz)
         for _ in range(20):
             r = np.array(res(z), float).ravel()
@@ -151,7 +153,7 @@ def test_minimal_dae_matches_kkt_forward_dynamics(setup):
 
 
 class _Sol:
-    """The arrays of a one-point solution (what PushingOCP.split reads)."""
+    """The arrays of a one-point solution (what PushingStage.split reads)."""
 
     def __init__(self, x: np.ndarray, z: np.ndarray, u: np.ndarray) -> None:
         self.x, self.z, self.u = x, z, u

@@ -51,7 +51,7 @@ def root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for name, method in ((RADAU, "radau"), (TRAPEZOIDAL, "trapezoidal")):
         res = solve_problem(base.with_overrides(name=name, transcription={"method": method}))
         assert res.success, res.summary["status"]
-        save_result(res, out, force=True, plots=False)
+        save_result(res, out, force=True)
     return out
 
 
@@ -264,7 +264,7 @@ def test_notebook_runs_headless(
     first = source.cells[[c.cell_type for c in source.cells].index("code")].source
     assert 'RESULTS = ["leg_on_air", "pushing_stage"]' in first and "COMPARE = None" in first
     code = "\n".join(c.source for c in source.cells if c.cell_type == "code")
-    assert not re.search(r"\bsolve|make_ocp", code)  # loads results only, never solves
+    assert not re.search(r"\bsolve|make_ocp|make_stage", code)  # loads results only, never solves
 
     figures = tmp_path / "figures"
     monkeypatch.setenv(nb.RESULTS_DIR_ENV, str(root))

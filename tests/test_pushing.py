@@ -4,7 +4,7 @@ solves with their re-simulation.
 The small solves use N = 10 intervals of the paper's case with the full drive (gear-mesh loss
 and Coulomb joint friction): the default formulation (minimal coordinates, smoothed friction
 reached by the friction continuation) and the full-coordinate one with set-valued friction
-modes (PushingOCP(coordinates="full", friction="coulomb")); the cross-check of the two
+modes (PushingStage(coordinates="full", friction="coulomb")); the cross-check of the two
 formulations and the guess-only checks use the smooth drive model (gear efficiency 1, no
 Coulomb friction).
 """
@@ -22,9 +22,9 @@ from kamambare_ocp.closed_chain import TREE_ORDER
 from kamambare_ocp.errors import UnreachableError
 from kamambare_ocp.paper_example import P0, P1, pushing_geometry
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.base import simulate_columns
+from kamambare_ocp.stages import replay as simulate_columns
 from kamambare_ocp.stages.pushing import (
-    PushingOCP,
+    PushingStage,
     derive_foothold_yaw,
     derive_locked,
     derive_target_yaw,
@@ -116,11 +116,11 @@ def test_straight_line_is_not_a_coupler_path(robot, problem):
 def test_guess_paths(problem):
     """Both guess paths close the loop, start and end at rest in the end configurations, and
     leg 3's tibia roll goes the short way round inside its range."""
-    ocp = PushingOCP(problem.with_overrides(horizon={"nodes": 6}, **SMALL))
-    cc = ocp.setup.chain
-    t = ocp.grid.t
     for strategy in ("constant_height", "lifted"):
-        ocp.guess_strategy = strategy
+        p = problem.with_overrides(horizon={"nodes": 6}, strategy={"guess": strategy}, **SMALL)
+        ocp = PushingStage(p)
+        cc = ocp.setup.chain
+        t = ocp.grid.t
         ref = ocp.reference_motion(t)
         q, qd, qdd = ref["q"], ref["qd"], ref["qdd"]
         for k in range(len(t)):
@@ -146,7 +146,7 @@ def test_guess_paths(problem):
 def solved(problem):
     """The default formulation: minimal coordinates, smoothed friction by continuation."""
     p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
-    ocp = PushingOCP(p)
+    ocp = PushingStage(p)
     sol = ocp.solve()
     return p, ocp, sol, ocp.columns(sol)
 
@@ -155,7 +155,9 @@ def solved(problem):
 def solved_full(problem):
     """The full-coordinate formulation (GGL closure) with set-valued Coulomb friction."""
     p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
-    ocp = PushingOCP(p, friction="coulomb", coordinates="full")
+    ocp = PushingStage(
+        p.with_overrides(strategy={"friction": "coulomb"}, pushing_stage={"coordinates": "full"})
+    )
     sol = ocp.solve()
     return p, ocp, sol, ocp.columns(sol)
 
@@ -218,8 +220,8 @@ def test_default_is_minimal_with_friction_continuation(solved):
     """The default solve runs the friction continuation; its rounds add up."""
     _, ocp, sol, _ = solved
     assert ocp.coordinates == "minimal" and ocp.friction == "smooth"
-    rounds = sol.stats["homotopy"]
-    assert [r["fraction"] for r in rounds] == [*ocp.friction_homotopy, 1.0]
+    rounds = sol.stats["rounds"]
+    assert [r["fraction"] for r in rounds] == [*ocp.continuation, 1.0]
     assert all(r["status"] == "Solve_Succeeded" for r in rounds)
     assert sol.iterations == sum(r["iterations"] for r in rounds)
 
@@ -233,7 +235,7 @@ def test_minimal_and_full_coordinates_agree(problem):
     p = problem.with_overrides(horizon={"nodes": 10}, **SMALL)
     res = {}
     for c in ("minimal", "full"):
-        ocp = PushingOCP(p, coordinates=c)
+        ocp = PushingStage(p.with_overrides(pushing_stage={"coordinates": c}))
         sol = ocp.solve()
         assert sol.success, (c, sol.status)
         res[c] = (sol.objective, ocp.columns(sol))
@@ -314,7 +316,7 @@ def _tree_com(cc, q: np.ndarray) -> np.ndarray:
     return mc / tot
 
 
-def _guess_columns(ocp: PushingOCP) -> dict[str, np.ndarray]:
+def _guess_columns(ocp: PushingStage) -> dict[str, np.ndarray]:
     g = ocp.initial_guess()
     sp = ocp.split(g)
     return pushing_columns(
@@ -330,7 +332,7 @@ def test_simulation_follows_a_consistent_motion_and_converges(problem):
     drift = []
     for n in (10, 20):
         p = problem.with_overrides(horizon={"nodes": n}, **SMALL)
-        ocp = PushingOCP(p)
+        ocp = PushingStage(p)
         sim = simulate_pushing(p, ocp.robot, _guess_columns(ocp), until=10.0)
         assert sim["failed_at"] is None
         assert sim["max_closure_residual"] < 1e-8
@@ -347,10 +349,10 @@ def test_pseudo_inverse_constraints_equal_min_norm_split(problem, coordinates):
     p = problem.with_overrides(
         horizon={"nodes": 4}, pushing_stage={"torque_split": "pseudo_inverse"}, **SMALL
     )
-    ocp = PushingOCP(p, coordinates=coordinates)
+    ocp = PushingStage(p.with_overrides(pushing_stage={"coordinates": coordinates}))
     g = ocp.initial_guess()
     for k in range(g.x.shape[1]):
-        r = np.array(ocp.dae.alg(g.x[:, k], g.z[:, k], g.u[:, k], 0.0)).ravel()
+        r = np.array(ocp.dae.alg(g.x[:, k], g.z[:, k], g.u[:, k], 0.0, *ocp.dae.args())).ravel()
         assert np.abs(r).max() < 1e-10
     sp = ocp.split(g)
     e = pushing_energies(ocp.setup, ocp.grid, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"])

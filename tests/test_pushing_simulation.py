@@ -15,8 +15,8 @@ import pytest
 from scipy.linalg import null_space
 
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.base import simulate_columns
-from kamambare_ocp.stages.pushing import PushingOCP, pushing_columns, setup_pushing
+from kamambare_ocp.stages import replay as simulate_columns
+from kamambare_ocp.stages.pushing import PushingStage, pushing_columns, setup_pushing
 from kamambare_ocp.stages.pushing_simulation import (
     closed_chain_ode,
     constraint_functions,
@@ -144,7 +144,7 @@ def test_voltage_segments_interpolate_the_samples(problem):
 
 def _guess(problem, n: int):
     p = problem.with_overrides(horizon={"nodes": n}, **SMOOTH)
-    ocp = PushingOCP(p)
+    ocp = PushingStage(p)
     sp = ocp.split(ocp.initial_guess())
     cols = pushing_columns(
         ocp.setup, ocp.grid.t, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"], sp["lambda"]

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from kamambare_ocp.spec import load_problem, problem_from_dict
-from kamambare_ocp.stages.leg_swing import LegSwingOCP
+from kamambare_ocp.stages.swing import SwingStage
 from kamambare_ocp.transcription import DAE, Boundary, CollocationNLP, Guess, make_grid
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,7 +117,7 @@ def test_assembled_derivatives_equal_casadi_ad(method: str, degree: int) -> None
         transcription={"method": method, "degree": degree},
         solver={"print_level": 0},
     )
-    ocp = LegSwingOCP(p, screen=False)
+    ocp = SwingStage(p.with_overrides(strategy={"screening": False}))
     nlp = ocp.nlp
     W, g, f = nlp._nlp["x"], nlp._nlp["g"], nlp._nlp["f"]
     lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", g.numel())
@@ -140,14 +140,14 @@ def test_assembled_derivatives_equal_casadi_ad(method: str, degree: int) -> None
 BASE = load_problem(ROOT / "problems" / "leg_on_air.yaml").model_dump()
 
 
-def _swing(N: int, method: str, degree: int) -> LegSwingOCP:
+def _swing(N: int, method: str, degree: int) -> SwingStage:
     d = copy.deepcopy(BASE)
     d["leg_on_air"]["swing"] = d["leg_on_air"]["swing"][:1]
     d["horizon"]["nodes"] = N
     d["transcription"] = {"method": method, "degree": degree}
     d["electrical_model"] = "quasi_static"
     d["solver"]["print_level"] = 0
-    return LegSwingOCP(problem_from_dict(d))
+    return SwingStage(problem_from_dict(d))
 
 
 SWING_NODES = (100, 200, 400)

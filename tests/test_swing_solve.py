@@ -81,15 +81,15 @@ def test_smoothed_friction_converges_to_coulomb_law() -> None:
     """The default solve uses Coulomb's law with stiction (set-valued sign, friction modes).
     Its smoothing ``tanh(qd / w)`` (``friction="smooth"``) must approach that optimum as the
     width shrinks, and be close to it at the robot file's width (1e-3 rad/s)."""
-    from kamambare_ocp.stages.leg_swing import LegSwingOCP
+    from kamambare_ocp.stages.swing import SwingStage
 
     p = small(16, electrical_model="quasi_static")
-    coulomb = LegSwingOCP(p).solve()
+    coulomb = SwingStage(p).solve()
     assert coulomb.success
     gaps = []
     for w in (1e-2, 3e-3, 1e-3):
         pw = p.with_overrides(robot={"friction": {"sign_width": w}})
-        sol = LegSwingOCP(pw, friction="smooth").solve()
+        sol = SwingStage(pw.with_overrides(strategy={"friction": "smooth"})).solve()
         assert sol.success, (w, sol.status)
         gaps.append(abs(sol.objective - coulomb.objective))
     assert gaps[0] > gaps[1] > gaps[2], gaps

@@ -39,6 +39,21 @@ def objective_integrand(
     raise ValueError(f"unknown objective {objective!r}")
 
 
+def solver_options(problem: Any, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Ipopt options of a problem's ``solver`` section, updated by a stage's ``extra``."""
+    pr = problem.solver
+    opts = {
+        "max_iter": pr.max_iter,
+        "tol": pr.tol,
+        "print_level": pr.print_level,
+        "linear_solver": pr.linear_solver,
+    }
+    if pr.max_wall_time is not None:
+        opts["max_wall_time"] = pr.max_wall_time
+    opts.update(extra or {})
+    return opts
+
+
 def power_function(drive: JointDrive, n: int) -> ca.Function:
     """``(V, i, qd, qdd) -> power terms (n,) each``: electrical, copper, gear_loss, friction,
     rotor_kinetic, link (see :meth:`JointDrive.powers`)."""

@@ -64,6 +64,7 @@ import numpy as np
 from scipy.linalg import expm, null_space
 
 from ..closed_chain import ClosedChain
+from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
 from ..spec import Problem
@@ -498,6 +499,8 @@ def simulate_pushing(
     )
     return out
 
+
+register_replay("pushing_stage")(simulate_pushing)
 
 __all__ = [
     "BAUMGARTE",

@@ -4,22 +4,20 @@ A friction mode ``M`` per joint and grid point fixes the Coulomb sign: ``M = +-1
 friction-sign variable ``sigma = +-1`` and bounds the rate ``+-qd >= 0``; ``M = 0`` (stuck)
 fixes ``qd = 0`` and leaves ``-1 <= sigma <= 1``.  Every mode pattern is a smooth NLP that obeys
 Coulomb's law with stiction exactly; an active-set iteration on the bound multipliers
-(:func:`update_modes`) changes the pattern between warm-started solves.  The stages own the
-variable layout: ``nw`` variables per point, ``P`` points, and the indices (within a point's
-variables) of the rates ``iqd`` and of the friction signs ``isg`` (one row per joint with a mode).
+(:func:`update_modes`) changes the pattern between warm-started solves
+(:class:`~kamambare_ocp.ocp.strategies.FrictionModes`).  The functions take the variable layout
+as ``nw`` variables per point, ``P`` points, and the indices (within a point's variables) of
+the rates ``iqd`` and of the friction signs ``isg`` (one row per joint with a mode).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 
 #: multiplier threshold of a friction-mode switch (scaled NLP)
 MODE_TOL = 1e-6
 #: a joint in a moving mode slower than this (rad/s) counts as standing for a mode switch
-#: (swing, N = 100, both legs: 1e-7 -> 25 iterations, 3.93 J; 1e-4 -> 31 iterations in 2
-#: rounds, 3.84 J)
+#: (docs/decisions.md)
 STAND_TOL = 1e-4
 
 
@@ -121,62 +119,7 @@ def friction_law_violation(
     return float(max(e1, e2))
 
 
-class FrictionModeMixin:
-    """The friction-mode methods of a stage OCP.
-
-    The stage provides ``self.nlp`` (its :class:`~kamambare_ocp.transcription.CollocationNLP`),
-    ``self._base_lbx``, ``self._base_ubx`` (the bounds without modes), ``self.friction`` and
-    two methods: ``_mode_layout() -> (nw, P, iqd, isg)`` (the variable layout, see the module
-    docstring) and ``_mode_values(sol) -> (qd, sigma, sigma_all)`` (the rates and friction
-    signs, (m, P), of a solution or guess; ``sigma_all`` every friction sign, or None).
-    """
-
-    modes: np.ndarray | None
-    friction: str
-    nlp: Any
-    _base_lbx: np.ndarray
-    _base_ubx: np.ndarray
-
-    def _mode_layout(self) -> tuple[int, int, np.ndarray, np.ndarray]:
-        raise NotImplementedError
-
-    def _mode_values(self, sol: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        raise NotImplementedError
-
-    def modes_of(self, g: Any, tol: float = 1e-9) -> np.ndarray:
-        """Friction modes (m, P) read off a trajectory: the sign of the rate, 0 where the joint
-        stands still and at the first point (at rest by the boundary conditions)."""
-        qd = self._mode_values(g)[0]
-        M = np.where(np.abs(qd) > tol, np.sign(qd), 0).astype(int)
-        M[:, 0] = 0
-        return M
-
-    def _apply_modes(self, M: np.ndarray) -> None:
-        """Bounds of the rates and friction signs for the modes ``M`` (:func:`mode_bounds`)."""
-        self.modes = np.asarray(M, int)
-        nw, P, iqd, isg = self._mode_layout()
-        self.nlp.lbx, self.nlp.ubx = mode_bounds(
-            self._base_lbx, self._base_ubx, (nw, P), iqd, isg, self.modes
-        )
-
-    def _update_modes(self, sol: Any) -> tuple[np.ndarray, int]:
-        """One active-set step on the friction modes (:func:`update_modes`)."""
-        nw, P, iqd, isg = self._mode_layout()
-        qd, sg, _ = self._mode_values(sol)
-        assert self.modes is not None
-        return update_modes(self.modes, sol.lam_x, (nw, P), iqd, isg, qd, sg)
-
-    def friction_law_violation(self, sol: Any) -> float:
-        """Largest deviation from Coulomb's law at the points (:func:`friction_law_violation`);
-        0 with the smoothed friction model."""
-        if self.friction != "coulomb":
-            return 0.0
-        qd, sg, sg_all = self._mode_values(sol)
-        return friction_law_violation(qd, sg, sg_all)
-
-
 __all__ = [
-    "FrictionModeMixin",
     "MODE_TOL",
     "STAND_TOL",
     "friction_law_violation",

@@ -1,0 +1,2 @@
+"""The OCP core: a builder on which stages declare their problems, solve strategies, and the
+stage registry."""

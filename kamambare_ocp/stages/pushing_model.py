@@ -1,0 +1,306 @@
+"""The pushing stage's model and its NLP declared on the OCP builder, in two formulations.
+
+``minimal`` (:func:`declare_minimal`, default)
+    The chain's two coordinates ``xi = [theta2, psi]`` (:mod:`kamambare_ocp.coupler`),
+    ``q = q(xi)`` in closed form, the loop closed identically; virtual-work dynamics
+    (eqs. 61-64 in these coordinates) with the joint motion lifted as algebraic variables::
+
+        xi' = xi_rate,  xi_rate' = xi_acc,  L i' = V - R i - k_e n qd     (driven joints)
+        0   = G(xi)^T (RNEA(q, qd, qdd) - tau_joint(i, qd, qdd))           (2)
+        0   = q - q(xi),  qd - G xi_rate,  qdd - G xi_acc - Gdot xi_rate    (24)
+
+    index 1, regular where the weld's Jacobian ``J_c`` loses rank (legs parallel); the
+    gripper wrenches are recovered after the solve (:meth:`PushingModel.constraint_wrench`).
+
+``full`` (:func:`declare_full`)
+    ``q`` (8), ``qd`` (8), the currents; algebraic ``qdd``, the weld wrench ``lambda`` (6)
+    and the velocity correction ``gamma`` (6) of the GGL-stabilised index-2 form::
+
+        q' = qd + J_c(q)^T gamma,  qd' = qdd,  L i' = V - R i - k_e n qd
+        0 = RNEA(q, qd, qdd; lambda) - tau_joint,  0 = Phi(q),  0 = J_c(q) qd
+
+``tau_joint = n k_t i - tau_gear - tau_friction - n^2 J_m qdd`` at the driven joints and
+``-tau_friction - n^2 J_m qdd`` at the passive ones (:class:`~kamambare_ocp.motor.JointDrive`).
+The friction sign is the smoothed ``tanh(qd / w)`` or, with Coulomb friction (full
+coordinates), an algebraic ``sigma`` fixed per point by friction modes; an optional NLP
+parameter ``friction_scale`` scales the Coulomb friction and the gear-mesh loss (continuation).
+``pseudo_inverse`` adds the KKT conditions of the paper's minimum-norm torque split.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..coupler import CouplerCoordinates
+from ..kinematics import LegKinematics
+from ..ocp.builder import Layout, OCPBuilder
+from ..transcription import DAE, Boundary
+from .common import objective_integrand
+from .pushing_setup import PushingSetup
+
+QD_MAX = 1.0  # rad/s, default joint-rate bound (the stage moves 0.39 m in 40 s)
+QDD_MAX = 20.0  # rad/s^2
+QD_SCALE = 0.02
+QDD_SCALE = 0.005
+LAMBDA_SCALE = np.array([50.0, 50.0, 50.0, 10.0, 10.0, 10.0])
+LAMBDA_MAX = 1e4
+V_SCALE = 5.0
+#: least ``sin^2`` of the angle between the coupler and the follower's crank allowed by the
+#: minimal-coordinate chart (coupler.CouplerCoordinates.margin; 0.005: 4 deg)
+CHART_MARGIN = 0.005
+
+
+def selection_matrix(idx: np.ndarray, n: int = 8) -> np.ndarray:
+    """``S`` (len(idx), n) with ``S x = x[idx]``."""
+    S = np.zeros((len(idx), n))
+    S[np.arange(len(idx)), idx] = 1.0
+    return S
+
+
+class PushingModel:
+    """The closed chain's torque law and configuration rows of a pushing-stage set-up.
+
+    ``full``: the full electrical model (currents are states); ``pinv``: the pseudo-inverse
+    torque split; ``coupler``: the minimal-coordinate chart (None in full coordinates).
+    """
+
+    def __init__(self, setup: PushingSetup, full: bool, coupler: CouplerCoordinates | None) -> None:
+        self.setup, self.full, self.coupler = setup, full, coupler
+        self.pinv = setup.spec.torque_split == "pseudo_inverse"
+        self.nd = len(setup.driven)
+        self.lowest_offset = self._lowest_offset()
+        self._wrench_fn: dict[int, ca.Function] = {}
+
+    def joint_torques(
+        self, i: Any, qd: Any, qdd: Any, sig: Any = None, friction_scale: Any = 1.0
+    ) -> Any:
+        """Torques the drives deliver to the links (8,): motor torque at the driven joints,
+        friction and rotor inertia only at the passive ones (``sig`` (8,): the friction sign
+        variable, else the smoothed sign)."""
+        st = self.setup
+        drv = st.drive
+        out = []
+        for k in range(8):
+            sg = None if sig is None else sig[k]
+            if k in st.passive:
+                out.append(drv.passive_torque(qd[k], qdd[k], sg, friction_scale))
+                continue
+            r = int(np.where(st.driven == k)[0][0])
+            out.append(drv.link_torque(i[r], qd[k], qdd[k], sg, friction_scale))
+        return ca.vertcat(*out)
+
+    def driven(self, v: Any) -> Any:
+        """The driven joints' rows of an (8,) expression."""
+        return ca.vertcat(*[v[int(k)] for k in self.setup.driven])
+
+    def _lowest_offset(self) -> float:
+        """Height (m) of the lowest point of the platform and the locked legs below the
+        platform plane (on the closure manifold every such point keeps its offset)."""
+        rb = self.setup.robot
+        offsets = [0.0]
+        for leg, ql in self.setup.locked.items():
+            outs = LegKinematics(rb, leg).fk_air(ca.DM(ql))
+            offsets += [float(np.array(p_, float).ravel()[2]) for p_ in outs[1:]]
+        return min(offsets)
+
+    def pose_rows(self, b: OCPBuilder, q: Any) -> None:
+        """Configuration rows of both formulations: the lowest point of the platform and the
+        locked legs ``surface`` above the surface (on the closure manifold the platform is
+        parallel to it, so one row keeps every point clear), and the optional
+        ``singularity_margin`` of both clinging legs."""
+        st = self.setup
+        T_P = st.chain.kinematics(q)[0]
+        b.path("clearance", T_P[2, 3] + self.lowest_offset, st.spec.clearance.surface, np.inf, 0.05)
+        mg = st.problem.singularity_margin
+        if mg is not None:
+            from ..singularity import clinging_leg_singularity_margin_function
+
+            for k, leg in enumerate(st.chain.legs):
+                f = clinging_leg_singularity_margin_function(st.robot, leg)
+                b.path(
+                    f"leg{leg}_singularity_margin",
+                    f(q[4 * k : 4 * k + 4]),
+                    mg,
+                    np.inf,
+                    max(mg, 1e-3),
+                )
+
+    def constraint_wrench(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, i: np.ndarray
+    ) -> np.ndarray:
+        """The surface wrench on the cut gripper, ``lambda`` (6, P) (N, N m, {O} axes at its
+        gripping point), from ``J_c^T lambda = M qdd + b - tau_joint`` by least squares (the
+        minimum-norm wrench where ``J_c`` loses rank)."""
+        cc = self.setup.chain
+        P = q.shape[1]
+        if P not in self._wrench_fn:
+            qs, qds, qdds = (ca.SX.sym(k, 8) for k in ("q", "qd", "qdd"))
+            i_s = ca.SX.sym("i", self.nd)
+            r = cc.rnea_expr(qs, qds, qdds, None)[0] - self.joint_torques(i_s, qds, qdds)
+            self._wrench_fn[P] = ca.Function(
+                "wrench_residual", [qs, qds, qdds, i_s], [r, cc.constraint_jacobian(qs)]
+            ).map(P)
+        r, J = (np.array(v, float) for v in self._wrench_fn[P](q, qd, qdd, i))
+        lam = np.zeros((6, P))
+        for k in range(P):
+            lam[:, k] = np.linalg.lstsq(J[:, 8 * k : 8 * k + 8].T, r[:, k], rcond=None)[0]
+        return lam
+
+
+def declare_minimal(
+    model: PushingModel, bounds: dict, friction_scale: float | None
+) -> tuple[DAE, Boundary, Layout]:
+    """The minimal-coordinate NLP (module docstring) on a builder."""
+    st, cp, m = model.setup, model.coupler, model.setup.robot.motor
+    assert cp is not None
+    cc, drv, lim = st.chain, st.drive, st.problem.limits
+    rs, acs = QD_SCALE, QDD_SCALE
+    qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
+    jl = np.array(st.robot.joint_limits.as_list() * 2)
+    names, mot = st.joint_names, st.motor_names
+    crank = f"leg{cp.crank_leg}_crank_angle"
+    b = OCPBuilder()
+    th = (max(jl[1, 0], -jl[2, 1]), min(jl[1, 1], -jl[2, 0]))
+    xi = b.state(
+        "coordinates",
+        ["femur_angle", crank],
+        lb=[th[0], -np.inf],
+        ub=[th[1], np.inf],
+        rate_scale=rs,
+    )
+    xid = b.state(
+        "coordinate_rate", ["femur_angle_rate", f"{crank}_rate"], lb=-qd_max, ub=qd_max,
+        scale=rs, rate_scale=acs,
+    )  # fmt: skip
+    Vm, I = lim.voltage_max, lim.current_max
+    if model.full:
+        i = b.state(
+            "current", [f"{n}_current" for n in mot], lb=-I, ub=I, rate_scale=m.resistance,
+            mass=m.inductance,
+        )  # fmt: skip
+    xidd = b.algebraic(
+        "coordinate_acc", ["femur_angle_acc", f"{crank}_acc"], lb=-qdd_max, ub=qdd_max, scale=acs
+    )
+    jlo, jhi = np.full(8, -np.inf), np.full(8, np.inf)
+    jrows = [0, 3, 4, 7]  # theta1 and theta4 of both legs (theta2 = -theta3 bounded through xi)
+    jlo[jrows], jhi[jrows] = jl[jrows, 0], jl[jrows, 1]
+    q = b.algebraic("angle", names, lb=jlo, ub=jhi)
+    qd = b.algebraic("rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=rs)
+    qdd = b.algebraic("acc", [f"{n}_acc" for n in names], scale=acs)
+    if not model.full:
+        i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
+    al = b.algebraic("alpha", ["alpha_0", "alpha_1"], scale=10.0) if model.pinv else None
+    V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
+    fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
+    q_m, qd_m, qdd_m = cp.motion(xi, xid, xidd)
+    G = cp.velocity_map(xi)
+    tau_j = model.joint_torques(i, qd, qdd, None, fs)
+    emf = drv.back_emf(model.driven(qd))
+    b.ode("coordinates", xid)
+    b.ode("coordinate_rate", xidd)
+    if model.full:
+        b.ode("current", V - m.resistance * i - emf)
+    b.residual("virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
+    b.residual("angle_map", q - q_m)
+    b.residual("rate_map", qd - qd_m, rs)
+    b.residual("acc_map", qdd - qdd_m, acs)
+    if not model.full:
+        b.residual("armature", V - m.resistance * i - emf)
+    if model.pinv:
+        S = ca.DM(selection_matrix(st.driven))
+        b.residual("min_norm_split", model.driven(tau_j) - S @ G @ al)
+    b.path("chart_margin", cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
+    model.pose_rows(b, q)
+    b.objective(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
+    xi0, xi1 = cp.coordinates(st.q_start), cp.coordinates(st.q_target)
+    b.fix_initial("coordinates", xi0)
+    b.fix_initial("coordinate_rate", 0.0)
+    if model.full:
+        b.initial("steady_current", V - m.resistance * i)
+    b.terminal("coordinates", xi - ca.DM(xi1))
+    b.terminal("coordinate_rate", xid / rs)
+    return b.build()
+
+
+def declare_full(
+    model: PushingModel, bounds: dict, friction_scale: float | None, coulomb: bool
+) -> tuple[DAE, Boundary, Layout]:
+    """The full-coordinate NLP (module docstring) on a builder."""
+    st, m = model.setup, model.setup.robot.motor
+    cc, drv, lim = st.chain, st.drive, st.problem.limits
+    qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
+    jl = np.array(st.robot.joint_limits.as_list() * 2)
+    names, mot = st.joint_names, st.motor_names
+    I, Vm = lim.current_max, lim.voltage_max
+    b = OCPBuilder()
+    q = b.state("angle", names, lb=jl[:, 0], ub=jl[:, 1], rate_scale=QD_SCALE)
+    qd = b.state(
+        "rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
+        rate_scale=QDD_SCALE,
+    )  # fmt: skip
+    if model.full:
+        i = b.state(
+            "current", [f"{n}_current" for n in mot], lb=-I, ub=I, rate_scale=m.resistance,
+            mass=m.inductance,
+        )  # fmt: skip
+    qdd = b.algebraic("acc", [f"{n}_acc" for n in names], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE)
+    lam = b.algebraic(
+        "wrench",
+        [f"lambda_{k}" for k in range(6)],
+        lb=-LAMBDA_MAX,
+        ub=LAMBDA_MAX,
+        scale=LAMBDA_SCALE,
+    )
+    gam = b.algebraic("velocity_correction", [f"gamma_{k}" for k in range(6)], scale=1e-3)
+    if not model.full:
+        i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
+    w = b.algebraic("w", [f"w_{k}" for k in range(8)], scale=10.0) if model.pinv else None
+    sig = (
+        b.algebraic("friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
+        if coulomb
+        else None
+    )
+    V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
+    fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
+    J = cc.constraint_jacobian(q)
+    tau_j = model.joint_torques(i, qd, qdd, sig, fs)
+    emf = drv.back_emf(model.driven(qd))
+    b.ode("angle", qd + J.T @ gam)
+    b.ode("rate", qdd)
+    if model.full:
+        b.ode("current", V - m.resistance * i - emf)
+    b.residual("dynamics", cc.rnea_expr(q, qd, qdd, lam)[0] - tau_j)
+    if not model.full:
+        b.residual("armature", V - m.resistance * i - emf)
+    if model.pinv:
+        b.residual("feasible_velocity", J @ w)
+        b.residual("min_norm_split", model.driven(tau_j) - ca.DM(selection_matrix(st.driven)) @ w)
+    b.path("closure", cc.closure(q), 0.0, 0.0, 1e-3)
+    b.path("closure_rate", J @ qd, 0.0, 0.0, 1e-3)
+    model.pose_rows(b, q)
+    b.objective(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
+    N0, Nf = cc.tangent_basis(st.q_start), cc.tangent_basis(st.q_target)
+    b.initial("angle", ca.DM(N0.T) @ (q - ca.DM(st.q_start)))
+    b.initial("rate", ca.DM(N0.T) @ qd / QD_SCALE)
+    b.initial("closure_acc", (J @ qdd + cc.jdot_qd(q, qd)) / QDD_SCALE)
+    b.initial("velocity_correction", gam / 1e-3)
+    if model.full:
+        b.initial("steady_current", V - m.resistance * i - emf)
+    b.terminal("angle", ca.DM(Nf.T) @ (q - ca.DM(st.q_target)))
+    b.terminal("rate", ca.DM(Nf.T) @ qd / QD_SCALE)
+    return b.build()
+
+
+__all__ = [
+    "CHART_MARGIN",
+    "PushingModel",
+    "QDD_SCALE",
+    "QD_MAX",
+    "QD_SCALE",
+    "declare_full",
+    "declare_minimal",
+    "selection_matrix",
+]

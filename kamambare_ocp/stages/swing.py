@@ -1,0 +1,440 @@
+"""The "leg on the air" stage: the energy-optimal swing of one leg or a diagonal pair.
+
+The platform stands still (held by the clinging legs).  Each swinging leg leaves its foothold
+in the clinging pose and reaches the next one in the clinging pose with zero velocity.
+
+Per motor: current ``i`` (A), voltage ``V`` (V); per moving joint (theta1..theta3; theta4 is
+held at ``phi`` and is a constant of the model): angle ``q`` (rad), rate ``qd`` (rad/s),
+acceleration ``qdd`` (rad/s^2).  The rigid-body dynamics are an implicit inverse-dynamics
+residual (RNEA)::
+
+    RNEA(q, qd, qdd) - tau_link(i, qd, qdd, sigma) = 0
+    tau_link = n k_t i - (1 - eta) n k_t |i| sigma - (c sigma + b qd) - n^2 J_m qdd
+
+with ``sigma`` the friction sign: the set-valued Coulomb law (``strategy.friction: coulomb``,
+an algebraic variable in [-1, 1] fixed per point by friction modes,
+:class:`~kamambare_ocp.ocp.strategies.FrictionModes`) or ``tanh(qd / w)`` (``smooth``).  The
+armature ``L i' = V - R i - k_e n qd`` (``full``) or ``i = (V - k_e n qd) / R``
+(``quasi_static``, the current eliminated).  Objective ``int sum R i^2``; ``|i| <= I_max``,
+``|V| <= V_max``, joint limits; path rows of :mod:`.swing_rows` (screened).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics import LegDynamics
+from ..kinematics import JOINT_NAMES, LegKinematics
+from ..motor import JointDrive
+from ..ocp.builder import Layout, OCPBuilder
+from ..ocp.registry import register_stage
+from ..ocp.strategies import FrictionModes, Plan, Screening, Solve, SolveContext, run_plan
+from ..robot import Robot
+from ..spec import LegOnAir, Problem
+from ..stance import PlanarPose, clinging_pose_ik
+from ..transcription import CollocationNLP, Guess, Solution, make_grid
+from .common import (
+    baseline_report,
+    energy_terms,
+    objective_integrand,
+    quadrature_weights,
+    quintic,
+    solver_options,
+)
+from .swing_guess import SwingGuess
+from .swing_rows import SwingRows
+
+QD_MAX = 3.0  # rad/s, default joint-rate bound (no-load speed at 12 V: 1.71 rad/s)
+QDD_MAX = 100.0  # rad/s^2
+Q_SCALE = 1.0
+QD_SCALE = 0.05
+QDD_SCALE = 0.01
+I_SCALE = 1.0
+V_SCALE = 5.0
+COST_SCALE = 10.0  # J
+#: Ipopt options of the first solve of the swing (over the problem's solver settings)
+SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
+
+
+@dataclass
+class LegModel:
+    """CasADi pieces of one swinging leg and its end poses (rad) and footholds (m, {O})."""
+
+    leg: int
+    kin: LegKinematics
+    dyn: LegDynamics
+    q_start: np.ndarray
+    q_target: np.ndarray
+    start: np.ndarray
+    target: np.ndarray
+
+
+@dataclass
+class SwingSetup:
+    """Everything resolved from the problem file before the NLP is built."""
+
+    problem: Problem
+    robot: Robot
+    spec: LegOnAir
+    pose: PlanarPose
+    legs: list[LegModel]
+    clinging_q: dict[int, np.ndarray]
+    gravity_P: np.ndarray
+    drive: JointDrive
+
+
+def _swing_leg(robot: Robot, pose: PlanarPose, k: int, sw: Any, phi: float) -> LegModel:
+    ends = []
+    for which in ("start", "target"):
+        ends.append(
+            clinging_pose_ik(
+                robot,
+                sw.leg,
+                pose,
+                np.array(getattr(sw, which)),
+                theta4=phi,
+                field=f"leg_on_air.swing.{k}.{which}",
+            )
+        )
+    return LegModel(
+        sw.leg,
+        LegKinematics(robot, sw.leg),
+        LegDynamics(robot, sw.leg),
+        ends[0],
+        ends[1],
+        np.array([*sw.start, 0.0]),
+        np.array([*sw.target, 0.0]),
+    )
+
+
+def setup_swing(problem: Problem) -> SwingSetup:
+    """Resolve the robot, the platform pose and the joint angles at the footholds.
+
+    Raises :class:`InputError` (naming the field) when a foothold is unreachable.
+    """
+    robot = problem.resolved_robot()
+    spec = problem.leg_on_air
+    assert spec is not None
+    pose = PlanarPose(np.array(spec.platform.position), math.radians(spec.platform.yaw_deg))
+    phi = math.radians(spec.gripper_angle_deg)
+    legs = [_swing_leg(robot, pose, k, sw, phi) for k, sw in enumerate(spec.swing)]
+    clinging_q = {
+        leg: clinging_pose_ik(
+            robot, leg, pose, np.array(a), theta4=0.0, field=f"leg_on_air.clinging.{leg}"
+        )
+        for leg, a in spec.clinging.items()
+    }
+    g_P = pose.matrix()[:3, :3].T @ np.array(robot.gravity())
+    return SwingSetup(
+        problem, robot, spec, pose, legs, clinging_q, g_P, JointDrive.from_robot(robot)
+    )
+
+
+class SwingModel:
+    """The swing's symbols and model expressions, shared by every NLP built from them.
+
+    Symbols (one point): ``q, qd, qdd`` (3 per leg), ``i, V, sigma`` (4 per leg), ``s``.
+    ``q4, qd4, qdd4`` are the full joint vectors (theta4 = phi held); ``i_expr`` the current
+    (the state, or the quasi-static expression); ``dyn_res`` the RNEA residual (n,).
+    """
+
+    def __init__(self, setup: SwingSetup, full: bool, friction: str) -> None:
+        self.setup, self.full, self.friction = setup, full, friction
+        nL = len(setup.legs)
+        n, nm = 4 * nL, 3 * nL
+        self.n, self.nm = n, nm
+        self.q, self.qd, self.qdd = (ca.SX.sym(k, nm) for k in ("q", "qd", "qdd"))
+        self.i, self.V, self.sig = (ca.SX.sym(k, n) for k in ("i", "V", "sigma"))
+        self.s = ca.SX.sym("s")
+        phi = self.phi
+
+        def full4(v: ca.SX, fill: float) -> ca.SX:
+            return ca.vertcat(*[ca.vertcat(v[3 * k : 3 * k + 3], fill) for k in range(nL)])
+
+        self.q4, self.qd4, self.qdd4 = full4(self.q, phi), full4(self.qd, 0.0), full4(self.qdd, 0.0)
+        drv = setup.drive
+        self.i_expr = self.i if full else drv.quasi_static_current(self.V, self.qd4)
+        self.dyn_res = self._residual()
+        self.joint_names = [f"leg{lm.leg}_{j}" for lm in setup.legs for j in JOINT_NAMES]
+        self.moving_names = [f"leg{lm.leg}_{j}" for lm in setup.legs for j in JOINT_NAMES[:3]]
+
+    @property
+    def phi(self) -> float:
+        """The held gripper angle theta4, rad."""
+        return math.radians(self.setup.spec.gripper_angle_deg)
+
+    def moving_index(self) -> np.ndarray:
+        """Rows of the full joint vector (4 per leg) that carry states."""
+        return np.array([4 * k + j for k in range(len(self.setup.legs)) for j in range(3)])
+
+    def _residual(self) -> ca.SX:
+        st = self.setup
+        sig = self.sig if self.friction == "coulomb" else None
+        res = []
+        for k, lm in enumerate(st.legs):
+            sl = slice(4 * k, 4 * k + 4)
+            tau = lm.dyn.inverse_dynamics(
+                self.q4[sl], self.qd4[sl], self.qdd4[sl], ca.DM(st.gravity_P)
+            )
+            link = st.drive.link_torque(
+                self.i_expr[sl], self.qd4[sl], self.qdd4[sl], None if sig is None else sig[sl]
+            )
+            res.append(tau - link)
+        return ca.vertcat(*res)
+
+
+def declare_swing(
+    model: SwingModel, rows: SwingRows, selection: tuple[list[int], list[int]], bounds: dict
+) -> tuple[Any, Any, Layout]:
+    """The swing's NLP on a builder: blocks ``angle, rate, current`` (states; ``current``
+    with the full model), ``acc, friction_sign`` (algebraic; the sign with Coulomb friction),
+    ``voltage`` (controls); the selected path rows and neighbour pairs of ``rows``."""
+    st, m = model.setup, model.setup.robot.motor
+    lim = st.problem.limits
+    b = OCPBuilder(time=model.s)
+    jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[model.moving_index()]
+    jm, jn = model.moving_names, model.joint_names
+    qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
+    b.state("angle", jm, lb=jl[:, 0], ub=jl[:, 1], scale=Q_SCALE, rate_scale=QD_SCALE, sym=model.q)
+    b.state(
+        "rate", [f"{j}_rate" for j in jm], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
+        rate_scale=QDD_SCALE, sym=model.qd,
+    )  # fmt: skip
+    if model.full:
+        I = lim.current_max
+        b.state(
+            "current", [f"{j}_current" for j in jn], lb=-I, ub=I, scale=I_SCALE,
+            rate_scale=m.resistance, mass=m.inductance, sym=model.i,
+        )  # fmt: skip
+    b.algebraic(
+        "acc", [f"{j}_acc" for j in jm], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE, sym=model.qdd
+    )
+    if model.friction == "coulomb":
+        b.algebraic("friction_sign", [f"{j}_friction_sign" for j in jn], lb=-1, ub=1, sym=model.sig)
+    Vm = lim.voltage_max
+    b.control("voltage", [f"{j}_voltage" for j in jn], lb=-Vm, ub=Vm, scale=V_SCALE, sym=model.V)
+    b.ode("angle", model.qd)
+    b.ode("rate", model.qdd)
+    if model.full:
+        b.ode("current", model.V - m.resistance * model.i - st.drive.back_emf(model.qd4))
+    b.residual("dynamics", model.dyn_res)
+    rows.declare(b, *selection)
+    b.objective(
+        objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4)
+    )
+    _swing_boundary(model, b)
+    return b.build()
+
+
+def _swing_boundary(model: SwingModel, b: OCPBuilder) -> None:
+    """At rest at the start footholds (electrical steady state with the full model); at rest
+    at the targets."""
+    st = model.setup
+    mi = model.moving_index()
+    q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
+    qf = np.concatenate([lm.q_target for lm in st.legs])[mi]
+    b.fix_initial("angle", q0)
+    b.fix_initial("rate", 0.0)
+    if model.full:
+        R = st.robot.motor.resistance
+        b.initial("steady_current", model.V - R * model.i, scale=R)
+    b.terminal("angle", model.q - ca.DM(qf), scale=1.0)
+    b.terminal("rate", model.qd, scale=QD_SCALE)
+
+
+@register_stage("leg_on_air")
+class SwingStage:
+    """The swing stage of a :class:`Problem` with ``stage: leg_on_air``: the model, the NLP
+    declared on the builder, the guess and the solve plan (from ``problem.strategy``)."""
+
+    def __init__(self, problem: Problem) -> None:
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.setup = setup_swing(problem)
+        self.robot = self.setup.robot
+        sp = problem.strategy
+        self.friction = sp.friction or "coulomb"
+        self.model = SwingModel(self.setup, problem.electrical_model == "full", self.friction)
+        tr = problem.transcription
+        self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+        self.rows = SwingRows(self.model)
+        self.guesser = SwingGuess(self.model, self.rows, self.grid, sp.guess)
+        self.bounds = {
+            "joint_rate_max": problem.limits.joint_rate_max or QD_MAX,
+            "joint_acc_max": problem.limits.joint_acc_max or QDD_MAX,
+        }
+        g = self.initial_guess()
+        sel = self.rows.screen(g, self.grid) if sp.screening else self.rows.everything()
+        self.selection = sel
+        self.nlp = self._build(sel)
+        self.build_time = time.perf_counter() - t0
+
+    def _build(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
+        self.selection = selection
+        self.dae, self.boundary, self.layout = declare_swing(
+            self.model, self.rows, selection, self.bounds
+        )
+        opts = solver_options(self.problem, SOLVE_OPTIONS)
+        return CollocationNLP(
+            self.dae,
+            self.boundary,
+            self.grid,
+            cost_scale=COST_SCALE,
+            solver_options=opts,
+            parallel=self.problem.strategy.threads,
+        )
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def n_joints(self) -> int:
+        return self.model.n
+
+    def motors(self) -> list[str]:
+        """Motor names, ``leg<l>_theta<j>``."""
+        return list(self.model.joint_names)
+
+    def initial_guess(self, perturb: np.ndarray | None = None) -> Guess:
+        """The guess of :class:`.SwingGuess` (``perturb`` (n,) shifts its rest pose)."""
+        return self.guesser.initial_guess(perturb)
+
+    def plan(self) -> Plan:
+        """The solve plan of ``problem.strategy``: one solve; friction modes (Coulomb) and
+        screening (when on) in the active-set loop."""
+        sp = self.problem.strategy
+        ups: list[Any] = []
+        if sp.screening:
+            ups.append(Screening(self.selection, self._violations))
+        if self.friction == "coulomb":
+            mi = self.model.moving_index()
+            ups.append(FrictionModes("rate", "friction_sign", None, mi, widen=sp.widen))
+        return Plan(Solve(), ups, sp.max_rounds)
+
+    def _violations(self, sol: Solution, selection: Any) -> Any:
+        rows, pairs = selection
+        bad_rows, bad_pairs = self.rows.violations(self.split(sol), self.grid)
+        return sorted(set(rows) | set(bad_rows)), sorted(set(pairs) | set(bad_pairs))
+
+    def solve(self, guess: Guess | None = None, interrupted: Any = None) -> Solution:
+        """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`)."""
+        g = guess if guess is not None else self.initial_guess()
+        ctx = SolveContext(self.nlp, self.layout, rebuild=self._build)
+        if interrupted is not None:
+            ctx.interrupted = interrupted
+        sol = run_plan(ctx, self.plan(), g)
+        self.nlp = ctx.nlp
+        sol.stats["friction"] = self.friction
+        sol.stats["friction_law_violation"] = self.friction_law_violation(sol)
+        return sol
+
+    def friction_law_violation(self, sol: Solution) -> float:
+        """Largest deviation from Coulomb's law at the points (0 with smooth friction)."""
+        from ..ocp.friction_modes import friction_law_violation
+
+        if self.friction != "coulomb":
+            return 0.0
+        sp = self.split(sol)
+        mi = self.model.moving_index()
+        return friction_law_violation(sp["qd"][mi], sp["sigma"][mi], sp["sigma"])
+
+    def check_complete(self, sol: Solution) -> dict[str, float]:
+        """Largest violation of every candidate path row and neighbour pair."""
+        return self.rows.check_complete(self.split(sol), self.grid)
+
+    def holding_currents(self) -> dict[str, np.ndarray]:
+        """Currents (A) that hold the swinging legs at rest at the start and target footholds."""
+        st = self.setup
+        out = {}
+        for where, attr in (("start footholds", "q_start"), ("target footholds", "q_target")):
+            q = np.concatenate([getattr(lm, attr) for lm in st.legs])[:, None]
+            z = np.zeros_like(q)
+            out[where] = self.guesser.currents_for(q, z, z)[:, 0]
+        return out
+
+    # ------------------------------------------------------------------ results
+    def split(self, sol: Solution | Guess) -> dict[str, np.ndarray]:
+        """Named arrays ``q, qd, qdd, i, V`` (n, P), 4 joints per leg (theta4 = phi held), and
+        ``sigma`` (the friction sign, Coulomb only)."""
+        lay, md = self.layout, self.model
+        mi = md.moving_index()
+        P = np.asarray(sol.x).shape[1]
+        q = np.full((md.n, P), md.phi)
+        qd, qdd = np.zeros((md.n, P)), np.zeros((md.n, P))
+        q[mi], qd[mi], qdd[mi] = lay.get(sol, "angle"), lay.get(sol, "rate"), lay.get(sol, "acc")
+        V = lay.get(sol, "voltage")
+        if md.full:
+            i = lay.get(sol, "current")
+        else:
+            i = np.array(ca.evalf(self.setup.drive.quasi_static_current(ca.DM(V), ca.DM(qd))))
+        out = {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
+        if self.friction == "coulomb":
+            out["sigma"] = lay.get(sol, "friction_sign")
+        return out
+
+    def columns(self, sol: Solution) -> dict[str, np.ndarray]:
+        """``time`` (s) and per motor: angle (rad), rate (rad/s), acc (rad/s^2), torque (N m),
+        current (A), voltage (V); the gripper tip in {O} (m)."""
+        sp = self.split(sol)
+        tau = self.guesser.link_torques(sp["q"], sp["qd"], sp["qdd"])
+        cols: dict[str, np.ndarray] = {"time": self.grid.t.copy()}
+        for r, name in enumerate(self.model.joint_names):
+            cols[name] = sp["q"][r]
+            cols[f"{name}_rate"] = sp["qd"][r]
+            cols[f"{name}_acc"] = sp["qdd"][r]
+            cols[f"{name}_torque"] = tau[r]
+            cols[f"{name}_current"] = sp["i"][r]
+            cols[f"{name}_voltage"] = sp["V"][r]
+        for leg, tip in self.tip_positions(sp["q"]).items():
+            for a_, row in zip("xyz", tip, strict=True):
+                cols[f"leg{leg}_tip_{a_}"] = row
+        return cols
+
+    def tip_positions(self, q: np.ndarray) -> dict[int, np.ndarray]:
+        """Gripper tips (3, P) in {O} (m) of the swinging legs at the joint angles ``q``."""
+        T = self.setup.pose.matrix()
+        out = {}
+        for k, lm in enumerate(self.setup.legs):
+            tip = np.array(lm.kin.fk_air.map(q.shape[1])(q[4 * k : 4 * k + 4])[1])
+            out[lm.leg] = T[:3, :3] @ tip + T[:3, 3:4]
+        return out
+
+    def energies(self, sol: Solution) -> dict[str, float]:
+        """Energy terms (J): electrical input, copper, gear and joint friction losses, the
+        change of magnetic, rotor and link energy, and the regenerated energy."""
+        sp = self.split(sol)
+        w = quadrature_weights(self.grid)
+        e = energy_terms(self.setup.drive, w, sp["V"], sp["i"], sp["qd"], sp["qdd"])
+        L = self.robot.motor.inductance
+        e["magnetic_change"] = float(0.5 * L * (sp["i"][:, -1] ** 2 - sp["i"][:, 0] ** 2).sum())
+        return e
+
+    def resolved(self) -> dict[str, Any]:
+        """Every bound and strategy setting the stage resolved from defaults."""
+        return {"bounds": dict(self.bounds), "friction": self.friction}
+
+    def baseline(self) -> dict[str, Any]:
+        """Rest-to-rest quintic joint trajectory over the same t_f on the same model.
+
+        Currents by inverse dynamics with the inductance neglected; integrals by the trapezoid
+        rule on 2001 points.  Clearance constraints are not imposed on the baseline.
+        """
+        st = self.setup
+        T = self.problem.horizon.duration
+        t = np.linspace(0.0, T, 2001)
+        a, da, dda = quintic(t / T)
+        q0 = np.concatenate([lm.q_start for lm in st.legs])[:, None]
+        qf = np.concatenate([lm.q_target for lm in st.legs])[:, None]
+        q, qd, qdd = q0 + (qf - q0) * a, (qf - q0) * da / T, (qf - q0) * dda / T**2
+        i = self.guesser.currents_for(q, qd, qdd)
+        V = np.array(ca.evalf(st.drive.voltage(ca.DM(i), ca.DM(qd))))
+        w = np.full(len(t), t[1] - t[0])
+        w[0] = w[-1] = 0.5 * (t[1] - t[0])
+        return baseline_report("quintic joint trajectory", self.problem, st.drive, w, V, i, qd, qdd)
+
+
+__all__ = ["SwingModel", "SwingSetup", "SwingStage", "declare_swing", "setup_swing"]

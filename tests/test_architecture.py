@@ -1,0 +1,179 @@
+"""The package's layers: no import cycle, and no lower layer importing a higher one.
+
+Every ``import`` in every module is read from the source (also those inside functions), so a
+lazy import cannot hide a cycle; imports for type annotations only (``if TYPE_CHECKING``) are
+not run and do not count.  The layers, lowest first, are those of the README's design
+section; a module may import its own layer and the layers below.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "kamambare_ocp"
+
+#: (layer name, module prefixes), lowest first
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    ("base", ("errors", "robot", "spatial", "spec", "__init__")),
+    (
+        "model",
+        (
+            "kinematics",
+            "dynamics",
+            "motor",
+            "closed_chain",
+            "coupler",
+            "stance",
+            "paper_example",
+            "ik",
+            "workspace",
+            "singularity",
+            "urdf",
+        ),
+    ),
+    ("transcription", ("transcription",)),
+    ("core", ("ocp",)),
+    ("stages", ("stages",)),
+    ("results", ("measures", "results", "cycle", "sweep_spec", "sweep_table")),
+    (
+        "plots",
+        (
+            "plots",
+            "plots_workspace",
+            "plots_singularity",
+            "analysis",
+            "notebook",
+            "scene",
+            "animate",
+            "viewer",
+            "sweep",
+            "sweep_plots",
+        ),
+    ),
+    ("cli", ("cli", "cli_animate")),
+]
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(PKG).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__" and len(parts) > 1:
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Package-internal modules imported anywhere in ``path`` (dotted, package-relative)."""
+    me = module_name(path).split(".")
+    pkg_parts = me if path.name == "__init__.py" else me[:-1]
+    out: set[str] = set()
+    tree = ast.parse(path.read_text())
+    typing_only = {
+        id(n)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test)
+        for stmt in block.body
+        for n in ast.walk(stmt)
+    }
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg_parts[: len(pkg_parts) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            elif node.module and node.module.startswith("kamambare_ocp"):
+                mod = node.module[len("kamambare_ocp") :].lstrip(".")
+            else:
+                continue
+            names = [a.name for a in node.names]
+            for n in names:
+                cand = f"{mod}.{n}" if mod else n
+                out.add(cand if (PKG / (cand.replace(".", "/") + ".py")).exists() else mod)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("kamambare_ocp."):
+                    out.add(a.name[len("kamambare_ocp.") :])
+    return {m for m in out if m and m != module_name(path)}
+
+
+def graph() -> dict[str, set[str]]:
+    mods = {module_name(p): p for p in PKG.rglob("*.py")}
+    return {m: {i for i in imports_of(p) if i in mods} for m, p in mods.items()}
+
+
+def layer(mod: str) -> int:
+    head = mod.split(".")[0]
+    for k, (_, prefixes) in enumerate(LAYERS):
+        if head in prefixes:
+            return k
+    raise AssertionError(f"module {mod} is in no layer: add it to LAYERS")
+
+
+def cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_every_module_has_a_layer() -> None:
+    for m in graph():
+        layer(m)
+
+
+def test_no_import_cycle() -> None:
+    found = cycles(graph())
+    assert not found, f"import cycles: {found}"
+
+
+def test_no_lower_layer_imports_a_higher_one() -> None:
+    bad = [
+        f"{m} ({LAYERS[layer(m)][0]}) imports {i} ({LAYERS[layer(i)][0]})"
+        for m, deps in graph().items()
+        for i in deps
+        if layer(i) > layer(m)
+    ]
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_the_solver_never_imports_matplotlib() -> None:
+    solver_side = [p for p in PKG.rglob("*.py") if layer(module_name(p)) <= 4]
+    for p in solver_side:
+        src = p.read_text()
+        assert "matplotlib" not in src, p
+
+
+def test_the_checker_finds_a_cycle() -> None:
+    """The cycle finder itself: a two-module cycle and a self-consistent chain."""
+    assert cycles({"a": {"b"}, "b": {"a"}, "c": {"a"}}) == [["a", "b"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
