@@ -26,6 +26,7 @@ from . import __version__
 from .errors import InputError
 from .measures import singularity_summary
 from .ocp.stage import Stage
+from .ocp.strategies import MultiStart
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages import make_stage, replay
@@ -264,28 +265,8 @@ def solve_problem(
     ms = problem.multistart
     multistart = None
     if ms.runs > 0:
-        rng = np.random.default_rng(ms.seed)
-        objs = [sol.objective if sol.success else None]
-        best = sol
-        for k in range(ms.runs):
-            pert = rng.normal(0.0, ms.perturbation, ocp.n_joints)
-            s_k = ocp.solve(ocp.initial_guess(pert))
-            objs.append(s_k.objective if s_k.success else None)
-            say(f"multi-start {k + 1}/{ms.runs}: {s_k.status}, objective {s_k.objective:.6g} J")
-            if s_k.success and (not best.success or s_k.objective < best.objective):
-                best = s_k
-        ok = [o for o in objs if o is not None]
-        multistart = {
-            "runs": ms.runs + 1,
-            "converged": len(ok),
-            "objectives_J": objs,
-            "best_J": min(ok) if ok else None,
-            "median_J": float(np.median(ok)) if ok else None,
-            "worst_J": max(ok) if ok else None,
-            "best_run": objs.index(min(ok)) if ok else None,
-            "spread_J": max(ok) - min(ok) if ok else None,
-        }
-        sol = best
+        plan = MultiStart(ms.runs, ms.seed, ms.perturbation)
+        sol, multistart = plan.run(ocp, sol, say)
     columns = ocp.columns(sol)
     verification = None
     if verify and sol.success:

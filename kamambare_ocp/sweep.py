@@ -35,6 +35,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import InputError
+from .ocp import strategies
+from .ocp.strategies import MultiStart
 from .results import SUMMARY, StageResult, save_result, solve_problem
 from .spec import Problem
 from .sweep_spec import SweepPoint, load_sweep, points_from_overrides
@@ -674,10 +676,8 @@ class PerturbedStart:
     def __call__(self, ocp: Stage) -> Guess:
         if self.run == 0:
             return ocp.initial_guess()
-        rng = np.random.default_rng(self.seed)
-        for _ in range(self.run):
-            pert = rng.normal(0.0, self.scale, ocp.n_joints)
-        return ocp.initial_guess(pert)
+        perts = MultiStart(self.run, self.seed, self.scale).perturbations(ocp.n_joints)
+        return ocp.initial_guess(perts[-1])
 
 
 def _solve_start(problem: Problem, start: PerturbedStart) -> StageResult | str:
@@ -691,22 +691,9 @@ def _solve_start(problem: Problem, start: PerturbedStart) -> StageResult | str:
 
 
 def multistart_report(objectives: list[float | None], workers: int) -> dict[str, Any]:
-    """Best, median, worst and spread (J) of the converged starts; ``None`` for failed ones."""
-    ok = [o for o in objectives if o is not None]
-    best = min(ok) if ok else None
-    return {
-        "runs": len(objectives),
-        "converged": len(ok),
-        "objectives_J": objectives,
-        "best_J": best,
-        "median_J": float(np.median(ok)) if ok else None,
-        "worst_J": max(ok) if ok else None,
-        "best_run": objectives.index(best) if ok else None,
-        "spread_J": max(ok) - best if ok else None,
-        "spread_percent": 100.0 * (max(ok) - best) / abs(best) if ok and best else None,
-        "engine": "dask",
-        "workers": workers,
-    }
+    """Best, median, worst and spread (J) of the converged starts (``None`` for failed ones),
+    as the serial multi-start reports them, and the engine."""
+    return {**strategies.multistart_report(objectives), "engine": "dask", "workers": workers}
 
 
 def multistart_on_cluster(

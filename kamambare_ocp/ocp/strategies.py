@@ -288,6 +288,57 @@ class Plan:
     max_rounds: int = 8
 
 
+@dataclass(frozen=True)
+class MultiStart:
+    """Extra solves of a stage from perturbed initial guesses; the best optimum is kept.
+
+    ``runs`` perturbations, each joint angle of the guess shifted by a normal draw of standard
+    deviation ``perturbation`` (rad) from a generator seeded with ``seed`` (the same starts on
+    every run).
+    """
+
+    runs: int
+    seed: int = 0
+    perturbation: float = 0.15
+
+    def perturbations(self, n_joints: int) -> list[np.ndarray]:
+        """The ``runs`` perturbations (n_joints,) of this seed, in order."""
+        rng = np.random.default_rng(self.seed)
+        return [rng.normal(0.0, self.perturbation, n_joints) for _ in range(self.runs)]
+
+    def run(
+        self, stage: Any, first: Solution, log: Callable[[str], None] | None = None
+    ) -> tuple[Solution, dict[str, Any]]:
+        """The best of ``first`` and the perturbed solves of ``stage`` (its ``solve`` and
+        ``initial_guess(perturb)``), and the spread of the optima."""
+        say = log or (lambda _m: None)
+        objs: list[float | None] = [first.objective if first.success else None]
+        best = first
+        for k, pert in enumerate(self.perturbations(stage.n_joints)):
+            s_k = stage.solve(stage.initial_guess(pert))
+            objs.append(s_k.objective if s_k.success else None)
+            say(f"multi-start {k + 1}/{self.runs}: {s_k.status}, objective {s_k.objective:.6g} J")
+            if s_k.success and (not best.success or s_k.objective < best.objective):
+                best = s_k
+        return best, multistart_report(objs)
+
+
+def multistart_report(objs: list[float | None]) -> dict[str, Any]:
+    """The spread of multi-start optima (``None``: a start that did not converge), J."""
+    ok = [o for o in objs if o is not None]
+    return {
+        "runs": len(objs),
+        "converged": len(ok),
+        "objectives_J": objs,
+        "best_J": min(ok) if ok else None,
+        "median_J": float(np.median(ok)) if ok else None,
+        "worst_J": max(ok) if ok else None,
+        "best_run": objs.index(min(ok)) if ok else None,
+        "spread_J": max(ok) - min(ok) if ok else None,
+        "spread_percent": 100.0 * (max(ok) - min(ok)) / abs(min(ok)) if ok and min(ok) else None,
+    }
+
+
 def _recover(ctx: SolveContext, plan: Plan, guess: Guess, sol: Solution) -> Solution:
     """Retry an unsuccessful first solve through the updaters' recovery (e.g. widening)."""
     attempt = 0
@@ -337,6 +388,7 @@ def run_plan(ctx: SolveContext, plan: Plan, guess: Guess) -> Solution:
 __all__ = [
     "Continuation",
     "FrictionModes",
+    "MultiStart",
     "Plan",
     "RoundRecord",
     "Screening",
@@ -345,5 +397,6 @@ __all__ = [
     "SolveInterruptedError",
     "WARM_OPTIONS",
     "run_plan",
+    "multistart_report",
     "warm",
 ]
