@@ -45,8 +45,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .ik import planar_2r_ik, planar_2r_sin3
 from .kinematics import LegKinematics, hip_position_in_platform
+from .planar import planar_2r_ik, planar_2r_sin3
 from .robot import Robot
 
 TWO_PI = 2.0 * math.pi
@@ -441,7 +441,7 @@ def leg_section_ik(robot: Robot, rho: float, zeta: float) -> list[tuple[float, f
     -------
     list of tuple
         The knee branches ``cos(theta3) >= 0`` and ``<= 0`` (rad, in ``[-pi, pi]``) of
-        :func:`kamambare_ocp.ik.planar_2r_ik`; empty when the point is out of reach
+        :func:`kamambare_ocp.planar.planar_2r_ik`; empty when the point is out of reach
         (``|sin(theta3)| > 1 + 1e-12``).
     """
     L2, L3, Lb4 = _leg_lengths(robot)

@@ -26,10 +26,11 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "coupler",
             "stance",
             "paper_example",
-            "ik",
             "workspace",
             "singularity",
             "urdf",
+            "planar",
+            "paper",
         ),
     ),
     ("transcription", ("transcription",)),
@@ -177,3 +178,13 @@ def test_the_checker_finds_a_cycle() -> None:
     """The cycle finder itself: a two-module cycle and a self-consistent chain."""
     assert cycles({"a": {"b"}, "b": {"a"}, "c": {"a"}}) == [["a", "b"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_product_never_imports_the_paper_package() -> None:
+    """The paper's closed forms (kamambare_ocp.paper) check the model in the tests only."""
+
+    def in_paper(m: str) -> bool:
+        return m == "paper" or m.startswith("paper.")
+
+    users = [m for m, deps in graph().items() if not in_paper(m) and any(map(in_paper, deps))]
+    assert not users, users

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from kamambare_ocp import ik
 from kamambare_ocp.errors import InputError, UnreachableError
 from kamambare_ocp.kinematics import LegKinematics
+from kamambare_ocp.paper import ik
 from kamambare_ocp.robot import load_robot
 from kamambare_ocp.spatial import dh_modified, hz, to_numpy, tx, zyz_angles, zyz_matrix
 
