@@ -134,7 +134,8 @@ class Renderer:
             0.01,
             0.985,
             f"{sc.title}: surface inclined {incl:.0f} deg, gravity {sc.robot.surface.gravity:g}"
-            " m/s^2 (green arrow); legs: clinging blue, swinging orange, locked grey dashed",
+            " m/s^2 (green arrow)\nlegs: clinging blue, swinging orange, locked grey dashed;"
+            " gripper paths red",
             fontsize=5.5,
             va="top",
         )

@@ -441,7 +441,7 @@ def caption(scene: Scene, ref: FrameRef) -> str:
     play = f"hold, played at x{ref.rate:.3g}" if ref.hold else f"motion at x{ref.rate:.3g}"
     return (
         f"{where} | t = {t:5.2f} s of {scene.duration:.1f} s | "
-        f"electrical energy {energy_so_far(scene, ref):6.2f} J | {play}"
+        f"net electrical energy {energy_so_far(scene, ref):6.2f} J | {play}"
     )
 
 

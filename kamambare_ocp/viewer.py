@@ -122,7 +122,7 @@ def _frame_traces(scene: Scene, geoms: list, ref: FrameRef) -> list[dict]:
             f,
             mode="markers",
             name="footholds",
-            marker={"symbol": "x", "size": 5, "color": "black"},
+            marker={"symbol": "diamond", "size": 5, "color": "black"},
         )
     )
     return out
