@@ -32,13 +32,13 @@ from matplotlib.figure import Figure
 
 from .errors import InputError
 from .plots import (
-    _figure,
     current_figure,
     energy_figure,
     gripper_path_figure,
     joint_space_figure,
     joint_torque_figure,
     name_stage,
+    new_figure,
     platform_figure,
     voltage_figure,
     wrench_figure,
@@ -385,7 +385,7 @@ def _overlay(
     """Per leg: A solid, B dashed, same colour per joint; +-limit of each result dashed black."""
     la, lb = _legs(a.columns), _legs(b.columns)
     legs = sorted(set(la) | set(lb))
-    fig, axes = _figure(len(legs), 1, (9, 3.2 * len(legs)))
+    fig, axes = new_figure(len(legs), 1, (9, 3.2 * len(legs)))
     for ax, leg in zip(axes, legs, strict=False):
         joints = sorted(set(la.get(leg, [])) | set(lb.get(leg, [])))
         for c, j in enumerate(joints):
@@ -415,7 +415,7 @@ def energy_comparison_figure(
 ) -> Figure:
     """Grouped bars of the energy terms of two results."""
     rows = energy_rows(a, b)[:-1]  # the objective repeats one of the terms
-    fig, axes = _figure(1, 1, (10, 4.5))
+    fig, axes = new_figure(1, 1, (10, 4.5))
     ax = axes[0]
     x = np.arange(len(rows))
     w = 0.4

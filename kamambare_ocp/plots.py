@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 JOINT_RE = re.compile(r"^(leg\d)_(theta\d)$")
 
 
-def _figure(
+def new_figure(
     rows: int = 1, cols: int = 1, size: tuple[float, float] = (9, 6)
 ) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=size, constrained_layout=True)
@@ -39,7 +39,7 @@ def _per_leg(
 ) -> Figure:
     legs = _joints(columns)
     t = columns["time"]
-    fig, axes = _figure(len(legs), 1, (9, 3.2 * len(legs)))
+    fig, axes = new_figure(len(legs), 1, (9, 3.2 * len(legs)))
     for ax, (leg, joints) in zip(axes, legs.items(), strict=False):
         for j in joints:
             key = f"{j}{suffix}"
@@ -122,7 +122,7 @@ def platform_figure(columns: dict[str, np.ndarray]) -> Figure:
     which are at their singularity for a platform parallel to the surface.
     """
     t = columns["time"]
-    fig, axes = _figure(2, 1, (9, 6))
+    fig, axes = new_figure(2, 1, (9, 6))
     names = {"x": "x (across)", "y": "y (climbing direction)", "z": "z (off the surface)"}
     for a in "xyz":
         k = f"platform_{a}"
@@ -169,7 +169,7 @@ def wrench_figure(columns: dict[str, np.ndarray]) -> Figure:
     """Reaction wrench at each clinging gripper."""
     t = columns["time"]
     legs = sorted({k.split("_wrench_")[0] for k in columns if "_wrench_" in k})
-    fig, axes = _figure(len(legs), 2, (11, 3.2 * len(legs)))
+    fig, axes = new_figure(len(legs), 2, (11, 3.2 * len(legs)))
     axes = axes.reshape(len(legs), 2)
     for r, leg in enumerate(legs):
         for a in ("fx", "fy", "fz"):
@@ -202,7 +202,7 @@ def energy_figure(summary: dict) -> Figure:
         )
         if k in e
     ]
-    fig, axes = _figure(1, 1, (8, 4))
+    fig, axes = new_figure(1, 1, (8, 4))
     ax = axes[0]
     ax.bar(keys, [e[k] for k in keys])
     ax.set_ylabel("energy (J)")

@@ -185,11 +185,11 @@ class Robot(_Frozen):
         return self.surface.gravity_vector()
 
 
-def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(base)
     for k, v in override.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
+            out[k] = deep_merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)
     return out
@@ -236,5 +236,5 @@ def load_robot(overrides: dict[str, Any] | None = None, path: str | Path | None 
     else:
         data = default_robot_dict()
     if overrides:
-        data = _deep_merge(data, overrides)
+        data = deep_merge(data, overrides)
     return robot_from_dict(data)

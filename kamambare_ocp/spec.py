@@ -14,7 +14,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError
-from .robot import Robot, _deep_merge, default_robot_dict, format_validation_error, robot_from_dict
+from .robot import Robot, deep_merge, default_robot_dict, format_validation_error, robot_from_dict
 
 TranscriptionMethod = Literal["radau", "hermite_simpson", "trapezoidal"]
 ElectricalModel = Literal["full", "quasi_static"]
@@ -282,11 +282,11 @@ class Problem(_Spec):
 
     def resolved_robot(self) -> Robot:
         """The robot description with this problem's overrides applied."""
-        return robot_from_dict(_deep_merge(default_robot_dict(), self.robot), prefix="robot")
+        return robot_from_dict(deep_merge(default_robot_dict(), self.robot), prefix="robot")
 
     def with_overrides(self, **changes: Any) -> Problem:
         """A copy with nested fields replaced, e.g. ``with_overrides(horizon={"nodes": 50})``."""
-        data = _deep_merge(self.model_dump(mode="python"), changes)
+        data = deep_merge(self.model_dump(mode="python"), changes)
         return problem_from_dict(data)
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .plots import _figure
+from .plots import new_figure
 from .sweep_table import SweepTable
 
 DURATION = "horizon.duration"
@@ -61,7 +61,7 @@ def energy_terms_figure(table: SweepTable) -> Figure:
     """Objective and every non-zero energy term (J) against each numeric varied field."""
     fields = numeric_fields(table) or ["index"]
     terms = energy_terms(table)
-    fig, axes = _figure(len(fields), 1, (8, 4.2 * len(fields)))
+    fig, axes = new_figure(len(fields), 1, (8, 4.2 * len(fields)))
     for ax, f in zip(axes, fields, strict=False):
         x, order, ok = _by_x(table, f)
         one = len(fields) == 1
@@ -97,7 +97,7 @@ def pareto_figure(table: SweepTable) -> Figure:
     e = table.column("objective_J")
     e = np.where(ok, e, np.nan)
     front = pareto_front(t, e)
-    fig, axes = _figure(1, 1, (8, 5))
+    fig, axes = new_figure(1, 1, (8, 5))
     ax = axes[0]
     sel = order[ok[order]]
     ax.plot(t[sel], e[sel], "o-", color="0.6", label="optimum at each duration")
@@ -118,7 +118,7 @@ def motor_use_figure(table: SweepTable) -> Figure:
     f = fields[0]
     x, order, ok = _by_x(table, f)
     sel = order[ok[order]]
-    fig, axes = _figure(1, 3, (15, 4.5))
+    fig, axes = new_figure(1, 3, (15, 4.5))
     for ax, col, lim, unit in (
         (axes[0], "peak_current_A", "current_limit_A", "A"),
         (axes[1], "peak_voltage_V", "voltage_limit_V", "V"),

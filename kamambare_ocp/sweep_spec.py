@@ -33,7 +33,7 @@ from pydantic import (
 )
 
 from .errors import InputError
-from .robot import _deep_merge, default_robot_dict, format_validation_error
+from .robot import deep_merge, default_robot_dict, format_validation_error
 from .spec import Problem, load_problem, problem_from_dict, read_yaml
 
 SampleKind = Literal["grid", "zip", "random", "latin_hypercube"]
@@ -251,7 +251,7 @@ def apply_fields(base: Problem, values: dict[str, Any]) -> dict[str, Any]:
     """
     data = base.model_dump(mode="python")
     default_robot = default_robot_dict()
-    robot = _deep_merge(default_robot, base.robot)
+    robot = deep_merge(default_robot, base.robot)
     touched_robot = False
     for field, value in values.items():
         parts = field.split(".")

@@ -288,6 +288,11 @@ def _triplet_dm(
     return ca.DM(ca.Sparsity(nrow, ncol, colind.tolist(), rows.tolist()), vals.tolist())
 
 
+def quadrature_weights(grid: Grid) -> np.ndarray:
+    """The NLP's quadrature weights on the point grid (P,), s: ``int f dt ~ w @ f(t_p)``."""
+    return _scheme_triplets(grid)[2]
+
+
 def _scheme_matrices(grid: Grid) -> tuple[ca.DM, ca.DM, ca.DM]:
     """Sparse matrices over the points: defects ``= E*(X @ Dx) - F @ Df`` and quadrature ``w``."""
     dx, df, w = _scheme_triplets(grid)
@@ -1125,4 +1130,5 @@ __all__ = [
     "interpolate_guess",
     "lagrange_basis",
     "make_grid",
+    "quadrature_weights",
 ]

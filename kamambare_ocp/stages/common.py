@@ -11,6 +11,7 @@ import numpy as np
 
 from ..motor import JointDrive
 from ..spec import Objective
+from ..transcription import quadrature_weights  # noqa: F401 - re-exported to the stages
 
 #: smoothing of max(P, 0) in the no-regeneration objective, W
 REGEN_SMOOTHING = 1e-3
@@ -88,13 +89,6 @@ def energy_terms(
     res["regenerated"] = float(-np.minimum(pe, 0).sum(axis=0) @ w)
     res["copper_friction"] = res["copper"] + res["gear_loss"] + res["friction"]
     return res
-
-
-def quadrature_weights(grid) -> np.ndarray:  # noqa: ANN001 - Grid, avoids an import cycle
-    """The NLP's quadrature weights on the point grid (P,), s."""
-    from ..transcription import _scheme_matrices
-
-    return np.array(_scheme_matrices(grid)[2]).ravel()
 
 
 def smooth_bump(s: np.ndarray) -> np.ndarray:
