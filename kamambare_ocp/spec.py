@@ -102,6 +102,11 @@ class Solver(_Spec):
     max_wall_time: float | None = Field(
         default=None, gt=0, description="s, Ipopt's wall-time limit per round (None: none)"
     )
+    compile: bool = Field(
+        default=True,
+        description="compile the per-point functions to C, cached on disk (off: interpreted; "
+        "the environment variable KAMAMBARE_OCP_COMPILE=0 turns it off everywhere)",
+    )
 
 
 class MultiStart(_Spec):

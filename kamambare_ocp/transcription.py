@@ -24,6 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .compiled import compile_enabled, compile_functions
 from .errors import InputError
 
 
@@ -386,6 +387,17 @@ class _Assembler:
         return sp, A_dm, b
 
 
+def _compiled(fns: dict[str, ca.Function], setting: bool | None) -> tuple[dict, bool]:
+    """The point functions compiled and cached (:mod:`kamambare_ocp.compiled`) when
+    ``setting`` (None: the ``KAMAMBARE_OCP_COMPILE`` switch, default on) says so; the flag says
+    whether they are."""
+    if not compile_enabled(setting):
+        return fns, False
+    out = compile_functions(list(fns.values()), "collocation")
+    done = any(a is not b for a, b in zip(out, fns.values(), strict=True))
+    return dict(zip(fns, out, strict=True)), done
+
+
 def _nz(M: ca.MX) -> ca.MX:
     """The nonzeros of an MX matrix as a column (CasADi's nonzero order)."""
     return ca.reshape(M.nz[:], M.nnz(), 1) if M.nnz() else ca.MX(0, 1)
@@ -407,7 +419,11 @@ class CollocationNLP:
     solver_options
         Extra Ipopt options.
     parallel
-        Threads for the mapped per-point evaluations (1: serial).
+        Threads for the mapped per-point evaluations (1: serial; ignored when compiled).
+    compile
+        Compile the per-point functions to C, cached on disk (:mod:`kamambare_ocp.compiled`);
+        None: the ``KAMAMBARE_OCP_COMPILE`` switch (default on).  Falls back to the
+        uncompiled functions without a compiler; :attr:`compiled` says which ran.
 
     Construction
     ------------
@@ -437,6 +453,7 @@ class CollocationNLP:
         solver_options: dict[str, Any] | None = None,
         *,
         parallel: int = 1,
+        compile: bool | None = None,
     ) -> None:
         t0 = time.perf_counter()
         CollocationNLP.constructions += 1
@@ -519,6 +536,26 @@ class CollocationNLP:
         b_term = boundary_fns(boundary.terminal, boundary.terminal_scale, "terminal")
         n_init = b_init[3] if b_init else 0
         n_term = b_term[3] if b_term else 0
+
+        # ---------------------------------------------------------------- compiled (cached)
+        fns = {"pt_eval": pt_eval, "pt_jac": pt_jac, "pt_cost": pt_cost, "pt_grad": pt_grad}
+        fns["pt_hess"] = pt_hess
+        if has_node:
+            fns.update(nd_eval=nd_eval, nd_jac=nd_jac, nd_hess=nd_hess)
+        for b in (b_init, b_term):
+            if b:
+                fns.update({f.name(): f for f in b[:3]})
+        fns, self.compiled = _compiled(fns, compile)
+        if self.compiled:
+            parallel = 1  # the thread map is slower than one thread on compiled functions
+        pt_eval, pt_jac, pt_cost, pt_grad = (
+            fns[k] for k in ("pt_eval", "pt_jac", "pt_cost", "pt_grad")
+        )
+        pt_hess = fns["pt_hess"]
+        if has_node:
+            nd_eval, nd_jac, nd_hess = fns["nd_eval"], fns["nd_jac"], fns["nd_hess"]
+        b_init = (*(fns[f.name()] for f in b_init[:3]), n_init) if b_init else None
+        b_term = (*(fns[f.name()] for f in b_term[:3]), n_term) if b_term else None
 
         # ---------------------------------------------------------------- NLP in MX
         W = ca.MX.sym("w", nw * P)
@@ -742,6 +779,9 @@ class CollocationNLP:
         if key not in self._solvers:
             opts = {
                 "print_time": False,
+                # no derivative of the NLP graph: compiled functions have none, and Ipopt gets
+                # every derivative it needs from the functions below
+                "no_nlp_grad": True,
                 "ipopt": ipopt,
                 "jac_g": self._fns["jac_g"],
                 "hess_lag": self._fns["hess_lag"],

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from kamambare_ocp.robot import Robot, load_robot
+
+# The suite builds many NLPs on a machine with an empty cache: compiling each would cost more
+# than it saves.  Only tests/test_compiled.py compiles (small functions, a temporary cache).
+os.environ["KAMAMBARE_OCP_COMPILE"] = "0"
 
 #: Seed of every random sample in the reference tests (reproducible failures).
 SEED = 20110601

@@ -90,6 +90,7 @@ class PushingStage:
             cost_scale=COST_SCALE,
             solver_options=self._ipopt_options(),
             parallel=sp.threads,
+            compile=problem.solver.compile,
         )
         self._best: Solution | None = None
         self._last: Solution | None = None

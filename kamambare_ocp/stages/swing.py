@@ -288,6 +288,7 @@ class SwingStage:
             cost_scale=COST_SCALE,
             solver_options=opts,
             parallel=self.problem.strategy.threads,
+            compile=self.problem.solver.compile,
         )
 
     # ------------------------------------------------------------------ interface
