@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "paper",
         ),
     ),
-    ("transcription", ("transcription",)),
+    ("transcription", ("transcription", "compiled")),
     ("core", ("ocp",)),
     ("stages", ("stages",)),
     ("results", ("measures", "results", "cycle", "sweep_spec", "sweep_table")),
