@@ -782,6 +782,7 @@ class CollocationNLP:
                 # no derivative of the NLP graph: compiled functions have none, and Ipopt gets
                 # every derivative it needs from the functions below
                 "no_nlp_grad": True,
+                "calc_lam_p": False,  # (needs that derivative; no caller uses lam_p)
                 "ipopt": ipopt,
                 "jac_g": self._fns["jac_g"],
                 "hess_lag": self._fns["hess_lag"],
