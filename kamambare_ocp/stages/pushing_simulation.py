@@ -17,13 +17,10 @@ theta3 of both legs) are parallel, the tip can no longer roll about the leg dire
 ``J_c`` loses rank: two sheets of ``Phi = 0`` cross there, the platform-parallel motion and a
 branch on which the platform tilts about the common pitch axis.  The KKT matrix is singular on
 that curve, the index-1 dynamics have accelerations ~ 1/sigma_min(J_c) and an unstable
-eigenvalue ~ 1/sigma_min, and CVODES takes ever smaller steps.  In the paper case
-(sigma_min(J_c) = 2.4e-6 at the saved point t = 30 s, 0.13-0.29 elsewhere) this stopped the
-simulation at 30.006 s with 2e4 or 1e6 steps, tolerances 1e-9 or 1e-12, alpha = 0, 1 or 5, the
-friction smoothed 100 times wider or without Coulomb friction; tolerances of 1e-6 or alpha = 20
-happened to step over it.  A motion that crosses the curve with the legs turning relative to
-each other has no velocity along the tilted branch, so the physical motion stays on the
-platform-parallel sheet and is smooth; only the description is singular.
+eigenvalue ~ 1/sigma_min, and CVODES takes ever smaller steps (docs/decisions.md).  A motion
+that crosses the curve with the legs turning relative to each other has no velocity along the
+tilted branch, so the physical motion stays on the platform-parallel sheet and is smooth; only
+the description is singular.
 
 ``closure="regular"`` (default) describes that sheet by six constraints that stay independent
 on it (:func:`regular_closure`): the tip position (3) and yaw (1) of the weld, and for each
