@@ -16,6 +16,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError
+from .strict import Integer, IntKey, Number, load_yaml
 
 LINK_KEYS = ("L1", "L2", "L3", "L4", "L5")
 
@@ -27,34 +28,34 @@ class _Frozen(BaseModel):
 class DHRow(_Frozen):
     """One row of Table 1 (modified DH): RotX(alpha_prev) TransX(a_prev) RotZ(theta) TransZ(d)."""
 
-    joint: int = Field(ge=1, le=4)
-    alpha_prev: float
-    a_prev: str | float
-    d: str | float
+    joint: Integer = Field(ge=1, le=4)
+    alpha_prev: Number
+    a_prev: str | Number
+    d: str | Number
 
 
 class PlatformRow(_Frozen):
     """Last row of Table 1 (hip E_l -> platform centre P), no joint."""
 
-    alpha_prev: float
-    a_prev: str | float
-    d: str | float
+    alpha_prev: Number
+    a_prev: str | Number
+    d: str | Number
 
 
 class Link(_Frozen):
     """A rigid link of Table 2: length (m), mass (kg), principal moment of inertia (kg m^2)."""
 
     name: str
-    length: float = Field(gt=0)
-    mass: float = Field(ge=0)
-    inertia: float = Field(ge=0)
+    length: Number = Field(gt=0)
+    mass: Number = Field(ge=0)
+    inertia: Number = Field(ge=0)
 
 
 class Platform(_Frozen):
     """Where the hips sit on the platform (angles of the corners in {P}, degrees)."""
 
-    corner_angle_deg: dict[int, float]
-    diagonal_pairs: tuple[tuple[int, int], tuple[int, int]]
+    corner_angle_deg: dict[IntKey, Number]
+    diagonal_pairs: tuple[tuple[Integer, Integer], tuple[Integer, Integer]]
 
     @field_validator("corner_angle_deg")
     @classmethod
@@ -67,10 +68,10 @@ class Platform(_Frozen):
 class JointLimits(_Frozen):
     """Joint ranges (rad), per joint number of the leg."""
 
-    theta1: tuple[float, float]
-    theta2: tuple[float, float]
-    theta3: tuple[float, float]
-    theta4: tuple[float, float]
+    theta1: tuple[Number, Number]
+    theta2: tuple[Number, Number]
+    theta3: tuple[Number, Number]
+    theta4: tuple[Number, Number]
 
     @model_validator(mode="after")
     def _ordered(self) -> JointLimits:
@@ -88,8 +89,8 @@ class JointLimits(_Frozen):
 class Surface(_Frozen):
     """Climbing surface: inclination from the horizontal (deg) and gravity magnitude (m/s^2)."""
 
-    inclination_deg: float = Field(ge=0.0, le=180.0)
-    gravity: float = Field(ge=0.0)
+    inclination_deg: Number = Field(ge=0.0, le=180.0)
+    gravity: Number = Field(ge=0.0)
 
     def gravity_vector(self) -> tuple[float, float, float]:
         """Gravity in {O}: -g (0, sin(incl), cos(incl)); along -y on a wall, -z on a floor."""
@@ -104,13 +105,13 @@ class Motor(_Frozen):
     friction and the reflected rotor inertia ``n^2 J_m qddot``.
     """
 
-    resistance: float = Field(gt=0)
-    inductance: float = Field(ge=0)
-    torque_constant: float = Field(gt=0)
-    emf_constant: float = Field(gt=0)
-    rotor_inertia: float = Field(ge=0)
-    gear_ratio: float = Field(gt=0)
-    gear_efficiency: float = Field(gt=0, le=1)
+    resistance: Number = Field(gt=0)
+    inductance: Number = Field(ge=0)
+    torque_constant: Number = Field(gt=0)
+    emf_constant: Number = Field(gt=0)
+    rotor_inertia: Number = Field(ge=0)
+    gear_ratio: Number = Field(gt=0)
+    gear_efficiency: Number = Field(gt=0, le=1)
 
     @model_validator(mode="after")
     def _si_constants(self) -> Motor:
@@ -127,9 +128,9 @@ class Motor(_Frozen):
 class Friction(_Frozen):
     """Joint friction of eq. 60: ``c sgn(qdot) + b qdot``, with sgn smoothed by tanh(qdot/width)."""
 
-    coulomb: float = Field(ge=0)
-    viscous: float = Field(ge=0)
-    sign_width: float = Field(gt=0)
+    coulomb: Number = Field(ge=0)
+    viscous: Number = Field(ge=0)
+    sign_width: Number = Field(gt=0)
 
 
 class Robot(_Frozen):
@@ -162,14 +163,17 @@ class Robot(_Frozen):
         return self
 
     # -- convenience ------------------------------------------------------------------------
-    def length(self, value: str | float) -> float:
+    def length(self, value: str | Number) -> float:
         """Resolve a DH entry: a number, ``"0"``, or a link name such as ``"L3"``."""
         if isinstance(value, (int, float)):
             return float(value)
         if value in self.links:
             return self.links[value].length
         try:
-            return float(value)
+            out = float(value)
+            if not math.isfinite(out):
+                raise ValueError
+            return out
         except ValueError:
             raise ValueError(
                 f"unknown length {value!r}; use a number or one of {LINK_KEYS}"
@@ -198,21 +202,60 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
 def default_robot_dict() -> dict[str, Any]:
     """The shipped description as a plain dictionary."""
     text = resources.files("kamambare_ocp").joinpath("data/kamambare_i.yaml").read_text()
-    return yaml.safe_load(text)
+    return load_yaml(text)
+
+
+#: pydantic error types and the words that replace pydantic's own message
+_PLAIN = {
+    "extra_forbidden": "unknown key",
+    "missing": "missing field",
+    "model_type": "must be a mapping (key: value pairs)",
+    "model_attributes_type": "must be a mapping (key: value pairs)",
+    "dict_type": "must be a mapping (key: value pairs)",
+    "tuple_type": "must be a list",
+    "list_type": "must be a list",
+    "string_type": "must be a text",
+    "int_type": "must be an integer",
+    "int_parsing": "must be an integer",
+    "int_from_float": "must be an integer",
+    "float_type": "must be a number",
+    "float_parsing": "must be a number",
+    "finite_number": "must be a finite number",
+    "bool_type": "must be true or false",
+}
 
 
 def format_validation_error(exc: ValidationError, prefix: str = "") -> InputError:
-    """Turn the first pydantic error into an :class:`InputError` naming the field."""
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    """Turn the first pydantic error into an :class:`InputError` naming the field, in words.
+
+    A mapping key that fails (pydantic's ``[key]`` location) is named as ``field.key``; the
+    messages never show pydantic's class names or patterns.
+    """
+    err = exc.errors(include_url=False)[0]
+    parts = [str(p) for p in err["loc"]]
+    key = None
+    if parts and parts[-1] == "[key]":  # a mapping key failed: name the mapping and the key
+        key = parts[-2] if len(parts) > 1 else ""
+        parts = parts[:-2]
+    loc = ".".join(parts)
     field = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
-    msg = err["msg"]
+    kind = err["type"]
+    msg = str(err["msg"])
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif err["type"] == "missing":
-        msg = "missing field"
+    elif msg.startswith("Assertion failed, "):
+        msg = msg[len("Assertion failed, ") :]
+    elif kind in _PLAIN:
+        msg = _PLAIN[kind]
+    elif kind == "literal_error":
+        msg = "must be one of " + msg.split("Input should be ", 1)[-1]
+    elif kind in ("too_short", "too_long"):
+        msg = msg.replace("Tuple should", "must").replace("List should", "must")
+        msg = msg.replace(" after validation", "")
+    elif msg.startswith("Input should be "):
+        msg = "must be " + msg[len("Input should be ") :]
+    if key is not None:
+        msg = f"key {key!r}: {msg}"
     return InputError(field, msg)
 
 
@@ -228,8 +271,8 @@ def load_robot(overrides: dict[str, Any] | None = None, path: str | Path | None 
     """Load the default description (or ``path``) and apply field-by-field ``overrides``."""
     if path is not None:
         try:
-            data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
+            data = load_yaml(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
             raise InputError(
                 str(path), f"cannot read robot file ({exc.__class__.__name__})"
             ) from None

@@ -11,10 +11,20 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import InputError
+from .limits import MAX_MULTISTART_RUNS, MAX_NODES, MAX_POINTS
 from .robot import Robot, deep_merge, default_robot_dict, format_validation_error, robot_from_dict
+from .strict import Integer, IntKey, Name, Number, load_yaml
 
 TranscriptionMethod = Literal["radau", "hermite_simpson", "trapezoidal"]
 ElectricalModel = Literal["full", "quasi_static"]
@@ -28,15 +38,15 @@ class _Spec(BaseModel):
 class Horizon(_Spec):
     """Duration of the stage (s) and number of collocation intervals."""
 
-    duration: float = Field(gt=0, description="t_f, s")
-    nodes: int = Field(ge=2, le=5000, description="N, number of intervals")
+    duration: Number = Field(gt=0, description="t_f, s")
+    nodes: Integer = Field(ge=2, le=MAX_NODES, description="N, number of intervals")
 
 
 class Transcription(_Spec):
     """Direct collocation scheme.  ``radau`` (Legendre-Gauss-Radau, L-stable) is the default."""
 
     method: TranscriptionMethod = "radau"
-    degree: int = Field(
+    degree: Integer = Field(
         default=3, ge=1, le=9, description="collocation points per interval (radau)"
     )
 
@@ -45,12 +55,12 @@ class Limits(_Spec):
     """Motor limits, the same for every driven motor, and the joints' rate and acceleration
     bounds (``None``: the stage's default, written resolved into ``summary.json``)."""
 
-    current_max: float = Field(gt=0, description="I_max, A")
-    voltage_max: float = Field(gt=0, description="V_max, V")
-    joint_rate_max: float | None = Field(
+    current_max: Number = Field(gt=0, description="I_max, A")
+    voltage_max: Number = Field(gt=0, description="V_max, V")
+    joint_rate_max: Number | None = Field(
         default=None, gt=0, description="|theta'| bound, rad/s (swing 3, pushing stage 1)"
     )
-    joint_acc_max: float | None = Field(
+    joint_acc_max: Number | None = Field(
         default=None, gt=0, description="|theta''| bound, rad/s^2 (swing 100, pushing stage 20)"
     )
 
@@ -65,16 +75,16 @@ class Strategy(_Spec):
         description="'coulomb': set-valued sign with friction modes (swing default); 'smooth': "
         "the robot file's tanh(qd / sign_width) (pushing-stage default)",
     )
-    continuation: tuple[float, ...] | None = Field(
+    continuation: tuple[Number, ...] | None = Field(
         default=None,
         description="fractions of the Coulomb friction and gear-mesh loss solved in turn before "
         "the problem itself (smooth friction; pushing-stage default [0.0, 0.5], swing [])",
     )
-    screening: bool = Field(
+    screening: StrictBool = Field(
         default=True, description="only path rows near activity along the guess, verified"
     )
-    max_rounds: int = Field(default=8, ge=1, le=50, description="solves of the active-set loop")
-    widen: int = Field(
+    max_rounds: Integer = Field(default=8, ge=1, le=50, description="solves of the active-set loop")
+    widen: Integer = Field(
         default=2, ge=0, le=10, description="retries of an infeasible friction-mode pattern"
     )
     guess: Literal["default", "rest", "reference", "constant_height", "lifted"] = Field(
@@ -82,11 +92,11 @@ class Strategy(_Spec):
         description="initial guess: swing 'rest' (default) or 'reference'; pushing stage "
         "'constant_height' (default) or 'lifted'",
     )
-    threads: int = Field(default=1, ge=1, le=16, description="threads of the per-point maps")
+    threads: Integer = Field(default=1, ge=1, le=16, description="threads of the per-point maps")
 
     @field_validator("continuation")
     @classmethod
-    def _fractions(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+    def _fractions(cls, v: tuple[Number, ...] | None) -> tuple[Number, ...] | None:
         if v is not None and any(not 0.0 <= a < 1.0 for a in v):
             raise ValueError("continuation fractions must be in [0, 1)")
         return v
@@ -95,40 +105,50 @@ class Strategy(_Spec):
 class Solver(_Spec):
     """Ipopt settings."""
 
-    max_iter: int = Field(default=1000, ge=1)
-    tol: float = Field(default=1e-8, gt=0)
-    print_level: int = Field(default=5, ge=0, le=12)
-    linear_solver: str = "mumps"
-    max_wall_time: float | None = Field(
+    max_iter: Integer = Field(default=1000, ge=1)
+    tol: Number = Field(default=1e-8, gt=0)
+    print_level: Integer = Field(default=5, ge=0, le=12)
+    linear_solver: str = Field(
+        default="mumps", description="Ipopt's linear solver; only those this build provides"
+    )
+    max_wall_time: Number | None = Field(
         default=None, gt=0, description="s, Ipopt's wall-time limit per round (None: none)"
     )
-    compile: bool = Field(
+    compile: StrictBool = Field(
         default=True,
         description="compile the per-point functions to C, cached on disk (off: interpreted; "
         "the environment variable KAMAMBARE_OCP_COMPILE=0 turns it off everywhere)",
     )
 
+    @field_validator("linear_solver")
+    @classmethod
+    def _available(cls, v: str) -> str:
+        from .linear_solvers import check_linear_solver
+
+        check_linear_solver(v)
+        return v
+
 
 class MultiStart(_Spec):
     """Extra solves from perturbed initial guesses; the best optimum is kept."""
 
-    runs: int = Field(default=0, ge=0, le=200)
-    seed: int = 0
-    perturbation: float = Field(default=0.15, ge=0, description="rad, joint-angle perturbation")
+    runs: Integer = Field(default=0, ge=0, le=MAX_MULTISTART_RUNS)
+    seed: Integer = 0
+    perturbation: Number = Field(default=0.15, ge=0, description="rad, joint-angle perturbation")
 
 
 class Clearance(_Spec):
     """Collision margins, m."""
 
-    tip_height: float = Field(default=0.03, ge=0, description="gripper lift at mid-swing")
-    surface: float = Field(default=0.02, ge=0, description="knee/joints above the surface")
-    neighbour: float = Field(default=0.06, ge=0, description="between legs")
-    corridor: float = Field(
+    tip_height: Number = Field(default=0.03, ge=0, description="gripper lift at mid-swing")
+    surface: Number = Field(default=0.02, ge=0, description="knee/joints above the surface")
+    neighbour: Number = Field(default=0.06, ge=0, description="between legs")
+    corridor: Number = Field(
         default=0.08,
         gt=0,
         description="gripper within this distance of its foothold-to-foothold line",
     )
-    max_height: float = Field(
+    max_height: Number = Field(
         default=0.15, gt=0, description="gripper at most this far off the surface"
     )
 
@@ -140,12 +160,12 @@ class PlatformPose(_Spec):
     parallel to the surface, so a pose is a position and a yaw.
     """
 
-    position: tuple[float, float, float]
-    yaw_deg: float = 0.0
+    position: tuple[Number, Number, Number]
+    yaw_deg: Number = 0.0
 
     @field_validator("position")
     @classmethod
-    def _above(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    def _above(cls, v: tuple[Number, Number, Number]) -> tuple[Number, Number, Number]:
         if v[2] <= 0:
             raise ValueError("the platform centre must be above the surface (z > 0)")
         return v
@@ -154,9 +174,15 @@ class PlatformPose(_Spec):
 class SwingLeg(_Spec):
     """One swinging leg: from its foothold ``start`` to ``target`` (points on the surface, m)."""
 
-    leg: int = Field(ge=1, le=4)
-    start: tuple[float, float]
-    target: tuple[float, float]
+    leg: Integer = Field(ge=1, le=4)
+    start: tuple[Number, Number]
+    target: tuple[Number, Number]
+
+    @model_validator(mode="after")
+    def _moves(self) -> SwingLeg:
+        if self.start == self.target:
+            raise ValueError(f"leg {self.leg}: target equals start (the leg would not move)")
+        return self
 
 
 class LegOnAir(_Spec):
@@ -164,10 +190,10 @@ class LegOnAir(_Spec):
 
     platform: PlatformPose
     swing: tuple[SwingLeg, ...] = Field(min_length=1, max_length=2)
-    clinging: dict[int, tuple[float, float]] = Field(
+    clinging: dict[IntKey, tuple[Number, Number]] = Field(
         default_factory=dict, description="footholds of the legs that hold the platform"
     )
-    gripper_angle_deg: float = Field(
+    gripper_angle_deg: Number = Field(
         default=0.0, description="phi = theta4 of the swinging legs at both ends (section 5: 0)"
     )
     clearance: Clearance = Clearance()
@@ -194,27 +220,27 @@ class PushingStage(_Spec):
     ``target_yaw_deg`` (derived from the footholds when omitted), both at rest.
     """
 
-    clinging: dict[int, tuple[float, float]] = Field(description="footholds of the two legs")
-    start: tuple[float, float, float] = Field(description="platform centre P(0) in {O}, m")
-    target: tuple[float, float, float] = Field(description="platform centre P(1) in {O}, m")
-    start_yaw_deg: float = Field(description="platform yaw at P(0), deg")
-    target_yaw_deg: float | None = Field(
+    clinging: dict[IntKey, tuple[Number, Number]] = Field(description="footholds of the two legs")
+    start: tuple[Number, Number, Number] = Field(description="platform centre P(0) in {O}, m")
+    target: tuple[Number, Number, Number] = Field(description="platform centre P(1) in {O}, m")
+    start_yaw_deg: Number = Field(description="platform yaw at P(0), deg")
+    target_yaw_deg: Number | None = Field(
         default=None, description="platform yaw at P(1), deg (None: derived from the footholds)"
     )
-    foothold_yaw_deg: dict[int, float] = Field(
+    foothold_yaw_deg: dict[IntKey, Number] = Field(
         default_factory=dict,
         description="yaw of each clinging gripper's frame about the surface normal, deg "
         "(missing legs: 0, the paper's ^O R_A = I)",
     )
-    locked: dict[int, tuple[float, float, float, float]] = Field(
+    locked: dict[IntKey, tuple[Number, Number, Number, Number]] = Field(
         default_factory=dict,
         description="joint angles theta1..theta4 (rad) of the legs in the air, locked to the "
         "platform (missing: derived, the tip locked_lift above its next foothold at the target)",
     )
-    locked_lift: float = Field(
+    locked_lift: Number = Field(
         default=0.05, gt=0, description="m, tip height of a derived locked leg at the target"
     )
-    passive_joints: tuple[int, ...] = (1,)
+    passive_joints: tuple[Integer, ...] = (1,)
     torque_split: Literal["optimal", "pseudo_inverse"] = "optimal"
     coordinates: Literal["minimal", "full"] = Field(
         default="minimal",
@@ -226,7 +252,7 @@ class PushingStage(_Spec):
 
     @field_validator("clinging")
     @classmethod
-    def _pair(cls, v: dict[int, tuple[float, float]]) -> dict[int, tuple[float, float]]:
+    def _pair(cls, v: dict[IntKey, tuple[Number, Number]]) -> dict[IntKey, tuple[Number, Number]]:
         legs = sorted(v)
         if any(k not in (1, 2, 3, 4) for k in legs):
             raise ValueError(f"legs {legs}: a leg that does not exist (legs are 1..4)")
@@ -261,7 +287,7 @@ class PushingStage(_Spec):
 class Problem(_Spec):
     """A whole problem file."""
 
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    name: Name
     stage: Literal["leg_on_air", "pushing_stage"]
     description: str = ""
     robot: dict[str, Any] = Field(default_factory=dict)
@@ -270,7 +296,7 @@ class Problem(_Spec):
     electrical_model: ElectricalModel = "full"
     objective: Objective = "copper"
     limits: Limits
-    singularity_margin: float | None = Field(default=None, ge=0)
+    singularity_margin: Number | None = Field(default=None, ge=0)
     solver: Solver = Solver()
     strategy: Strategy = Strategy()
     multistart: MultiStart = MultiStart()
@@ -279,6 +305,13 @@ class Problem(_Spec):
 
     @model_validator(mode="after")
     def _stage_section(self) -> Problem:
+        tr, n = self.transcription, self.horizon.nodes
+        per = {"radau": tr.degree, "hermite_simpson": 2, "trapezoidal": 1}[tr.method]
+        if n * per + 1 > MAX_POINTS:
+            raise ValueError(
+                f"horizon.nodes: {n} intervals of {per} points ({tr.method}) make "
+                f"{n * per + 1} collocation points; the limit is {MAX_POINTS}"
+            )
         if self.stage == "leg_on_air" and self.leg_on_air is None:
             raise ValueError("stage leg_on_air needs a leg_on_air section")
         if self.stage == "pushing_stage" and self.pushing_stage is None:
@@ -304,25 +337,44 @@ def problem_from_dict(data: Any) -> Problem:
     except ValidationError as exc:
         err = format_validation_error(exc)
         raise err from None
+    except RecursionError:
+        raise InputError("", "the problem is nested too deeply") from None
     problem.resolved_robot()
     return problem
 
 
+#: largest input file, bytes (the shipped problems are ~3 kB)
+MAX_FILE_BYTES = 1_000_000
+
+
 def read_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; raises :class:`InputError` (naming the file) if it cannot."""
+    """Parse a YAML file strictly (:func:`~kamambare_ocp.strict.load_yaml`).
+
+    Raises :class:`InputError` naming the file if it cannot be read, is not UTF-8 text, is
+    larger than :data:`MAX_FILE_BYTES`, is malformed, has a duplicate key, or nests too deeply.
+    """
     p = Path(path)
     try:
-        text = p.read_text()
+        if p.is_dir():
+            raise InputError(str(p), "is a directory, not a YAML file")
+        if p.stat().st_size > MAX_FILE_BYTES:
+            raise InputError(str(p), f"larger than {MAX_FILE_BYTES // 1000} kB")
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(
             str(p), f"cannot read file ({exc.strerror or exc.__class__.__name__})"
         ) from None
+    except UnicodeDecodeError:
+        raise InputError(str(p), "not a UTF-8 text file") from None
     try:
-        return yaml.safe_load(text)
+        return load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise InputError(str(p), f"malformed YAML{where}") from None
+        what = getattr(exc, "problem", None)
+        raise InputError(str(p), f"malformed YAML{where}{': ' + what if what else ''}") from None
+    except RecursionError:
+        raise InputError(str(p), "nested too deeply") from None
 
 
 def load_problem(path: str | Path) -> Problem:

@@ -120,11 +120,14 @@ def clinging_pose_ik(
     d_E = (R @ R_P_E).T @ (A - E)
     rho = math.hypot(d_E[0], d_E[1])
     if abs(rho - abs(rho_needed)) > tol:
-        raise UnreachableError(
-            field,
-            f"({A[0]:.4f}, {A[1]:.4f}) is {rho:.4f} m from hip {leg}; the clinging pose at "
-            f"platform height {h:.4f} m reaches only {abs(rho_needed):.4f} m",
+        where = f"({A[0]:.4f}, {A[1]:.4f}) is {rho:.4f} m from hip {leg}"
+        pose_at = f"the clinging pose at platform height {h:.4f} m"
+        reason = (
+            f"{where}; {pose_at} reaches only {abs(rho_needed):.4f} m"
+            if rho > abs(rho_needed)
+            else f"{where}, too close: {pose_at} needs {abs(rho_needed):.4f} m"
         )
+        raise UnreachableError(field, reason)
     # tibia normal: theta2 + theta3 = 0, rho_s = L2 + L3 c2 = sigma-signed, zeta = L3 s2 - Lb4
     Lb4 = L["L4"] + L["L5"]
     s2 = (Lb4 - h) / L["L3"]

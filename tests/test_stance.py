@@ -59,7 +59,11 @@ def test_foothold_off_the_circle_is_refused(robot) -> None:  # noqa: ANN001
     E = hip_in_world(robot, 2, pose)
     with pytest.raises(UnreachableError) as exc:
         clinging_pose_ik(robot, 2, pose, E[:2] + [0.0, 0.30], field="f")
-    assert exc.value.field == "f" and "reaches only 0.347" in exc.value.reason
+    assert (
+        exc.value.field == "f"
+        and "too close" in exc.value.reason
+        and "needs 0.347" in exc.value.reason
+    )
     with pytest.raises(UnreachableError, match="femur"):
         foothold_radius(robot, 0.75)
 
