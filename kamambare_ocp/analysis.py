@@ -3,15 +3,21 @@ and the singularity measures attached to every solved result."""
 
 from __future__ import annotations
 
+import io
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from . import atomic, interrupts
 from .errors import InputError
+from .limits import MAX_WORKSPACE_RESOLUTION, MIN_WORKSPACE_RESOLUTION
 from .measures import singularity_measures, singularity_summary
-from .robot import Robot, load_robot, robot_from_dict
+from .robot import Robot, format_validation_error, load_robot, robot_from_dict
+from .strict import Integer, Number
 
 
 def _load_source(path: str | Path) -> tuple[Robot, dict[str, Any] | None, str]:
@@ -32,11 +38,44 @@ def _load_source(path: str | Path) -> tuple[Robot, dict[str, Any] | None, str]:
     return load_robot(overrides=data), None, p.stem
 
 
-def workspace_report(path: str | Path, out_root: Path, resolution: float = 0.005) -> list[Path]:
+def workspace_report(
+    path: str | Path, out_root: Path, resolution: float = 0.005, *, force: bool = False
+) -> list[Path]:
     """Leg workspaces (all four legs) and, for a problem with clinging legs, the platform's.
 
-    Writes data and figures under ``out_root/workspace_<name>/``.
+    Writes data and figures under ``out_root/workspace_<name>/``, all at once (a temporary
+    directory swapped into place, :mod:`kamambare_ocp.atomic`); an existing one is replaced only
+    with ``force``.  ``resolution`` (m) is bounded by :mod:`kamambare_ocp.limits`.
     """
+    if not (MIN_WORKSPACE_RESOLUTION <= resolution <= MAX_WORKSPACE_RESOLUTION):
+        raise InputError(
+            "--resolution",
+            f"{resolution:g} m is outside {MIN_WORKSPACE_RESOLUTION:g} .. "
+            f"{MAX_WORKSPACE_RESOLUTION:g} m",
+        )
+    robot, problem, name = _load_source(path)
+    out_root = atomic.prepare_out(Path(out_root))
+    dirname = f"workspace_{name}"
+    final = atomic.inside(out_root, dirname)
+    with atomic.name_lock(out_root, dirname):
+        if final.exists() and not force:
+            raise InputError(str(final), "a workspace already exists; use --force to replace it")
+        atomic.clean_stale(out_root, dirname, lambda _m: None)
+        tmp = atomic.make_temp_dir(out_root, dirname)
+        try:
+            paths = _workspace_files(robot, problem, tmp, resolution)
+            interrupts.check("the workspace")
+            with interrupts.deferred():
+                atomic.replace_dir(tmp, final)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+    return [final / p.relative_to(tmp) for p in paths]
+
+
+def _workspace_files(
+    robot: Robot, problem: dict[str, Any] | None, out: Path, resolution: float
+) -> list[Path]:
     from .plots_workspace import (
         plot_leg_workspace_3d,
         plot_leg_workspace_section,
@@ -45,10 +84,6 @@ def workspace_report(path: str | Path, out_root: Path, resolution: float = 0.005
     )
     from .workspace import compute_leg_workspace, compute_platform_workspace
 
-    if resolution <= 0:
-        raise InputError("--resolution", "must be positive")
-    robot, problem, name = _load_source(path)
-    out = out_root / f"workspace_{name}"
     paths: list[Path] = []
     ws = compute_leg_workspace(robot, 1, resolution)
     paths += ws.save(out)
@@ -68,11 +103,55 @@ def workspace_report(path: str | Path, out_root: Path, resolution: float = 0.005
     return paths
 
 
+class SingularityConfig(BaseModel):
+    """A configuration file of ``singularities``: a leg and one or more joint configurations."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    leg: Integer = Field(ge=1, le=4)
+    q: tuple[Number, Number, Number, Number] | tuple[tuple[Number, Number, Number, Number], ...]
+    robot: dict[str, Any] = Field(default_factory=dict)
+
+
+def _load_config(src: Path) -> tuple[Robot, int, np.ndarray]:
+    from .spec import read_yaml
+
+    data = read_yaml(src)
+    if not isinstance(data, dict) or "q" not in data or "leg" not in data:
+        raise InputError(str(src), "a configuration needs 'leg' and 'q' (4 angles in rad)")
+    if isinstance(data.get("leg"), int) and not isinstance(data["leg"], bool):
+        if data["leg"] not in (1, 2, 3, 4):
+            raise InputError(f"{src}.leg", f"leg {data['leg']} does not exist (legs are 1..4)")
+    q = data.get("q")
+    if isinstance(q, list) and q and not any(isinstance(r, list) for r in q) and len(q) != 4:
+        raise InputError(f"{src}.q", "needs 4 joint angles (rad) per configuration")
+    if isinstance(q, list) and any(isinstance(r, list) and len(r) != 4 for r in q):
+        raise InputError(f"{src}.q", "needs 4 joint angles (rad) per configuration")
+    try:
+        cfg = SingularityConfig.model_validate(data)
+    except ValidationError as exc:
+        err = format_validation_error(exc)
+        raise InputError(f"{src}.{err.field}", err.reason) from None
+    robot = load_robot(overrides=cfg.robot or None)
+    return robot, cfg.leg, np.atleast_2d(np.asarray(cfg.q, dtype=float))
+
+
+def _replace_figure(plot: Any, fig: Path, *args: Any) -> None:
+    """Draw into a temporary file next to ``fig`` and rename it into place (atomic)."""
+    tmp = fig.with_name(f".tmp-{os.getpid()}-{fig.name}")
+    try:
+        plot(*args[:1], tmp, *args[1:])
+        os.chmod(tmp, atomic.file_mode())
+        os.replace(tmp, fig)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
     """Measures and figures for a results directory or a configuration file.
 
     A configuration file is YAML with ``leg`` (1..4), ``q`` (4 angles, rad, or a list of such)
-    and optionally ``robot`` overrides.
+    and optionally ``robot`` overrides.  Each file is replaced atomically, so that a result's
+    own ``singularities.*`` are never left half-written.
     """
     from .plots_singularity import stage_singularity_figure
     from .plots_workspace import plot_singularity_measures
@@ -87,40 +166,26 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
         d.mkdir(parents=True, exist_ok=True)
         fig = d / "singularities.png"
         figure = stage_singularity_figure(res.summary, res.columns, meas)
-        figure.savefig(fig, dpi=110)
+        _replace_figure(lambda path: figure.savefig(path, dpi=110), fig)
     else:
-        try:
-            data = yaml.safe_load(src.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise InputError(
-                str(src), f"cannot read configuration ({exc.__class__.__name__})"
-            ) from None
-        if not isinstance(data, dict) or "q" not in data or "leg" not in data:
-            raise InputError(str(src), "a configuration needs 'leg' and 'q' (4 angles in rad)")
-        unknown = set(data) - {"leg", "q", "robot"}
-        if unknown:
-            raise InputError(f"{src}.{sorted(unknown)[0]}", "unknown key")
-        q = np.atleast_2d(np.asarray(data["q"], dtype=float))
-        if q.shape[1] != 4:
-            raise InputError(f"{src}.q", "needs 4 joint angles (rad) per configuration")
-        leg = int(data["leg"])
-        if leg not in (1, 2, 3, 4):
-            raise InputError(f"{src}.leg", f"leg {leg} does not exist (legs are 1..4)")
-        robot = load_robot(overrides=data.get("robot") or None)
+        robot, leg, q = _load_config(src)
         meas = leg_singularity_measures(robot, leg, q)
         d = out or Path("results") / f"singularities_{src.stem}"
         d.mkdir(parents=True, exist_ok=True)
         fig = d / "singularities.png"
-        plot_singularity_measures(meas, fig, None, None, f"Leg {leg}: singularity measures")
+        title = f"Leg {leg}: singularity measures"
+        _replace_figure(plot_singularity_measures, fig, meas, None, None, title)
     data_path = d / "singularities.csv"
     keys = [k for k, v in meas.items() if np.asarray(v).ndim == 1]
+    buf = io.StringIO()
     np.savetxt(
-        data_path,
+        buf,
         np.column_stack([np.asarray(meas[k], float) for k in keys]),
         delimiter=",",
         header=",".join(keys),
         comments="",
     )
+    atomic.write_text(data_path, buf.getvalue())
     return [fig, data_path]
 
 

@@ -8,26 +8,89 @@ A thin shell over the Python API.  Exit codes, the same for every command:
 * 3  the solver failed (not converged or infeasible): the solver's status in words; the failed
      attempt is written to ``<out>/<name>.failed`` and never replaces a good result
 * 4  verification failed (the re-simulated states drift from the saved ones beyond tolerance,
-     or the re-simulation stopped before the end of the stage)
+     or the re-simulation stopped before the end of the stage, or the result is damaged);
+     ``solve`` applies the same test and writes a result that fails it to
+     ``<out>/<name>.unverified`` (never over a good result)
+* 130  interrupted (SIGINT or SIGTERM): nothing is written, a previous result stays as it was
+* 1  an internal error: one line, "please report", and the path of a log with the traceback
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import tempfile
+import time
+import traceback
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
+from . import __version__, interrupts
 from .cli_animate import add_animation_parsers, animate_results
-from .errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED, InputError
+from .errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_SOLVER_FAILED,
+    EXIT_VERIFY_FAILED,
+    InputError,
+    SolverError,
+    VerificationError,
+)
+from .limits import (
+    MAX_MULTISTART_RUNS,
+    MAX_NODES,
+    MAX_WORKSPACE_RESOLUTION,
+    MIN_WORKSPACE_RESOLUTION,
+)
 
 EPILOG = """exit codes:
   0 success
   2 bad input (one line naming the field and the reason)
   3 solver failure (status in words; a good result is never overwritten)
-  4 verification failed (drift above the tolerance, or the re-simulation stopped early)"""
+  4 verification failed (drift above the tolerance, the re-simulation stopped early, or a
+    damaged result); solve writes such a result to <out>/<name>.unverified
+  130 interrupted (SIGINT, SIGTERM): nothing written, a previous result untouched"""
 FMT = argparse.RawDescriptionHelpFormatter
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (exit 2) instead of the usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        _err(f"{message} (see {self.prog} --help)")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _int_in(lo: int, hi: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is outside {lo} .. {hi}")
+        return v
+
+    return parse
+
+
+def _finite(lo: float, *, strict: bool = False) -> Any:
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(v) or v < lo or (strict and v == lo):
+            rel = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"{text} must be a finite number {rel} {lo:g}")
+        return v
+
+    return parse
 
 
 def _err(msg: str) -> None:
@@ -53,47 +116,91 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return ov
 
 
+def _logger(args: argparse.Namespace) -> Any:
+    if args.quiet:
+        return lambda m: None
+    return lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr)
+
+
+def _render() -> Any:
+    from .plots import render_result
+
+    return render_result
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve each stage problem in turn and write results.
 
-    Bad input stops at once (exit 2); a solver failure is reported and the next problem is
-    still solved (exit 3 at the end).
+    Every problem file is read and validated first, and the output root checked, so that bad
+    input stops before anything is solved (exit 2).  A solver failure (3) or a result that
+    fails the verification (4) is reported and the next problem is still solved; the exit code
+    is the worst one.
     """
+    from .atomic import check_out, inside
+
+    problems = [_load_with_overrides(path, args) for path in args.problem]
+    names = [pr.name for pr in problems]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise InputError("name", f"two problems are named {dup!r}; each result needs its own")
+    out = check_out(Path(args.out))
+    for pr in problems:
+        final = inside(out, pr.name)
+        if final.exists() and not args.force:
+            raise InputError(str(final), "a result already exists; use --force to replace it")
+    from .results import build_checked
+
+    built = [build_checked(pr) for pr in problems]  # reachability and limits, before any solve
     worst = EXIT_OK
-    for path in args.problem:
-        code = _solve_one(path, args)
-        worst = max(worst, code)
+    for pr, b in zip(problems, built, strict=True):
+        worst = max(worst, _solve_one(pr, b, out, args))
     return worst
 
 
-def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
-    from .results import save_result, solve_problem
+def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:
     from .spec import load_problem
 
-    problem = load_problem(problem_path)
+    problem = load_problem(path)
     ov = _overrides(args)
-    if ov:
-        problem = problem.with_overrides(**ov)
-    out = Path(args.out)
-    final = out / problem.name
-    if final.exists() and not args.force:
-        raise InputError(str(final), "a result already exists; use --force to replace it")
-    log = (
-        (lambda m: None)
-        if args.quiet
-        else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
-    )
-    if args.workers is not None or args.scheduler is not None:
-        from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
+    return problem.with_overrides(**ov) if ov else problem
 
-        result = solve_on_cluster(problem, scheduler=args.scheduler, workers=args.workers, log=log)
-    else:
-        result = solve_problem(problem, log=log)
-    from .plots import render_result
 
-    render = None if args.no_plots else render_result
-    path = save_result(result, out, force=args.force, render=render)
+def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) -> int:
+    from .atomic import name_lock, prepare_out
+    from .results import save_result, solve_problem
+
+    log = _logger(args)
+    tolerance = None if args.no_verify else args.tolerance
+    render = None if args.no_plots else _render()
+    with name_lock(prepare_out(out), problem.name):
+        if args.workers is not None or args.scheduler is not None:
+            from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
+
+            result = solve_on_cluster(
+                problem, scheduler=args.scheduler, workers=args.workers, log=log
+            )
+        else:
+            result = solve_problem(problem, verify=False, log=log, built=built)
+        path = save_result(
+            result, out, force=args.force, render=render, tolerance=tolerance, log=log
+        )
+    print("\n".join(_solve_lines(result.summary, path)))
+    if result.success and getattr(args, "animate", False):
+        animate_results(path, args.quiet)
     s = result.summary
+    if not result.success:
+        _err(f"the solver did not converge: {s['status']} (attempt written to {path})")
+        return EXIT_SOLVER_FAILED
+    acc = s.get("acceptance") or {}
+    if acc.get("accepted") is False:
+        _err(f"verification failed: {'; '.join(acc['reasons'])} (written to {path})")
+        return EXIT_VERIFY_FAILED
+    return EXIT_OK
+
+
+def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
+    from .results import format_report
+
     tr = s["transcription"]
     t0, t1 = s["collocation_error_detail"]["worst_interval_time_s"]
     lines = [
@@ -102,8 +209,10 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
         f"time           construction {s['construction_time_s']:.2f} s, "
         f"solve {s['solve_time_s']:.2f} s",
         f"objective      {s['objective_name']} = {s['objective']:.6g} J",
-        f"violation      {s['max_constraint_violation']:.2e} "
-        f"(collocation error {s['collocation_error_estimate']:.2e}, worst on {t0:.3g}-{t1:.3g} s)",
+        f"violation      {s['max_constraint_violation']:.2e} (largest constraint violation "
+        "of the NLP)",
+        f"discretisation {s['collocation_error_estimate']:.2e} (collocation error estimate: "
+        f"dynamics residual between the points, scaled; worst on {t0:.3g}-{t1:.3g} s)",
     ]
     if "max_closure_residual_m" in s:
         lines.append(f"loop closure   {s['max_closure_residual_m']:.1e} m at worst")
@@ -119,36 +228,32 @@ def _solve_one(problem_path: str, args: argparse.Namespace) -> int:
             f"multi-start    {m['converged']} of {m['runs']} starts converged, best run "
             f"{m['best_run']}, spread {m.get('spread_J') or 0.0:.3g} J"
         )
+    acc = s.get("acceptance")
     if s.get("verification"):
-        v = s["verification"]
-        lines.append(
-            "verification   "
-            + ", ".join(f"{k} {val:.3g}" for k, val in v.items() if isinstance(val, float))
-        )
+        verdict = ""
+        if acc:
+            ok = "passed" if acc["accepted"] else "FAILED"
+            verdict = f"; {ok} (tolerance {acc['tolerance_rad']:.3g} rad)"
+        lines.append(f"verification   {format_report(s['verification'])}{verdict}")
+    elif s.get("success"):
+        lines.append("verification   skipped (--no-verify)")
     lines.append(f"written        {path}")
-    print("\n".join(lines))
-    if result.success and getattr(args, "animate", False):
-        animate_results(path, args.quiet)
-    if not result.success:
-        _err(f"the solver did not converge: {s['status']} (attempt written to {path})")
-        return EXIT_SOLVER_FAILED
-    return EXIT_OK
+    return lines
 
 
 def cmd_cycle(args: argparse.Namespace) -> int:
-    """Solve the stages of a trot cycle in turn."""
+    """Solve the stages of a trot cycle in turn (everything validated first)."""
     from .cycle import run_cycle
 
     ov = _overrides(args)
-    log = (
-        (lambda m: None)
-        if args.quiet
-        else (lambda m: print(f"[kamambare-ocp] {m}", file=sys.stderr))
-    )
-    from .plots import render_result
-
     summary = run_cycle(
-        args.cycle, args.out, overrides=ov or None, force=args.force, log=log, render=render_result
+        args.cycle,
+        args.out,
+        overrides=ov or None,
+        force=args.force,
+        tolerance=None if args.no_verify else args.tolerance,
+        log=_logger(args),
+        render=_render(),
     )
     for st in summary["stages"]:
         obj = st["objective_J"]
@@ -157,10 +262,14 @@ def cmd_cycle(args: argparse.Namespace) -> int:
     print(f"cycle          {summary['total_duration_s']:.0f} s, copper {copper:.6g} J")
     if summary["success"] and getattr(args, "animate", False):
         animate_results(Path(args.out) / summary["name"], args.quiet)
-    if not summary["success"]:
-        _err("a stage did not converge; the cycle stopped there")
+    if summary["success"]:
+        return EXIT_OK
+    last = summary["stages"][-1]
+    if not last["success"]:
+        _err(f"stage {last['name']} did not converge; the cycle stopped there")
         return EXIT_SOLVER_FAILED
-    return EXIT_OK
+    _err(f"stage {last['name']} failed the verification; the cycle stopped there")
+    return EXIT_VERIFY_FAILED
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -171,16 +280,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     """Re-simulate saved voltages and report the drift."""
-    from .results import verify_result
+    from . import results
 
-    report = verify_result(args.results)
+    report = results.verify_result(args.results)
+    interrupts.check("the verification")  # CVODES may have swallowed it
     print(json.dumps(report, indent=2))
-    drift = report.get("max_joint_drift", 0.0)
-    if report.get("failed_at") is not None:
-        _err(f"the re-simulation stopped at t = {report['failed_at']:.3g} s (integrator failure)")
-        return EXIT_VERIFY_FAILED
-    if drift > args.tolerance:
-        _err(f"max joint drift {drift:.3g} rad exceeds the tolerance {args.tolerance:.3g} rad")
+    reasons = results.acceptance_failures(report, args.tolerance)
+    if reasons:
+        _err("; ".join(reasons))
         return EXIT_VERIFY_FAILED
     return EXIT_OK
 
@@ -189,7 +296,7 @@ def cmd_workspace(args: argparse.Namespace) -> int:
     """Compute and draw the leg and platform workspaces."""
     from .analysis import workspace_report
 
-    paths = workspace_report(args.file, Path(args.out), args.resolution)
+    paths = workspace_report(args.file, Path(args.out), args.resolution, force=args.force)
     print("\n".join(str(p) for p in paths))
     return EXIT_OK
 
@@ -203,15 +310,52 @@ def cmd_singularities(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _stage_options(s: argparse.ArgumentParser, what: str) -> None:
+    s.add_argument("--out", default="results", help="results root (default: results)")
+    s.add_argument(
+        "--nodes",
+        type=_int_in(2, MAX_NODES),
+        help=f"number of collocation intervals N{what} (2 .. {MAX_NODES})",
+    )
+    s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
+    s.add_argument("--degree", type=_int_in(1, 9), help="Radau collocation degree (1 .. 9)")
+    s.add_argument("--electrical", choices=["full", "quasi_static"], help="motor model")
+    s.add_argument(
+        "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
+    )
+    s.add_argument(
+        "--multistart",
+        type=_int_in(0, MAX_MULTISTART_RUNS),
+        help=f"extra solves from perturbed guesses (0 .. {MAX_MULTISTART_RUNS})",
+    )
+    s.add_argument("--force", action="store_true", help="replace an existing result")
+    s.add_argument(
+        "--tolerance",
+        type=_finite(0.0),
+        default=0.05,
+        help="acceptance: max joint drift of the re-simulation, rad (default 0.05, as verify)",
+    )
+    s.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="skip the re-simulation; the result is saved as <name> unchecked",
+    )
+    s.add_argument(
+        "--animate", action="store_true", help="also write animation.gif and animation.html"
+    )
+    s.add_argument("--quiet", action="store_true", help="no solver progress")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used for ``--help``)."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="kamambare-ocp",
         description="Energy-optimal trajectories of the Kamambare I climbing robot.",
         epilog=EPILOG,
         formatter_class=FMT,
     )
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument("--version", action="version", version=f"kamambare-ocp {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     s = sub.add_parser(
         "solve",
         help="solve a stage problem (YAML) and write results",
@@ -219,23 +363,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=FMT,
     )
     s.add_argument("problem", nargs="+", help="problem file(s), e.g. problems/leg_on_air.yaml")
-    s.add_argument("--out", default="results", help="results root (default: results)")
-    s.add_argument("--nodes", type=int, help="number of collocation intervals N")
-    s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
-    s.add_argument("--degree", type=int, help="Radau collocation degree")
-    s.add_argument("--electrical", choices=["full", "quasi_static"], help="motor model")
-    s.add_argument(
-        "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
-    )
-    s.add_argument("--multistart", type=int, help="extra solves from perturbed guesses")
-    s.add_argument("--workers", type=int, help="multi-start on K local Dask workers")
+    _stage_options(s, "")
+    s.add_argument("--workers", type=_int_in(1, 256), help="multi-start on K local Dask workers")
     s.add_argument("--scheduler", help="multi-start on the Dask scheduler at ADDRESS")
-    s.add_argument("--force", action="store_true", help="replace an existing result")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
-    s.add_argument(
-        "--animate", action="store_true", help="also write animation.gif and animation.html"
-    )
-    s.add_argument("--quiet", action="store_true", help="no solver progress")
     s.set_defaults(func=cmd_solve)
     c = sub.add_parser(
         "cycle",
@@ -244,20 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=FMT,
     )
     c.add_argument("cycle", help="cycle file, e.g. problems/trot_cycle.yaml")
-    c.add_argument("--out", default="results", help="results root (default: results)")
-    c.add_argument("--nodes", type=int, help="number of collocation intervals N (every stage)")
-    c.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
-    c.add_argument("--degree", type=int, help="Radau collocation degree")
-    c.add_argument("--electrical", choices=["full", "quasi_static"])
-    c.add_argument(
-        "--objective", choices=["copper", "copper_friction", "electrical", "electrical_no_regen"]
-    )
-    c.add_argument("--multistart", type=int)
-    c.add_argument("--force", action="store_true", help="replace existing results")
-    c.add_argument(
-        "--animate", action="store_true", help="also write animation.gif and animation.html"
-    )
-    c.add_argument("--quiet", action="store_true", help="no solver progress")
+    _stage_options(c, " (every stage)")
     c.set_defaults(func=cmd_cycle)
     sw = sub.add_parser(
         "sweep", help="solve many points of a problem on Dask", epilog=EPILOG, formatter_class=FMT
@@ -276,14 +394,23 @@ def build_parser() -> argparse.ArgumentParser:
         "verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT
     )
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
-    v.add_argument("--tolerance", type=float, default=0.05, help="max joint drift, rad")
+    v.add_argument(
+        "--tolerance", type=_finite(0.0), default=0.05, help="max joint drift, rad (>= 0)"
+    )
     v.set_defaults(func=cmd_verify)
     w = sub.add_parser(
         "workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT
     )
     w.add_argument("file", help="a problem file (or a robot description YAML)")
     w.add_argument("--out", default="results", help="results root (default: results)")
-    w.add_argument("--resolution", type=float, default=0.005, help="boundary resolution, m")
+    w.add_argument(
+        "--resolution",
+        type=_finite(MIN_WORKSPACE_RESOLUTION),
+        default=0.005,
+        help=f"boundary resolution, m ({MIN_WORKSPACE_RESOLUTION:g} .. "
+        f"{MAX_WORKSPACE_RESOLUTION:g})",
+    )
+    w.add_argument("--force", action="store_true", help="replace an existing workspace")
     w.set_defaults(func=cmd_workspace)
     g = sub.add_parser(
         "singularities", help="singularity measures", epilog=EPILOG, formatter_class=FMT
@@ -295,18 +422,69 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``kamambare-ocp`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _internal_error(exc: BaseException) -> int:
+    """One line for an unforeseen failure; the traceback goes to a log file."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = Path(tempfile.gettempdir()) / f"kamambare-ocp-{stamp}-{os.getpid()}.log"
+    try:
+        path.write_text(
+            f"kamambare-ocp {__version__}, argv {sys.argv}\n"
+            + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        )
+        where = f"the traceback is in {path}"
+    except OSError:
+        where = "no log could be written"
+    first = (str(exc).splitlines() or [""])[0][:200]
+    _err(f"internal error ({exc.__class__.__name__}: {first}); please report it ({where})")
+    return EXIT_INTERNAL
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run a command and map every foreseeable failure to its exit code and one line."""
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C
+        return EXIT_INTERRUPTED
     except InputError as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        _err("interrupted")
-        return 130
+    except SolverError as exc:
+        _err(str(exc))
+        return EXIT_SOLVER_FAILED
+    except VerificationError as exc:
+        _err(str(exc))
+        return EXIT_VERIFY_FAILED
+    except RecursionError:
+        _err("the input is nested too deeply")
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        _err("out of memory (reduce --nodes, --multistart or the workspace resolution)")
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        _err(f"{where}{exc.strerror or exc}")
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # noqa: BLE001 - the one place that catches everything
+        return _internal_error(exc)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``kamambare-ocp`` console script."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a one-line usage error (2)
+        return int(exc.code or 0)
+    try:
+        with interrupts.handling():
+            code = _run(args)
+            if interrupts.interrupted():
+                code = EXIT_INTERRUPTED
+    except KeyboardInterrupt:  # a signal in the last instants, after the command returned
+        code = EXIT_INTERRUPTED
+    if code == EXIT_INTERRUPTED:
+        _err("interrupted: nothing was replaced, every earlier result is unchanged")
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -3,8 +3,10 @@
 A cycle file lists stage problem files (paths relative to the cycle file).  Before anything is
 solved, consecutive stages are checked to join up: the platform pose at the end of a pushing
 stage is where the next swing holds it, the clinging footholds are the same, and the legs that
-rode locked are the ones that swing.  Each stage is then solved and saved under
-``<out>/<cycle name>/<stage name>/`` and ``cycle_summary.json`` adds the stages up.
+rode locked are the ones that swing, and every stage's NLP is built and its limits checked, so
+that a bad later stage is refused (exit 2) before the first one is solved.  Each stage is then
+solved, verified and saved under ``<out>/<cycle name>/<stage name>/`` (as ``solve`` does) and
+``cycle_summary.json`` adds the stages up (written atomically; replaced only with ``force``).
 """
 
 from __future__ import annotations
@@ -18,18 +20,21 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from . import atomic
 from .errors import InputError
 from .robot import format_validation_error
 from .spec import Problem, load_problem, read_yaml
+from .strict import Name
 
 JOIN_TOL = 1e-6  # m, rad
+SUMMARY_NAME = "cycle_summary.json"
 
 
 class CycleSpec(BaseModel):
     """A cycle file."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    name: Name
     description: str = ""
     stages: tuple[str, ...] = Field(min_length=1)
 
@@ -43,6 +48,10 @@ def load_cycle(path: str | Path) -> tuple[CycleSpec, list[Problem]]:
     except ValidationError as exc:
         raise format_validation_error(exc) from None
     problems = [load_problem(p.parent / s) for s in spec.stages]
+    names = [pr.name for pr in problems]
+    for k, n in enumerate(names):
+        if n in names[:k] or n == SUMMARY_NAME:
+            raise InputError(f"stages.{k + 1}", f"stage name {n!r} is used twice in the cycle")
     for k in range(len(problems) - 1):
         check_join(problems[k], problems[k + 1], f"stages.{k + 1}")
     return spec, problems
@@ -87,45 +96,70 @@ def run_cycle(
     *,
     overrides: dict[str, Any] | None = None,
     force: bool = False,
+    tolerance: float | None = None,
     log: Callable[[str], None] | None = None,
     render: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
-    """Solve every stage of a cycle and write the cycle summary; returns it.  ``render`` adds
-    each stage's figures (:func:`kamambare_ocp.results.save_result`)."""
-    from .results import save_result, solve_problem
+    """Solve every stage of a cycle and write the cycle summary; returns it.
+
+    Everything is checked before the first solve: the files, the joins, every stage's NLP and
+    limits, the output root, and that no result (nor ``cycle_summary.json``) would be replaced
+    without ``force``.  ``tolerance`` (rad): the acceptance of ``solve`` for every stage (None:
+    not verified).  ``render`` adds each stage's figures
+    (:func:`kamambare_ocp.results.save_result`).  The cycle stops at the first stage that fails
+    or fails the verification.
+    """
+    from .results import build_checked, result_directory, save_result, solve_problem
 
     spec, problems = load_cycle(path)
-    root = Path(out_dir) / spec.name
     if overrides:
         problems = [pr.with_overrides(**overrides) for pr in problems]
-    for pr in problems:
-        if (root / pr.name).exists() and not force:
-            raise InputError(
-                str(root / pr.name), "a result already exists; use --force to replace it"
-            )
-    stages = []
-    energies: dict[str, float] = {}
-    ok = True
-    for pr in problems:
-        res = solve_problem(pr, log=log)
-        where = save_result(res, root, force=force, render=render)
-        s = res.summary
-        stages.append(
-            {
-                "name": pr.name,
-                "stage": pr.stage,
-                "success": s["success"],
-                "status": s["status"],
-                "duration_s": pr.horizon.duration,
-                "objective_J": s["objective"],
-                "directory": str(where),
-            }
-        )
-        for k, v in s["energies_J"].items():
-            energies[k] = energies.get(k, 0.0) + float(v)
-        if not res.success:
-            ok = False
-            break
+    root = atomic.inside(atomic.check_out(Path(out_dir)), spec.name, "name")
+    for name in [pr.name for pr in problems] + [SUMMARY_NAME]:
+        if atomic.inside(root, name).exists() and not force:
+            raise InputError(str(root / name), "a result already exists; use --force to replace it")
+    built = [build_checked(pr) for pr in problems]
+    atomic.prepare_out(root)
+    with atomic.name_lock(root, SUMMARY_NAME):
+        stages, energies, ok = [], {}, True
+        for pr, b in zip(problems, built, strict=True):
+            with atomic.name_lock(root, pr.name):
+                res = solve_problem(pr, verify=False, log=log, built=b)
+                where = save_result(
+                    res, root, force=force, render=render, tolerance=tolerance, log=log
+                )
+            stages.append(_stage_entry(pr, res.summary, where))
+            for k, v in res.summary["energies_J"].items():
+                energies[k] = energies.get(k, 0.0) + float(v)
+            if result_directory(res, root).name != pr.name:
+                ok = False
+                break
+        summary = _cycle_summary(spec, problems, stages, energies, ok)
+        atomic.write_text(root / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _stage_entry(pr: Problem, s: dict[str, Any], where: Path) -> dict[str, Any]:
+    acc = s.get("acceptance") or {}
+    return {
+        "name": pr.name,
+        "stage": pr.stage,
+        "success": s["success"],
+        "verified": acc.get("accepted"),
+        "status": s["status"],
+        "duration_s": pr.horizon.duration,
+        "objective_J": s["objective"],
+        "directory": str(where),
+    }
+
+
+def _cycle_summary(
+    spec: CycleSpec,
+    problems: list[Problem],
+    stages: list[dict[str, Any]],
+    energies: dict[str, float],
+    ok: bool,
+) -> dict[str, Any]:
     disp = None
     push = next((pr for pr in problems if pr.stage == "pushing_stage"), None)
     if push is not None and push.pushing_stage is not None:
@@ -133,7 +167,7 @@ def run_cycle(
             np.linalg.norm(np.subtract(push.pushing_stage.target, push.pushing_stage.start))
         )
     total_t = sum(st["duration_s"] for st in stages)
-    summary = {
+    return {
         "name": spec.name,
         "success": ok,
         "stages": stages,
@@ -142,9 +176,6 @@ def run_cycle(
         "average_speed_over_cycle_m_s": disp / total_t if disp and total_t else None,
         "energies_J": energies,
     }
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "cycle_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
 
 
 __all__ = ["CycleSpec", "check_join", "load_cycle", "run_cycle"]

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 #: Exit codes shared by every command.
 EXIT_OK = 0
+EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER_FAILED = 3
 EXIT_VERIFY_FAILED = 4
+EXIT_INTERRUPTED = 130
 
 
 class KamambareError(Exception):
@@ -36,3 +38,14 @@ class UnreachableError(InputError):
 
 class SolverError(KamambareError):
     """The optimiser did not converge or the problem was found infeasible."""
+
+
+class VerificationError(KamambareError):
+    """A result fails the acceptance checks (re-simulation drift, damaged files)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived: everything stops, nothing is saved (exit 130).
+
+    A subclass of :class:`KeyboardInterrupt`, so that ``except Exception`` never swallows it.
+    """

@@ -9,11 +9,10 @@ SI units with named columns (the units are in ``summary.json["units"]`` and in t
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
 import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .errors import InputError
+from . import __version__, atomic, interrupts
+from .errors import InputError, VerificationError
 from .measures import singularity_summary
 from .ocp.stage import Stage
 from .ocp.strategies import MultiStart
@@ -91,34 +90,100 @@ class StageResult:
 
     # ------------------------------------------------------------------ persistence
     def write(self, directory: Path) -> list[Path]:
-        """Write ``summary.json`` and ``trajectory.csv`` into ``directory`` (created)."""
+        """Write ``summary.json`` and ``trajectory.csv`` into ``directory`` (created).
+
+        Each file is written atomically (:func:`~kamambare_ocp.atomic.write_text`).
+        """
         directory.mkdir(parents=True, exist_ok=True)
         names = list(self.columns)
-        with open(directory / TRAJECTORY, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            data = np.column_stack([self.columns[k] for k in names])
-            for row in data:
-                w.writerow([repr(float(v)) for v in row])
-        (directory / SUMMARY).write_text(json.dumps(_jsonable(self.summary), indent=2) + "\n")
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(names)
+        data = np.column_stack([self.columns[k] for k in names])
+        for row in data:
+            w.writerow([repr(float(v)) for v in row])
+        atomic.write_text(directory / TRAJECTORY, buf.getvalue())
+        self.write_summary(directory)
         return [directory / SUMMARY, directory / TRAJECTORY]
+
+    def write_summary(self, directory: Path) -> Path:
+        """(Re)write ``summary.json`` alone, atomically."""
+        text = json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n"
+        return atomic.write_text(directory / SUMMARY, text)
 
     @classmethod
     def load(cls, directory: str | Path) -> StageResult:
-        """Reload a result directory (raises :class:`InputError` if it is not one)."""
+        """Reload a result directory.
+
+        Raises :class:`InputError` if ``directory`` is not a result directory (missing files)
+        and :class:`VerificationError` if it is a damaged one (unreadable or non-object
+        summary, a problem or robot that does not validate, an empty, cut or ragged CSV, a
+        missing ``time`` column, a non-finite value, a row count that differs from the
+        summary's).
+        """
         d = Path(directory)
-        try:
-            summary = json.loads((d / SUMMARY).read_text())
-            with open(d / TRAJECTORY, newline="") as fh:
-                rows = list(csv.reader(fh))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(
-                str(d), f"not a results directory ({exc.__class__.__name__})"
-            ) from None
-        header = rows[0]
+        for f in (SUMMARY, TRAJECTORY):
+            if not (d / f).is_file():
+                raise InputError(str(d), f"not a results directory (no {f})")
+        summary = _load_summary(d / SUMMARY)
+        columns = _load_trajectory(d / TRAJECTORY)
+        missing = [k for k in summary.get("units") or {} if k not in columns]
+        if missing:
+            raise _damaged(d / TRAJECTORY, f"no column {missing[0]!r}, which the summary lists")
+        n = len(columns["time"])
+        points = (summary.get("transcription") or {}).get("points")
+        if isinstance(points, int) and points != n:
+            raise _damaged(d / TRAJECTORY, f"{n} rows, the summary says {points} points")
+        return cls(summary, columns)
+
+
+def _damaged(path: Path, reason: str) -> VerificationError:
+    return VerificationError(f"{path}: damaged result ({reason})")
+
+
+def _load_summary(path: Path) -> dict[str, Any]:
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise _damaged(path, f"not readable JSON: {exc.__class__.__name__}") from None
+    if not isinstance(summary, dict):
+        raise _damaged(path, "not a JSON object")
+    for key in ("name", "stage", "problem", "robot"):
+        if key not in summary:
+            raise _damaged(path, f"no {key!r}")
+    try:
+        problem_from_dict(summary["problem"])
+        robot_from_dict(summary["robot"])
+    except InputError as exc:
+        raise _damaged(path, str(exc)) from None
+    return summary
+
+
+def _load_trajectory(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise _damaged(path, f"not readable CSV: {exc.__class__.__name__}") from None
+    if len(rows) < 3:
+        raise _damaged(path, f"{max(len(rows) - 1, 0)} data rows")
+    header = rows[0]
+    if "time" not in header or len(set(header)) != len(header) or "" in header:
+        raise _damaged(path, "the header needs a 'time' column and unique, non-empty names")
+    for k, r in enumerate(rows[1:], start=2):
+        if len(r) != len(header):
+            raise _damaged(path, f"line {k} has {len(r)} values, the header {len(header)}")
+    try:
         data = np.array([[float(v) for v in r] for r in rows[1:]])
-        cols = {k: data[:, j] for j, k in enumerate(header)}
-        return cls(summary, cols)
+    except ValueError:
+        raise _damaged(path, "a value that is not a number") from None
+    if not np.all(np.isfinite(data)):
+        row, col = np.argwhere(~np.isfinite(data))[0]
+        raise _damaged(path, f"non-finite {header[col]} on line {row + 2}")
+    cols = {k: data[:, j] for j, k in enumerate(header)}
+    if np.any(np.diff(cols["time"]) < 0):
+        raise _damaged(path, "time decreases")
+    return cols
 
 
 def _jsonable(obj: Any) -> Any:
@@ -212,6 +277,19 @@ def summarize(
     return summary
 
 
+def format_report(report: dict[str, Any]) -> str:
+    """A re-simulation report in words: ``max_joint_drift 0.041 rad, ...``."""
+    parts = []
+    for k, v in report.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        unit = "m" if "tip" in k or "platform" in k else ("s" if k.endswith("_at") else "rad")
+        if k == "simulated_until":
+            unit = "s"
+        parts.append(f"{k} {float(v):.3g} {unit}")
+    return ", ".join(parts)
+
+
 def check_static_limits(ocp: Stage) -> None:
     """Refuse limits that cannot hold the robot still at the stage's start or end.
 
@@ -237,24 +315,33 @@ def check_static_limits(ocp: Stage) -> None:
             )
 
 
+def build_checked(problem: Problem) -> tuple[Stage, float]:
+    """The problem's OCP and its construction time (s), the limits checked (:class:`InputError`)."""
+    t0 = time.perf_counter()
+    ocp = make_stage(problem)
+    construction = time.perf_counter() - t0
+    check_static_limits(ocp)
+    return ocp, construction
+
+
 def solve_problem(
     problem: Problem,
     *,
     verify: bool = True,
     log: Callable[[str], None] | None = None,
     guess: Guess | Callable[[Stage], Guess] | None = None,
+    built: tuple[Stage, float] | None = None,
 ) -> StageResult:
     """Build, solve (with the problem's multi-start), verify and summarise a problem.
 
     ``guess`` replaces the stage's default initial guess of the first solve: a :class:`Guess` on
     the OCP's point grid, or a function of the built OCP that returns one (e.g. a neighbouring
     solution interpolated onto ``ocp.grid``, or a perturbed ``ocp.initial_guess``).
+    ``built``: the problem's OCP and construction time if it was built already
+    (:func:`build_checked`).
     """
     say = log or (lambda _msg: None)
-    t0 = time.perf_counter()
-    ocp = make_stage(problem)
-    construction = time.perf_counter() - t0
-    check_static_limits(ocp)
+    ocp, construction = built if built is not None else build_checked(problem)
     say(f"built {problem.stage} NLP in {construction:.2f} s ({ocp.grid.points} points)")
     if guess is None:
         guess = ocp.initial_guess()
@@ -272,7 +359,8 @@ def solve_problem(
     if verify and sol.success:
         verification = replay(problem, ocp.robot, columns)
         verification = {k: v for k, v in verification.items() if not isinstance(v, np.ndarray)}
-        say(f"verification: {verification}")
+        interrupts.check("the re-simulation")
+        say("verification: " + format_report(verification))
     baseline = ocp.baseline()
     summary = summarize(
         ocp,
@@ -290,40 +378,102 @@ def solve_problem(
     return StageResult(summary, columns, solution=sol)
 
 
+#: Suffixes of the directories that never replace a good result.
+FAILED_SUFFIX = ".failed"
+UNVERIFIED_SUFFIX = ".unverified"
+#: Default acceptance of ``solve`` and ``verify``: largest joint drift of the re-simulation, rad.
+DEFAULT_TOLERANCE = 0.05
+
+
+def acceptance_failures(report: dict[str, Any], tolerance: float) -> list[str]:
+    """Why a re-simulation report (:func:`verify_result`) fails the acceptance; [] if it passes.
+
+    The same test for ``solve`` and ``verify``: the re-simulation reached the end of the stage
+    and the largest joint drift is finite and at most ``tolerance`` (rad).
+    """
+    out = []
+    if report.get("failed_at") is not None:
+        out.append(
+            f"the re-simulation stopped at t = {float(report['failed_at']):.3g} s "
+            "(integrator failure)"
+        )
+    drift = float(report.get("max_joint_drift", math.nan))
+    if not drift <= tolerance:
+        out.append(f"max joint drift {drift:.3g} rad exceeds the tolerance {tolerance:.3g} rad")
+    return out
+
+
+def result_directory(result: StageResult, out: Path) -> Path:
+    """Where a result goes: ``<name>``, ``<name>.failed`` or ``<name>.unverified``."""
+    name = result.summary["name"]
+    if not result.success:
+        return atomic.inside(out, name + FAILED_SUFFIX)
+    if (result.summary.get("acceptance") or {}).get("accepted") is False:
+        return atomic.inside(out, name + UNVERIFIED_SUFFIX)
+    return atomic.inside(out, name)
+
+
+def _accept(result: StageResult, directory: Path, tolerance: float) -> None:
+    """Re-simulate the written result as ``verify`` does and record the verdict in it."""
+    report = verify_result(directory)
+    interrupts.check("the verification")
+    reasons = acceptance_failures(report, tolerance)
+    result.summary["verification"] = report
+    result.summary["acceptance"] = {
+        "accepted": not reasons,
+        "tolerance_rad": tolerance,
+        "reasons": reasons,
+    }
+    result.write_summary(directory)
+
+
 def save_result(
     result: StageResult,
     out_dir: str | Path,
     *,
     force: bool = False,
     render: Callable[[StageResult, Path], Any] | None = None,
+    tolerance: float | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> Path:
-    """Write a result under ``out_dir/<name>`` atomically (temporary directory, then rename).
+    """Write a result under ``out_dir/<name>`` and swap it into place in one step.
 
-    ``render(result, directory)`` (e.g. :func:`kamambare_ocp.plots.render_result`) adds the
-    figures before the result is moved into place.  A failed solve goes to
-    ``out_dir/<name>.failed`` and never replaces a good result.
+    The files go into a temporary sibling first (:mod:`kamambare_ocp.atomic`), under the lock
+    of the name; ``render(result, directory)`` (e.g. :func:`kamambare_ocp.plots.render_result`)
+    adds the figures.  With ``tolerance`` (rad) a converged result is first re-simulated from the
+    written files exactly as ``kamambare-ocp verify`` does (:func:`acceptance_failures`); a
+    result that fails goes to ``<name>.unverified`` with ``summary["acceptance"]`` saying why.
+    A failed solve goes to ``<name>.failed``.  Neither ever replaces a good result; a good
+    result removes a stale ``<name>.failed`` / ``<name>.unverified``.  An interrupt
+    (:mod:`kamambare_ocp.interrupts`) before the swap leaves everything as it was.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    say = log or (lambda _m: None)
+    out = atomic.prepare_out(Path(out_dir))
     name = result.summary["name"]
-    final = out / (name if result.success else f"{name}.failed")
-    if result.success and final.exists() and not force:
-        raise InputError(str(final), "a result already exists; use --force to replace it")
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=out))
-    try:
-        result.write(tmp)
-        if render is not None:
-            render(result, tmp)
-        if final.exists():
-            old = out / f".old-{name}-{os.getpid()}"
-            final.rename(old)
-            tmp.rename(final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(final)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+    atomic.inside(out, name)
+    with atomic.name_lock(out, name):
+        atomic.clean_stale(out, name, say)
+        if result.success and (out / name).exists() and not force:
+            raise InputError(str(out / name), "a result already exists; use --force to replace it")
+        tmp = atomic.make_temp_dir(out, name)
+        try:
+            result.write(tmp)
+            if tolerance is not None and result.success:
+                _accept(result, tmp, tolerance)
+            if render is not None:
+                render(result, tmp)
+            final = result_directory(result, out)
+            interrupts.check("saving the result")
+            with interrupts.deferred():
+                atomic.replace_dir(tmp, final)
+                if final.name == name:
+                    for stale in (FAILED_SUFFIX, UNVERIFIED_SUFFIX):
+                        if (out / (name + stale)).exists():
+                            shutil.rmtree(out / (name + stale), ignore_errors=True)
+                            say(f"removed {out / (name + stale)}, older than this result")
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
     return final
 
 
@@ -337,7 +487,11 @@ def verify_result(directory: str | Path) -> dict[str, Any]:
 
 
 __all__ = [
+    "DEFAULT_TOLERANCE",
     "StageResult",
+    "acceptance_failures",
+    "build_checked",
+    "result_directory",
     "column_unit",
     "save_result",
     "solve_problem",

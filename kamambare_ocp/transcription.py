@@ -24,6 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from . import interrupts
 from .compiled import compile_enabled, compile_functions
 from .errors import InputError
 
@@ -838,6 +839,7 @@ class CollocationNLP:
             args["lam_g0"] = guess.lam_g
         t0 = time.perf_counter()
         res = solver(**args)
+        interrupts.check("the Ipopt solve")  # issue 16: an interrupt is no failed solve
         solve_time = time.perf_counter() - t0
         stats = solver.stats()
         w = np.array(res["x"]).ravel()

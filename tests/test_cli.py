@@ -156,7 +156,10 @@ def _small(tmp_path: Path, **changes) -> Path:  # noqa: ANN003
 def solved(tmp_path_factory) -> Path:  # noqa: ANN001
     tmp = tmp_path_factory.mktemp("cli")
     prob = _small(tmp)
-    assert main(["solve", str(prob), "--out", str(tmp / "res"), "--quiet"]) == EXIT_OK
+    assert (
+        main(["solve", str(prob), "--out", str(tmp / "res"), "--quiet", "--tolerance", "10"])
+        == EXIT_OK
+    )
     return tmp
 
 
