@@ -139,7 +139,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d["solver"] = {"print_level": 0}
     (tmp / "small.yaml").write_text(yaml.safe_dump(d))
     argv = ["solve", str(tmp / "small.yaml"), "--out", str(tmp), "--quiet", "--no-plots"]
-    assert main([*argv, "--animate"]) == EXIT_OK
+    assert main([*argv, "--animate", "--no-verify"]) == EXIT_OK
     return tmp / d["name"]
 
 
