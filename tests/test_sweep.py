@@ -99,7 +99,7 @@ BAD_SWEEPS = [
     (
         "bad point",
         {**GOOD, "vary": {"robot.motor.gear_ratio": [200, -5]}},
-        "point 1 (robot.motor.gear_ratio = -5): robot.motor.gear_ratio: Input should be greater",
+        "point 1 (robot.motor.gear_ratio = -5): robot.motor.gear_ratio: must be greater",
     ),
     (
         "bad nested point",
