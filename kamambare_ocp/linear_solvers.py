@@ -12,6 +12,7 @@ import functools
 import os
 import subprocess
 import sys
+import threading
 
 #: the values of Ipopt's ``linear_solver`` option (Ipopt 3.14)
 IPOPT_LINEAR_SOLVERS = (
@@ -55,7 +56,9 @@ def linear_solver_works(name: str) -> bool:
     """True if Ipopt solves a tiny NLP with ``linear_solver = name`` in this build."""
     if name not in IPOPT_LINEAR_SOLVERS:
         return False
-    if hasattr(os, "fork") and sys.platform != "darwin":
+    # a fork is fast (~10 ms) but safe only while this process runs one thread (a lock held by
+    # another thread at the fork would stay held in the child); otherwise a new interpreter
+    if hasattr(os, "fork") and sys.platform != "darwin" and threading.active_count() == 1:
         import casadi  # noqa: F401 - imported before the fork, so the child does not
 
         pid = os.fork()
@@ -64,7 +67,10 @@ def linear_solver_works(name: str) -> bool:
         _, status = os.waitpid(pid, 0)
         return status == 0
     code = _PROBE.replace("NAME", repr(name)) + "\nraise SystemExit(0 if ok else 1)\n"
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return False
     return r.returncode == 0
 
 
