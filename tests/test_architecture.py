@@ -15,7 +15,22 @@ PKG = Path(__file__).resolve().parents[1] / "kamambare_ocp"
 
 #: (layer name, module prefixes), lowest first
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("errors", "robot", "spatial", "spec", "__init__")),
+    (
+        "base",
+        (
+            "errors",
+            "robot",
+            "spatial",
+            "spec",
+            "__init__",
+            # strict input, bounds, interrupts and atomic writes (issue 16)
+            "strict",
+            "limits",
+            "linear_solvers",
+            "interrupts",
+            "atomic",
+        ),
+    ),
     (
         "model",
         (
