@@ -18,6 +18,8 @@ Environment variables (read by the notebook through :func:`results_root`, :func:
     two comma-separated result directories, replacing the notebook's ``COMPARE``;
 ``KAMAMBARE_ANIMATE``
     the result directory whose animation is shown, replacing the notebook's ``ANIMATE``.
+``KAMAMBARE_SWEEPS``
+    comma-separated sweep directories (each with a ``sweep.csv``), replacing ``SWEEPS``.
 """
 
 from __future__ import annotations
@@ -44,15 +46,20 @@ from .plots import (
     wrench_figure,
 )
 from .results import StageResult
+from .sweep_table import SweepTable
 
 RESULTS_DIR_ENV = "KAMAMBARE_RESULTS_DIR"
 FIGURES_DIR_ENV = "KAMAMBARE_FIGURES_DIR"
 RESULTS_ENV = "KAMAMBARE_RESULTS"
 COMPARE_ENV = "KAMAMBARE_COMPARE"
 ANIMATE_ENV = "KAMAMBARE_ANIMATE"
+SWEEPS_ENV = "KAMAMBARE_SWEEPS"
 
 #: The paper's cases, in the order of the paper's figures.
 DEFAULT_RESULTS = ("leg_on_air", "pushing_stage")
+
+#: The shipped sweeps (``kamambare-ocp sweep problems/sweep_*.yaml``).
+DEFAULT_SWEEPS = ("sweep_gear_ratio", "sweep_duration")
 
 #: Energy terms of the tables, in order, with their printed names.
 ENERGY_TERMS = (
@@ -487,14 +494,58 @@ def env_animate(default: str | None, name: str = ANIMATE_ENV) -> str | None:
     return os.environ.get(name, "").strip() or default
 
 
+# ---------------------------------------------------------------------- sweeps
+def load_sweeps(
+    names: Iterable[str | Path], root: str | Path, log: Log | None = print
+) -> dict[str, SweepTable]:
+    """The ``sweep.csv`` tables of the listed sweep directories that have one, by name."""
+    out: dict[str, SweepTable] = {}
+    for name in names:
+        path = _resolve(name, root) / "sweep.csv"
+        if not path.is_file():
+            if log is not None:
+                log(f"skipped sweep {name}: no {path}")
+            continue
+        out[str(name)] = SweepTable.read_csv(path)
+    return out
+
+
+def sweep_text(table: SweepTable) -> str:
+    """One line per point: the varied values, status, iterations, objective, peaks, drift."""
+    headers = [*table.fields, "status", "iter", "objective J", "peak |i| A", "peak |V| V"]
+    headers.append("joint drift rad")
+    rows = [
+        [
+            *(r.get(f) for f in table.fields),
+            r.get("status"),
+            r.get("iterations"),
+            r.get("objective_J"),
+            r.get("peak_current_A"),
+            r.get("peak_voltage_V"),
+            r.get("verify_max_joint_drift"),
+        ]
+        for r in table.rows
+    ]
+    return format_table(headers, rows)
+
+
+def sweep_figures(table: SweepTable) -> dict[str, Figure]:
+    """The figures of a sweep (as ``kamambare-ocp sweep`` draws them), by file stem."""
+    from .sweep_plots import sweep_figures as figures
+
+    return figures(table)
+
+
 __all__ = [
     "ANIMATE_ENV",
     "COMPARE_ENV",
+    "DEFAULT_SWEEPS",
     "DEFAULT_RESULTS",
     "FIGURES_DIR_ENV",
     "RESULTS_DIR_ENV",
     "RESULTS_ENV",
     "animation_files",
+    "SWEEPS_ENV",
     "compare_figures",
     "energy_comparison_figure",
     "energy_rows",
@@ -508,6 +559,7 @@ __all__ = [
     "load_pair",
     "load_result",
     "load_results",
+    "load_sweeps",
     "notebook_dir",
     "results_root",
     "save_figures",
@@ -515,4 +567,6 @@ __all__ = [
     "stage_figures",
     "summary_rows",
     "summary_table",
+    "sweep_figures",
+    "sweep_text",
 ]

@@ -10,9 +10,12 @@ a scratch folder; the directory's files come back to the client, which renames t
 that share no disk.  A failed point is a row with its status; ``resume`` skips every point whose
 directory is complete, keyed by the hash of the resolved problem.
 
-Warm starts: a point is started from the solution of the nearest solved point (in the varied
-values, normalised to [0, 1] per field), interpolated onto its grid; the points are handed out
-nearest-first so that neighbours are solved before they are needed.
+Warm starts (``warm_start``, off by default): a point is started from the solution of the
+nearest solved point (in the varied values, normalised to [0, 1] per field), interpolated onto
+its grid; the points are handed out nearest-first so that neighbours are solved before they
+are needed.  Cold, every row is the single solve of its point whatever the workers and the
+order; warm, fewer iterations, but a problem with several local optima (the swing) can land in
+another one (benchmarks/bench_sweep.py measures both).
 """
 
 from __future__ import annotations
@@ -280,7 +283,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     """A client of the scheduler at ``scheduler``, or of a new :class:`LocalCluster`.
 
     The local cluster has ``workers`` (default: one per core) worker processes of one thread
-    each (a solve is single-threaded work), on 127.0.0.1 only, without a dashboard.
+    each (a solve is single-threaded work), listening on 127.0.0.1 only.
     Raises :class:`InputError` if the scheduler cannot be reached.
     """
     from distributed import Client, LocalCluster
@@ -302,7 +305,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # the scheduler's HTTP server: loopback, any free port
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)
@@ -439,7 +442,11 @@ def _row(
 def _resumed(
     points: list[SweepPoint], points_dir: Path | None
 ) -> tuple[dict[int, dict[str, Any]], dict[int, Seed]]:
-    """Rows and warm-start seeds of the points already complete under ``points_dir``."""
+    """Rows and warm-start seeds of the points already complete under ``points_dir``.
+
+    A complete directory found under another index (the sweep file changed) is renamed to the
+    point's ``<index>_<key>``; its content is kept as it is.
+    """
     rows: dict[int, dict[str, Any]] = {}
     seeds: dict[int, Seed] = {}
     done = completed_points(points_dir) if points_dir is not None else {}
@@ -447,6 +454,9 @@ def _resumed(
         if p.key not in done:
             continue
         d, summary = done[p.key]
+        name = p.point_id if summary.get("success") else f"{p.point_id}.failed"
+        if d.name != name and not (d.parent / name).exists():
+            d = d.rename(d.parent / name)  # the same solve at another index of the sweep
         status = str(summary.get("status"))
         rows[p.index] = _row(p, summary, status=status, source="resumed", directory=d.name)
         seed = Seed.from_file(d / SEED_FILE) if summary.get("success") else None
@@ -461,7 +471,7 @@ def run_points(
     out_dir: str | Path | None = None,
     *,
     sweep: str = "sweep",
-    warm_start: bool = True,
+    warm_start: bool = False,
     resume: bool = False,
     plots: bool = False,
     progress: bool = False,
@@ -560,7 +570,7 @@ def run_sweep(
     *,
     name: str = "sweep",
     out: str | Path | None = None,
-    warm_start: bool = True,
+    warm_start: bool = False,
     resume: bool = False,
     plots: bool = False,
     progress: bool = False,
@@ -761,7 +771,7 @@ def cli_sweep(args: Any) -> int:
         force=args.force,
         plots=args.plots,
         progress=not args.quiet,
-        warm_start=False if args.cold else None,
+        warm_start=True if args.warm else False if args.cold else None,
     )
     n = len(run.table)
     print(

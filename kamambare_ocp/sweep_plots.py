@@ -147,18 +147,24 @@ def motor_use_figure(table: SweepTable) -> Figure:
     return fig
 
 
-def plot_sweep(table: SweepTable, directory: str | Path) -> list[Path]:
-    """Write the sweep's figures into ``directory``; returns their paths."""
-    d = Path(directory)
-    figs = {"energy_terms.png": energy_terms_figure(table)}
+def sweep_figures(table: SweepTable) -> dict[str, Figure]:
+    """The figures of a sweep by file stem: ``energy_terms``, ``motor_use`` (when a point
+    converged) and ``pareto_energy_duration`` (when ``horizon.duration`` varies)."""
+    figs = {"energy_terms": energy_terms_figure(table)}
     if any(r.get("success") for r in table.rows) and "peak_current_A" in table.columns:
-        figs["motor_use.png"] = motor_use_figure(table)
+        figs["motor_use"] = motor_use_figure(table)
     if DURATION in numeric_fields(table):
-        figs["pareto_energy_duration.png"] = pareto_figure(table)
+        figs["pareto_energy_duration"] = pareto_figure(table)
+    return figs
+
+
+def plot_sweep(table: SweepTable, directory: str | Path) -> list[Path]:
+    """Write the sweep's figures into ``directory`` as ``<stem>.png``; returns their paths."""
+    d = Path(directory)
     out = []
-    for name, fig in figs.items():
-        fig.savefig(d / name, dpi=110)
-        out.append(d / name)
+    for name, fig in sweep_figures(table).items():
+        fig.savefig(d / f"{name}.png", dpi=110)
+        out.append(d / f"{name}.png")
     return out
 
 
@@ -170,4 +176,5 @@ __all__ = [
     "pareto_figure",
     "pareto_front",
     "plot_sweep",
+    "sweep_figures",
 ]

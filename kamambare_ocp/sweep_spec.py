@@ -119,7 +119,9 @@ class SweepSpec(_Spec):
     )
     seed: int = 0
     warm_start: bool = Field(
-        default=True, description="seed each point from the nearest solved point"
+        default=False,
+        description="seed each point from the nearest solved point (default: every point from "
+        "the stage's own initial guess, as a single solve)",
     )
 
     @field_validator("vary", mode="before")

@@ -9,4 +9,8 @@ problem: leg_on_air.yaml          # relative to this file
 vary:
   robot.motor.gear_ratio: {start: 100, stop: 500, num: 9}   # 100, 150, ..., 500
 sample: grid
-warm_start: true                  # seed each ratio from the nearest solved ratio
+# Cold starts: every point from the stage's own initial guess, exactly as `kamambare-ocp solve`
+# would solve it.  `warm_start: true` (or --warm) seeds each ratio from the nearest solved one:
+# fewer iterations, but the swing has several local optima and a seeded point can land in
+# another one (docs/sweeps.md, benchmarks/bench_sweep.py).
+warm_start: false

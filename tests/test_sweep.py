@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from kamambare_ocp.cli import main
-from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, InputError
+from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, InputError
 from kamambare_ocp.results import StageResult, solve_problem
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.sweep_spec import (
@@ -68,7 +68,7 @@ def test_shipped_sweeps_are_valid() -> None:
     assert [p.problem.resolved_robot().motor.gear_ratio for p in points] == ratios
     assert all(p.problem.stage == "leg_on_air" for p in points)
     spec, base, points = load_sweep(ROOT / "problems" / "sweep_duration.yaml")
-    assert [p.problem.horizon.duration for p in points] == [5.0 * k for k in range(1, 13)]
+    assert [p.problem.horizon.duration for p in points] == [2, 3, 4] + [5 * k for k in range(1, 13)]
     assert len({p.key for p in points}) == len(points)
 
 
@@ -226,6 +226,14 @@ def test_sweep_matches_one_by_one(client, tmp_path: Path) -> None:  # noqa: ANN0
     assert [r["point"] for r in pq_rows] == [r["point"] for r in cold.rows]
     for fig in ("energy_terms.png", "motor_use.png"):
         assert (tmp_path / "cold" / fig).stat().st_size > 10_000
+    # the notebook's helpers read the table back
+    from kamambare_ocp import notebook as nb
+
+    messages: list[str] = []
+    tables = nb.load_sweeps(["cold", "missing"], tmp_path, log=messages.append)
+    assert list(tables) == ["cold"] and messages[0].startswith("skipped sweep missing")
+    assert len(nb.sweep_text(tables["cold"]).splitlines()) == 2 + 4
+    assert set(nb.sweep_figures(tables["cold"])) == {"energy_terms", "motor_use"}
 
 
 def _complete_dirs(points: Path) -> dict[str, tuple[int, int]]:
@@ -237,7 +245,7 @@ def _complete_dirs(points: Path) -> dict[str, tuple[int, int]]:
 
 
 def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN001
-    sweep = _sweep_file(tmp_path, RATIOS, name="killed")
+    sweep = _sweep_file(tmp_path, RATIOS, name="killed", warm_start=True)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "kamambare_ocp.cli", "sweep", str(sweep), "--out", str(out)]
     addr = client.scheduler.address
@@ -290,6 +298,18 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     )
     assert "(0 solved, 4 resumed)" in capsys.readouterr().out
     assert _complete_dirs(points) == after
+    # a point added in front: one solve; the others keep their files under their new index
+    _sweep_file(tmp_path, [250.0, *RATIOS], name="killed", warm_start=True)
+    assert (
+        main(["sweep", str(sweep), "--out", str(out), "--resume", "--scheduler", addr, "--quiet"])
+        == EXIT_OK
+    )
+    assert "(1 solved, 4 resumed)" in capsys.readouterr().out
+    moved = _complete_dirs(points)
+    assert len(moved) == 5
+    for name, stamp in after.items():
+        index, key = name.split("_")
+        assert moved[f"{int(index) + 1:03d}_{key}"] == stamp  # renamed, not rewritten
 
 
 def _dask_command(tool: str) -> list[str]:
@@ -309,6 +329,8 @@ def test_sweep_through_a_scheduler_process(tmp_path: Path, capsys) -> None:  # n
             "--port",
             "0",
             "--no-dashboard",
+            "--dashboard-address",
+            "127.0.0.1:0",
             "--scheduler-file",
             str(sched_file),
         ],
@@ -328,6 +350,8 @@ def test_sweep_through_a_scheduler_process(tmp_path: Path, capsys) -> None:  # n
             "--host",
             "127.0.0.1",
             "--no-dashboard",
+            "--dashboard-address",
+            "127.0.0.1:0",
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -340,14 +364,29 @@ def test_sweep_through_a_scheduler_process(tmp_path: Path, capsys) -> None:  # n
             except (OSError, ValueError, KeyError):
                 time.sleep(0.1)
         assert address.startswith("tcp://127.0.0.1:")
-        sweep = _sweep_file(tmp_path, [300.0, 500.0], name="remote")
+        # two points, the second stopped by its iteration limit: a failed row, not a lost sweep
+        sweep = tmp_path / "remote.yaml"
+        sweep.write_text(
+            yaml.safe_dump(
+                {
+                    "name": "remote",
+                    "problem": str(LEG),
+                    "overrides": {"horizon.nodes": 8},
+                    "vary": {"solver.max_iter": [1000, 3]},
+                }
+            )
+        )
         out = tmp_path / "out"
         code = main(["sweep", str(sweep), "--out", str(out), "--scheduler", address, "--quiet"])
-        stdout = capsys.readouterr().out
-        assert code == EXIT_OK
-        assert "on 1 worker(s)" in stdout
+        captured = capsys.readouterr()
+        assert code == EXIT_SOLVER_FAILED
+        assert "on 1 worker(s)" in captured.out
+        assert "Maximum_Iterations_Exceeded" in captured.err
         table = SweepTable.read_csv(out / "remote" / "sweep.csv")
-        assert [r["success"] for r in table.rows] == [True, True]
+        assert [r["success"] for r in table.rows] == [True, False]
+        assert table.rows[1]["status"] == "Maximum_Iterations_Exceeded"
+        assert table.rows[1]["iterations"] >= 3  # 3 per solver round
+        assert table.rows[1]["point"].endswith(".failed")
         assert all(r["point"] in os.listdir(out / "remote" / "points") for r in table.rows)
     finally:
         for proc in (worker, scheduler):
