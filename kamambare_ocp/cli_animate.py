@@ -25,10 +25,15 @@ def animate_results(directory: Path, quiet: bool) -> None:
 
 def cmd_animate(args: argparse.Namespace) -> int:
     """Animate a stage, cycle or climb results directory (GIF/MP4, and the HTML viewer)."""
-    from .animate import animate, check_output
+    from .animate import animate, check_output, still
+    from .errors import InputError
 
     if args.out is not None:
         check_output(Path(args.out))
+    if args.html and Path(args.html).suffix.lower() not in (".html", ".htm"):
+        raise InputError("--html", f"{Path(args.html).name}: the viewer is an .html file")
+    if args.still is not None and Path(args.still).suffix.lower() != ".png":
+        raise InputError("--still", f"{Path(args.still).name}: a still frame is a .png file")
     out = animate(
         args.results,
         args.out,
@@ -49,6 +54,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
                 args.results, html, fps=args.fps, speed=args.speed, hold_speed=args.hold_speed
             )
         )
+    if args.still is not None:
+        print(still(args.results, args.still, at=args.at, view=args.view, width=args.width))
     return EXIT_OK
 
 
@@ -81,6 +88,8 @@ def add_animation_parsers(sub: Any, epilog: str, fmt: type) -> None:  # noqa: AN
         const="",
         help="also write the interactive viewer (default file: <results>/animation.html)",
     )
+    a.add_argument("--still", help="also write one frame as a PNG (the README's pictures)")
+    a.add_argument("--at", type=float, help="time of the still frame, s (default: mid-motion)")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(func=cmd_animate)
     u = sub.add_parser(

@@ -162,9 +162,16 @@ def test_short_gif_renders_in_seconds(small: Path, tmp_path: Path) -> None:
 
 
 def test_mp4_by_suffix(small: Path, tmp_path: Path) -> None:
+    import imageio_ffmpeg
+
     out = animate(small, tmp_path / "a.mp4", fps=2.0, width=320)
-    head = out.read_bytes()[:64]
-    assert b"ftyp" in head and out.stat().st_size > 1000
+    assert b"ftyp" in out.read_bytes()[:64]
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = reader.__next__()
+    assert tuple(meta["size"]) == (320, 240) and meta["fps"] == 2.0
+    scene = load_scene(small)
+    frames = frame_schedule(scene, default_timing(scene, fps=2.0))
+    assert sum(1 for _ in reader) == len(frames)  # every frame, decoded back
 
 
 def test_cycle_directory_plays_its_phases_in_order(tmp_path: Path) -> None:
@@ -207,6 +214,8 @@ def test_cycle_directory_plays_its_phases_in_order(tmp_path: Path) -> None:
         (["animate", str(RESULTS / "leg_on_air"), "--view", "sideways"], "--view: unknown view"),
         (["animate", str(RESULTS / "leg_on_air"), "--out", "{tmp}/a.avi"], "--out"),
         (["animate", str(RESULTS / "leg_on_air"), "--fps", "0"], "--fps"),
+        (["animate", str(RESULTS / "leg_on_air"), "--html", "{tmp}/v.txt"], "--html"),
+        (["animate", str(RESULTS / "leg_on_air"), "--still", "{tmp}/s.jpg"], "--still"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, args, needle) -> None:  # noqa: ANN001
@@ -232,10 +241,13 @@ def test_shipped_results_carry_their_animation(name: str) -> None:
 
 def test_animate_command_with_viewer(small: Path, tmp_path: Path, capsys) -> None:  # noqa: ANN001
     argv = ["animate", str(small), "--out", str(tmp_path / "a.gif"), "--fps", "2", "--quiet"]
-    assert main([*argv, "--view", "top", "--html", str(tmp_path / "v.html")]) == EXIT_OK
+    extra = ["--html", str(tmp_path / "v.html"), "--still", str(tmp_path / "s.png"), "--at", "30"]
+    assert main([*argv, "--view", "top", *extra]) == EXIT_OK
     out = capsys.readouterr().out.split()
-    assert out == [str(tmp_path / "a.gif"), str(tmp_path / "v.html")]
+    assert out == [str(tmp_path / n) for n in ("a.gif", "v.html", "s.png")]
     assert "plotly" in (tmp_path / "v.html").read_text()
+    with Image.open(tmp_path / "s.png") as im:
+        assert im.size[0] == 480
 
 
 def test_cycle_animate_writes_the_cycle_animation(tmp_path: Path, monkeypatch, capsys) -> None:  # noqa: ANN001
