@@ -271,6 +271,7 @@ def write_viewer(
         post_script=POST_SCRIPT,
         default_width="100%",
         default_height="95vh",
+        div_id="kamambare-viewer",  # a fixed id: the same result gives the same file
     )
     html = html.replace("<head>", "<head>" + ERROR_HOOK, 1)
     html = html.replace("<head>", f"<head><title>{scene.title}: Kamambare I</title>", 1)
