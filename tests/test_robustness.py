@@ -124,13 +124,13 @@ def test_swallowed_interrupt_never_saves(good: Path, tmp_path: Path, monkeypatch
     before = _digest(out / NAME)
     real = results.verify_result
 
-    def swallowing(directory):  # noqa: ANN001, ANN202
+    def swallowing(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         try:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.2)
         except KeyboardInterrupt:
             pass  # what CVODES / Ipopt inside CasADi do with it
-        return real(directory)
+        return real(*args, **kwargs)
 
     monkeypatch.setattr(results, "verify_result", swallowing)
     argv = ["solve", str(LEG), "--nodes", "10", "--out", str(out), "--force", "--no-plots"]
@@ -314,7 +314,7 @@ def test_unforeseen_error_is_one_line_with_a_log(monkeypatch, capsys) -> None:  
     """Defect 5: an unforeseen exception prints one line, "please report" and a log path."""
     import kamambare_ocp.results as results
 
-    def broken(_d):  # noqa: ANN001, ANN202
+    def broken(*_args, **_kwargs):  # noqa: ANN002, ANN003, ANN202
         raise RuntimeError("something nobody expected")
 
     monkeypatch.setattr(results, "verify_result", broken)
