@@ -236,6 +236,10 @@ def test_shipped_results_carry_their_animation(name: str) -> None:
         assert im.size[0] == 480 and im.n_frames > 20
     html = (d / "animation.html").read_text()
     assert "data-robot-rendered" in html and f"{name}: Kamambare I" in html
+    # made from the saved result as it is now (re-animate after a re-solve): the last caption
+    scene = load_scene(d)
+    last = frame_schedule(scene, default_timing(scene))[-1]
+    assert json.dumps(caption(scene, last))[1:-1].replace("/", "\\/") in html
     assert (d / "animation_frame.png").read_bytes()[:4] == b"\x89PNG"
 
 
