@@ -7,9 +7,11 @@ A thin shell over the Python API.  Exit codes, the same for every command:
      without ``--force``): one line on stderr naming the field and the reason
 * 3  the solver failed (not converged or infeasible): the solver's status in words; the failed
      attempt is written to ``<out>/<name>.failed`` and never replaces a good result
-* 4  verification failed (the re-simulated states drift from the saved ones beyond tolerance,
-     or the re-simulation stopped before the end of the stage, or the result is damaged);
-     ``solve`` applies the same test and writes a result that fails it to
+* 4  verification failed (``verify``: the re-simulated gripper/platform or joints drift
+     beyond tolerance, land off target or go into the surface, the re-simulation stopped before
+     the end, a claim of the summary -- poses, currents, energies, checksum -- does not hold, or
+     the result is damaged; ``execute``: a closed-loop run stopped early); ``solve`` re-simulates
+     a converged result and writes one whose joints drift beyond its ``--tolerance`` (rad) to
      ``<out>/<name>.unverified`` (never over a good result)
 * 130  interrupted (SIGINT or SIGTERM): nothing is written, a previous result stays as it was
 * 1  an internal error: one line, "please report", and the path of a log with the traceback
@@ -52,8 +54,9 @@ EPILOG = """exit codes:
   0 success
   2 bad input (one line naming the field and the reason)
   3 solver failure (status in words; a good result is never overwritten)
-  4 verification failed (drift above the tolerance, the re-simulation stopped early, or a
-    damaged result); solve writes such a result to <out>/<name>.unverified
+  4 verification failed (drift or landing error above the tolerance, penetration of the
+    surface, the re-simulation stopped early, a claim of the summary not met, or a damaged
+    result); solve writes a result whose joints drift beyond --tolerance to <out>/<name>.unverified
   130 interrupted (SIGINT, SIGTERM): nothing written, a previous result untouched"""
 FMT = argparse.RawDescriptionHelpFormatter
 
@@ -279,17 +282,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    """Re-simulate saved voltages and report the drift."""
-    from . import results
+    """Verify a saved result (re-simulation, poses, electrical equation, energies, checksum)."""
+    from .results import jsonable, verify_result
+    from .verification import Tolerances
 
-    report = results.verify_result(args.results)
+    tol = Tolerances(position_m=args.tolerance, joint_rad=args.joint_tolerance)
+    report = verify_result(args.results, tol)
     interrupts.check("the verification")  # CVODES may have swallowed it
-    print(json.dumps(report, indent=2))
-    reasons = results.acceptance_failures(report, args.tolerance)
-    if reasons:
-        _err("; ".join(reasons))
+    print(json.dumps(jsonable(report), indent=2))  # non-finite figures as strings
+    if report["failures"]:
+        _err("verification failed: " + "; ".join(report["failures"]))
         return EXIT_VERIFY_FAILED
     return EXIT_OK
+
+
+def cmd_execute(args: argparse.Namespace) -> int:
+    """Execute a saved result in closed loop (tracking controllers); optional robustness."""
+    from .cli_execute import execute_command
+
+    return execute_command(args.results, args.controller, args.scenarios, plots=not args.no_plots)
 
 
 def cmd_workspace(args: argparse.Namespace) -> int:
@@ -393,13 +404,36 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
     v = sub.add_parser(
-        "verify", help="re-simulate saved voltages (CVODES)", epilog=EPILOG, formatter_class=FMT
+        "verify",
+        help="check a saved result (re-simulation, poses, currents, energies, checksum)",
+        epilog=EPILOG,
+        formatter_class=FMT,
     )
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
     v.add_argument(
-        "--tolerance", type=_finite(0.0), default=0.05, help="max joint drift, rad (>= 0)"
+        "--tolerance",
+        type=_finite(0.0, strict=True),
+        default=1e-3,
+        help="gripper/platform drift and landing error allowed, m (> 0, default 0.001)",
+    )
+    v.add_argument(
+        "--joint-tolerance",
+        type=_finite(0.0, strict=True),
+        default=1e-2,
+        help="joint drift allowed, rad (> 0, default 0.01)",
     )
     v.set_defaults(func=cmd_verify)
+    x = sub.add_parser(
+        "execute",
+        help="closed-loop execution of a saved result (per-joint tracking controllers)",
+        epilog=EPILOG,
+        formatter_class=FMT,
+    )
+    x.add_argument("results", help="a results directory, e.g. results/leg_on_air")
+    x.add_argument("--controller", help="controller YAML (gains rule; default: built-in)")
+    x.add_argument("--scenarios", help="robustness scenarios YAML (e.g. problems/robustness.yaml)")
+    x.add_argument("--no-plots", action="store_true", help="skip the figures")
+    x.set_defaults(func=cmd_execute)
     w = sub.add_parser(
         "workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT
     )

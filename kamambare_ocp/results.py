@@ -30,6 +30,7 @@ from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages import make_stage, replay
 from .transcription import Guess, Solution, collocation_errors
+from .verification import CHECKSUM_KEY, Tolerances, file_checksum, verify_columns
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -90,9 +91,9 @@ class StageResult:
 
     # ------------------------------------------------------------------ persistence
     def write(self, directory: Path) -> list[Path]:
-        """Write ``summary.json`` and ``trajectory.csv`` into ``directory`` (created).
-
-        Each file is written atomically (:func:`~kamambare_ocp.atomic.write_text`).
+        """Write ``trajectory.csv`` and ``summary.json`` (with the CSV's SHA-256 under
+        ``trajectory_sha256``, which binds the two; checked by ``verify``) into ``directory``
+        (created).  Each file is written atomically (:func:`~kamambare_ocp.atomic.write_text`).
         """
         directory.mkdir(parents=True, exist_ok=True)
         names = list(self.columns)
@@ -103,6 +104,7 @@ class StageResult:
         for row in data:
             w.writerow([repr(float(v)) for v in row])
         atomic.write_text(directory / TRAJECTORY, buf.getvalue())
+        self.summary[CHECKSUM_KEY] = file_checksum(directory / TRAJECTORY)
         self.write_summary(directory)
         return [directory / SUMMARY, directory / TRAJECTORY]
 
@@ -277,16 +279,27 @@ def summarize(
     return summary
 
 
+#: figures of a re-simulation report in :func:`format_report`: key, words, scale, unit
+REPORT_FIGURES = (
+    ("landing_error", "landing error", 1e3, "mm"),
+    ("max_tip_drift", "gripper drift", 1e3, "mm"),
+    ("max_platform_drift", "platform drift", 1e3, "mm"),
+    ("min_tip_height", "lowest gripper", 1e3, "mm"),
+    ("max_joint_drift", "joint drift", 1.0, "rad"),
+)
+
+
 def format_report(report: dict[str, Any]) -> str:
-    """A re-simulation report in words: ``max_joint_drift 0.041 rad, ...``."""
+    """A verification report (:func:`verify_result`, or a re-simulation report) in words:
+    ``landing error 16.9 mm, gripper drift 16.9 mm, ..., joint drift 0.0408 rad``."""
+    sim = report.get("resimulation") or report
     parts = []
-    for k, v in report.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            continue
-        unit = "m" if "tip" in k or "platform" in k else ("s" if k.endswith("_at") else "rad")
-        if k == "simulated_until":
-            unit = "s"
-        parts.append(f"{k} {float(v):.3g} {unit}")
+    for key, words, scale, unit in REPORT_FIGURES:
+        v = sim.get(key)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            parts.append(f"{words} {float(v) * scale:.3g} {unit}")
+    if sim.get("failed_at") is not None:
+        parts.append(f"stopped at {float(sim['failed_at']):.3g} s")
     return ", ".join(parts)
 
 
@@ -386,18 +399,20 @@ DEFAULT_TOLERANCE = 0.05
 
 
 def acceptance_failures(report: dict[str, Any], tolerance: float) -> list[str]:
-    """Why a re-simulation report (:func:`verify_result`) fails the acceptance; [] if it passes.
+    """Why a result fails ``solve``'s acceptance; [] if it passes.
 
-    The same test for ``solve`` and ``verify``: the re-simulation reached the end of the stage
-    and the largest joint drift is finite and at most ``tolerance`` (rad).
+    ``report`` is :func:`verify_result`'s (its re-simulation under ``"resimulation"``) or a
+    re-simulation report itself: the re-simulation reached the end of the stage and the
+    largest joint drift is finite and at most ``tolerance`` (rad).  ``verify`` itself applies
+    every check of :func:`kamambare_ocp.verification.failures` (``report["failures"]``).
     """
+    sim = report.get("resimulation") or report
     out = []
-    if report.get("failed_at") is not None:
+    if sim.get("failed_at") is not None:
         out.append(
-            f"the re-simulation stopped at t = {float(report['failed_at']):.3g} s "
-            "(integrator failure)"
+            f"the re-simulation stopped at t = {float(sim['failed_at']):.3g} s (integrator failure)"
         )
-    drift = float(report.get("max_joint_drift", math.nan))
+    drift = float(sim.get("max_joint_drift", math.nan))
     if not drift <= tolerance:
         out.append(f"max joint drift {drift:.3g} rad exceeds the tolerance {tolerance:.3g} rad")
     return out
@@ -477,13 +492,16 @@ def save_result(
     return final
 
 
-def verify_result(directory: str | Path) -> dict[str, Any]:
-    """Re-simulate a saved result's voltages and compare with its saved states."""
-    res = StageResult.load(directory)
-    problem = res.problem
-    robot = robot_from_dict(res.summary["robot"])  # exactly the parameters that were used
-    out = replay(problem, robot, res.columns)
-    return {k: v for k, v in out.items() if not isinstance(v, np.ndarray)}
+def verify_result(directory: str | Path, tol: Tolerances | None = None) -> dict[str, Any]:
+    """Verify a saved result directory (:func:`kamambare_ocp.verification.verify_columns`):
+    the re-simulation of its voltages, its poses against the problem, its currents against its
+    voltages, its energies against its CSV, and the checksum binding the two files.
+
+    Raises :class:`InputError` when it is not a readable result directory.
+    """
+    d = Path(directory)
+    res = StageResult.load(d)
+    return verify_columns(res.summary, res.columns, tol, checksum=file_checksum(d / TRAJECTORY))
 
 
 __all__ = [

@@ -51,7 +51,19 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("transcription", ("transcription", "compiled")),
     ("core", ("ocp",)),
     ("stages", ("stages",)),
-    ("results", ("measures", "results", "cycle", "sweep_spec", "sweep_table")),
+    ("verification", ("verification",)),
+    (
+        "results",
+        (
+            "measures",
+            "results",
+            "cycle",
+            "sweep_spec",
+            "sweep_table",
+            "execution",
+            "robustness",
+        ),
+    ),
     (
         "plots",
         (
@@ -65,9 +77,10 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "viewer",
             "sweep",
             "sweep_plots",
+            "plots_execution",
         ),
     ),
-    ("cli", ("cli", "cli_animate")),
+    ("cli", ("cli", "cli_animate", "cli_execute")),
 ]
 
 

@@ -232,12 +232,16 @@ def test_failed_solve_never_overwrites(solved: Path, capsys) -> None:  # noqa: A
 
 
 def test_verify_command(solved: Path, capsys) -> None:  # noqa: ANN001
-    code, out, _ = _run(["verify", str(solved / "res" / "leg_on_air"), "--tolerance", "10"], capsys)
-    assert code == EXIT_OK
+    loose = ["--tolerance", "10", "--joint-tolerance", "10"]
+    code, out, err = _run(["verify", str(solved / "res" / "leg_on_air"), *loose], capsys)
     rep = json.loads(out)
-    assert rep["max_joint_drift"] >= 0.0
-    code, _, err = _run(["verify", str(solved / "res" / "leg_on_air"), "--tolerance", "0"], capsys)
-    assert code == 4 and "drift" in err
+    assert rep["resimulation"]["max_joint_drift"] >= 0.0
+    assert rep["resimulation"]["landing_error"] >= 0.0
+    # with 10 m and 10 rad only a penetration of the surface can fail the small solve
+    assert code == EXIT_OK or "into the surface" in err, err
+    tight = ["--tolerance", "1e-9"]
+    code, _, err = _run(["verify", str(solved / "res" / "leg_on_air"), *tight], capsys)
+    assert code == 4 and "drift" in err and len(err.strip().splitlines()) == 1
     code, _, err = _run(["verify", str(solved / "nowhere")], capsys)
     assert code == EXIT_BAD_INPUT
 
@@ -266,9 +270,12 @@ def test_verify_fails_when_the_simulation_stops(monkeypatch, capsys) -> None:  #
     """An integrator failure before the end of the stage is a failed verification (exit 4),
     whatever the drift up to that point."""
     import kamambare_ocp.results as results
+    from kamambare_ocp.verification import Tolerances, failures
 
-    def stopped(_directory):  # noqa: ANN001, ANN202
-        return {"max_joint_drift": 1e-6, "simulated_until": 30.0, "failed_at": 30.0}
+    def stopped(_directory, tol):  # noqa: ANN001, ANN202
+        sim = {"max_joint_drift": 1e-6, "simulated_until": 30.0, "failed_at": 30.0}
+        rep = {"resimulation": sim, "checksum": {"match": True}}
+        return {**rep, "failures": failures(rep, Tolerances())}
 
     monkeypatch.setattr(results, "verify_result", stopped)
     code, _, err = _run(["verify", "results/anything"], capsys)

@@ -1,6 +1,6 @@
 """The swing's independent re-simulation: the saved voltages through CVODES on the
-mass-matrix form of the legs' dynamics (:func:`simulate_swing`).  The swing OCP itself is
-:mod:`kamambare_ocp.stages.swing`."""
+mass-matrix form of the legs' dynamics (:func:`simulate_swing`), and where it puts the
+grippers (:func:`tip_report`).  The swing OCP itself is :mod:`kamambare_ocp.stages.swing`."""
 
 from __future__ import annotations
 
@@ -76,7 +76,9 @@ def simulate_swing(
     (with the file's 1e-3 rad/s a joint held by friction creeps at ~3e-3 rad/s and the drift
     measures that: 0.21 rad at N = 48 against 0.11); ``"smooth"``: the robot file's model.
     Returns the simulated joint angles at the points (n, P) and the drift from the saved ones:
-    largest joint error (rad), largest gripper-tip error (m), and the error at the end.  The
+    largest joint error and the error at the end (rad), and the gripper report of
+    :func:`tip_report` (Euclidean tip drift, landing error against the target footholds and
+    the lowest tip height above the surface, m).  The
     legs are held ~55 s open loop at the edge of the friction cone, so the drift mostly measures
     how the error of the first move grows (paper's case, both legs: 0.40 / 0.11 / 0.04 rad at
     N = 12 / 48 / 100).
@@ -143,23 +145,72 @@ def simulate_swing(
         r = F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), h])
         X[:, idx[1:]] = np.array(r["xf"])
     q_sim = X[:n]
-    T = pose.matrix()
-    tip_err = 0.0
-    for k, leg in enumerate(legs):
-        kin = LegKinematics(robot, leg)
-        fk = kin.fk_air.map(len(t))
-        a = np.array(fk(q_sim[4 * k : 4 * k + 4])[1])
-        b = np.array(fk(q_saved[4 * k : 4 * k + 4])[1])
-        tip_err = max(tip_err, float(np.abs(T[:3, :3] @ (a - b)).max()))
+    tips = tip_report(robot, problem, t, q_sim, q_saved)
     return {
         "time": t,
         "q_sim": q_sim,
         "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
-        "max_tip_drift": tip_err,
         "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
+        **tips,
+        "simulated_until": float(t[-1]),
+        "failed_at": None,
+    }
+
+
+def swing_tips(robot, problem, q: np.ndarray) -> dict[int, np.ndarray]:  # noqa: ANN001
+    """Gripper tips in {O} (m) of the swinging legs: ``{leg: (3, P)}``.
+
+    ``q`` (4 n_legs, P) holds the joint angles of the swinging legs in the problem's order.
+    """
+    spec = problem.leg_on_air
+    pose = PlanarPose(np.array(spec.platform.position), math.radians(spec.platform.yaw_deg))
+    T = pose.matrix()
+    q = np.asarray(q, float).reshape(4 * len(spec.swing), -1)
+    out = {}
+    for k, sw in enumerate(spec.swing):
+        fk = LegKinematics(robot, sw.leg).fk_air.map(q.shape[1])
+        tip = np.array(fk(q[4 * k : 4 * k + 4])[1], float)
+        out[sw.leg] = T[:3, :3] @ tip + T[:3, 3:4]
+    return out
+
+
+def tip_report(  # noqa: ANN001
+    robot, problem, t: np.ndarray, q_sim: np.ndarray, q_saved: np.ndarray
+) -> dict[str, object]:
+    """Where the simulated grippers go against the saved ones, the targets and the surface.
+
+    ``t`` (P,): times, s; ``q_sim``, ``q_saved`` (4 n_legs, P): simulated and saved angles of
+    the swinging legs.
+    Returns (metres, Euclidean distances in {O}): ``max_tip_drift`` (largest distance of a
+    simulated tip from its saved position over the stage), ``final_tip_drift`` (at the end),
+    ``landing_error`` (largest distance of a simulated tip at the end from its problem's target
+    foothold) and ``landing_error_by_leg``, ``min_tip_height`` (lowest simulated tip above the
+    surface z = 0, negative: inside the surface) and ``min_tip_height_time`` (s).
+    """
+    sim = swing_tips(robot, problem, q_sim)
+    saved = swing_tips(robot, problem, q_saved)
+    drift = np.max([np.linalg.norm(sim[leg] - saved[leg], axis=0) for leg in sim], axis=0)
+    landing = {}
+    for sw in problem.leg_on_air.swing:
+        target = np.array([*sw.target, 0.0])
+        landing[sw.leg] = float(np.linalg.norm(sim[sw.leg][:, -1] - target))
+    z = np.min([sim[leg][2] for leg in sim], axis=0)
+    return {
+        "max_tip_drift": float(drift.max()),
+        "final_tip_drift": float(drift[-1]),
+        "landing_error": max(landing.values()),
+        "landing_error_by_leg": {f"leg{k}": v for k, v in landing.items()},
+        "min_tip_height": float(z.min()),
+        "min_tip_height_time": float(np.asarray(t, float)[int(np.argmin(z))]),
     }
 
 
 register_replay("leg_on_air")(simulate_swing)
 
-__all__ = ["FRICTION_MODELS", "explicit_leg_dynamics", "simulate_swing"]
+__all__ = [
+    "FRICTION_MODELS",
+    "explicit_leg_dynamics",
+    "simulate_swing",
+    "swing_tips",
+    "tip_report",
+]

@@ -337,7 +337,11 @@ def simulate_pushing(
       ``max_platform_drift`` (m), ``final_joint_error``, ``final_platform_error``, and the
       independent check on the 6-D weld ``max_closure_residual`` (m, position),
       ``max_closure_orientation_residual`` (the weld's orientation rows) and
-      ``max_closure_rate_residual`` (``|J_c qd|``); ``simulated_until`` (s) and ``failed_at``
+      ``max_closure_rate_residual`` (``|J_c qd|``); ``landing_error`` (m, the simulated platform
+      centre at the end from the problem's target, ``None`` if the simulation stopped early);
+      ``min_point_height`` (m, the lowest of the chain's points -- gripper joints, knees, joints
+      2, hips, platform centre -- above the surface, negative: inside it) and its time;
+      ``simulated_until`` (s) and ``failed_at``
       (s, the start of the segment on which CVODES failed, else ``None``);
     * one-step defects: ``max_defect_joint`` (rad), ``max_defect_platform`` (m),
       ``max_defect_rate`` (rad/s), ``max_defect_time`` (s, start of the worst segment),
@@ -407,6 +411,9 @@ def simulate_pushing(
             for j in range(len(got_a))
         ]
     )
+    pts = np.array([np.array(cc.points(q_sim[:, j]), float) for j in range(len(got_a))])
+    heights = pts[:, 2, :].min(axis=1)  # lowest chain point above the surface at each time
+    target = np.asarray(st.spec.target, float)
     out: dict[str, Any] = {
         "time": t[got_a],
         "q_sim": q_sim,
@@ -415,6 +422,12 @@ def simulate_pushing(
         "max_closure_residual": float(np.linalg.norm(weld[:, :3], axis=1).max()),
         "final_joint_error": float(dj[-1]),
         "final_platform_error": float(dp[-1]),
+        # the simulated platform at the end against the problem's target P(1), m
+        "landing_error": float(np.linalg.norm(P_sim[:, -1] - target))
+        if failed_at is None
+        else None,
+        "min_point_height": float(heights.min()),
+        "min_point_height_time": float(t[got_a[int(np.argmin(heights))]]),
         "simulated_until": float(t[got_a[-1]]),
         "failed_at": failed_at,
         "max_closure_orientation_residual": float(np.abs(weld[:, 3:]).max()),

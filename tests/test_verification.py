@@ -1,0 +1,181 @@
+"""``verify`` checks what a result claims: drift and landing in metres, the surface, the poses
+against the problem, the currents against the voltages, the energies against the CSV, and the
+checksum binding summary and trajectory."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kamambare_ocp.cli import main
+from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_VERIFY_FAILED
+from kamambare_ocp.results import StageResult, verify_result
+from kamambare_ocp.robot import robot_from_dict
+from kamambare_ocp.stages.leg_swing import swing_tips, tip_report
+from kamambare_ocp.verification import (
+    CHECKSUM_KEY,
+    Tolerances,
+    failures,
+    file_checksum,
+    verify_columns,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+PUSH = ROOT / "results" / "pushing_stage"
+SWING = ROOT / "results" / "leg_on_air"
+
+
+def _copy(src: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / src.name
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.png"))
+    return dst
+
+
+def _scale_column(d: Path, name: str, factor: float) -> None:
+    """Multiply one CSV column by ``factor`` in place (the summary is left alone)."""
+    with open(d / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    j = rows[0].index(name)
+    for r in rows[1:]:
+        r[j] = repr(float(r[j]) * factor)
+    with open(d / "trajectory.csv", "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+
+
+def _restamp(d: Path) -> None:
+    """Store the checksum of the (tampered) CSV, as a careful forger would."""
+    s = json.loads((d / "summary.json").read_text())
+    s[CHECKSUM_KEY] = file_checksum(d / "trajectory.csv")
+    (d / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+
+
+def _verify(argv: list[str], capsys) -> tuple[int, dict | None, str]:  # noqa: ANN001
+    code = main(["verify", *argv])
+    out = capsys.readouterr()
+    return code, (json.loads(out.out) if out.out.strip() else None), out.err
+
+
+def test_shipped_pushing_stage_verifies_in_metres(capsys) -> None:  # noqa: ANN001
+    code, rep, err = _verify([str(PUSH)], capsys)
+    assert code == EXIT_OK, err
+    sim = rep["resimulation"]
+    assert 0 < sim["landing_error"] < 1e-3  # platform at P(1), m (Euclidean)
+    assert sim["max_platform_drift"] < 1e-3 and sim["min_point_height"] > 0
+    assert rep["checksum"]["match"] and rep["passed"]
+
+
+def test_voltage_tampered_by_10_percent_fails(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    d = _copy(PUSH, tmp_path)
+    _scale_column(d, "leg1_theta4_voltage", 1.1)
+    _restamp(d)  # even with a matching checksum
+    code, rep, err = _verify([str(d)], capsys)
+    assert code == EXIT_VERIFY_FAILED
+    assert "electrical-equation residual" in err and len(err.strip().splitlines()) == 1
+    assert rep["electrical"]["worst_motor"] == "leg1_theta4"
+
+
+def test_shipped_swing_fails_visibly() -> None:
+    """Replayed open loop, the shipped swing lands 16.9 mm off and inside the wall: it must
+    fail the 1 mm tolerance and the surface check (until the mesh is refined)."""
+    rep = verify_result(SWING)
+    sim = rep["resimulation"]
+    assert sim["landing_error"] == pytest.approx(0.0169, abs=5e-4)
+    assert sim["min_tip_height"] < -1e-3
+    text = " | ".join(rep["failures"])
+    assert "landing error 16.9 mm" in text and "into the surface" in text
+    assert rep["poses"]["end_tip_error_m"] < 1e-6  # the saved motion itself lands
+
+
+@pytest.mark.parametrize("src", [SWING, PUSH], ids=["swing", "pushing"])
+def test_shifted_angles_fail(src: Path) -> None:
+    res = StageResult.load(src)
+    base = verify_columns(res.summary, res.columns, simulate=False)
+    assert base["passed"], base["failures"]
+    cols = dict(res.columns)
+    for k in cols:
+        if "theta" in k and k.split("theta")[1].isdigit():
+            cols[k] = cols[k] + 0.2
+    rep = verify_columns(res.summary, cols, simulate=False)
+    text = " | ".join(rep["failures"])
+    assert not rep["passed"]
+    assert ("start tip error" in text) or ("start platform error" in text), text
+
+
+def test_halved_energies_fail() -> None:
+    res = StageResult.load(SWING)
+    s = json.loads(json.dumps(res.summary))
+    s["energies_J"] = {k: 0.5 * v for k, v in s["energies_J"].items()}
+    rep = verify_columns(s, res.columns, simulate=False)
+    text = " | ".join(rep["failures"])
+    assert "copper energy" in text and "electrical energy" in text
+    # the discretisation uncertainty is reported, and is ~1 % for the swing
+    assert 0.001 < rep["energies"]["copper"]["discretisation_uncertainty"] < 0.05
+
+
+def test_checksum_binds_summary_and_trajectory(tmp_path: Path) -> None:
+    d = _copy(SWING, tmp_path)
+    res = StageResult.load(d)
+    good = verify_columns(
+        res.summary, res.columns, simulate=False, checksum=file_checksum(d / "trajectory.csv")
+    )
+    assert good["checksum"]["match"]
+    _scale_column(d, "leg2_theta1_torque", 1.0 + 1e-12)  # a change no other check sees
+    res = StageResult.load(d)
+    rep = verify_columns(
+        res.summary, res.columns, simulate=False, checksum=file_checksum(d / "trajectory.csv")
+    )
+    assert not rep["checksum"]["match"]
+    assert any("not the trajectory" in f for f in rep["failures"])
+    s = dict(res.summary)
+    s.pop(CHECKSUM_KEY)
+    rep = verify_columns(
+        s, res.columns, simulate=False, checksum=file_checksum(d / "trajectory.csv")
+    )
+    assert any("holds no checksum" in f for f in rep["failures"])
+
+
+def test_penetration_detected_on_a_constructed_case() -> None:
+    """A swing whose simulated end pose is pressed 2 mm into the wall: reported and failed."""
+    res = StageResult.load(SWING)
+    problem = res.problem
+    robot = robot_from_dict(res.summary["robot"])
+    names = [f"leg{s.leg}_theta{j}" for s in problem.leg_on_air.swing for j in range(1, 5)]
+    q = np.array([res.columns[k] for k in names])
+    # move the last pose along the tip's z-gradient until it is 2 mm below the surface
+    q_sim = q.copy()
+    for _ in range(20):
+        z = swing_tips(robot, problem, q_sim[:, -1:])[2][2, 0]
+        eps = 1e-6
+        qp = q_sim[:, -1:].copy()
+        qp[1] += eps
+        dz = (swing_tips(robot, problem, qp)[2][2, 0] - z) / eps
+        q_sim[1, -1] += (-0.002 - z) / dz
+    rep = tip_report(robot, problem, res.columns["time"], q_sim, q)
+    assert rep["min_tip_height"] == pytest.approx(-0.002, abs=1e-6)
+    assert rep["min_tip_height_time"] == pytest.approx(60.0)
+    out = failures(
+        {"resimulation": rep, "checksum": {"match": True}},
+        Tolerances(position_m=1.0, joint_rad=1.0),
+    )
+    assert out == ["the re-simulated gripper goes 2 mm into the surface"]
+
+
+@pytest.mark.parametrize("value", ["nan", "-1", "0", "inf"])
+def test_tolerance_is_validated(value: str, capsys) -> None:  # noqa: ANN001
+    code, _, err = _verify([str(SWING), "--tolerance", value], capsys)
+    assert code == EXIT_BAD_INPUT
+    assert "--tolerance" in err and len(err.strip().splitlines()) == 1
+
+
+def test_non_finite_voltage_fails_without_a_traceback(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    d = _copy(SWING, tmp_path)
+    _scale_column(d, "leg2_theta2_voltage", float("nan"))
+    _restamp(d)
+    code, _, err = _verify([str(d)], capsys)
+    assert code == EXIT_VERIFY_FAILED and "not finite" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
