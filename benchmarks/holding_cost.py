@@ -19,7 +19,7 @@ from scipy.optimize import minimize
 
 from kamambare_ocp.closed_chain import min_norm_split
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.pushing import setup_pushing
+from kamambare_ocp.stages.pushing_setup import setup_pushing
 
 ROOT = Path(__file__).resolve().parents[1]
 

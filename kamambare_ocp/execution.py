@@ -52,12 +52,12 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from pydantic import ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from .errors import InputError
 from .motor import JointDrive
 from .robot import Robot
-from .spec import Problem, _Spec, read_yaml
+from .spec import Problem, read_yaml
 from .transcription import make_grid
 
 #: smoothing width of the friction sign in the executed plant, rad/s (module docstring)
@@ -68,11 +68,13 @@ CVODES_OPTIONS = {"abstol": 1e-9, "reltol": 1e-8, "max_num_steps": 200000}
 EXECUTION = "execution.json"
 
 
-class _Strict(_Spec):
+class StrictSpec(BaseModel):
+    """A frozen specification that refuses unknown keys and non-finite numbers."""
+
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class Controller(_Strict):
+class Controller(StrictSpec):
     """The controller file (YAML): the cascade's tuning (module docstring); unknown keys refused."""
 
     current_bandwidth_ratio: float = Field(
@@ -698,9 +700,9 @@ def write_json_atomic(data: Any, path: Path) -> Path:
     """``data`` as indented JSON at ``path``, atomically (:func:`replace_atomic`)."""
     import json
 
-    from .results import _jsonable
+    from .results import jsonable
 
-    text = json.dumps(_jsonable(data), indent=2) + "\n"
+    text = json.dumps(jsonable(data), indent=2) + "\n"
     return replace_atomic(path, lambda tmp: Path(tmp).write_text(text), ".json")
 
 

@@ -188,6 +188,12 @@ def _load_trajectory(path: Path) -> dict[str, np.ndarray]:
     return cols
 
 
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy arrays and scalars as lists and Python numbers (non-finite floats as
+    strings), ready for :func:`json.dumps`."""
+    return _jsonable(obj)
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -509,6 +515,8 @@ __all__ = [
     "StageResult",
     "acceptance_failures",
     "build_checked",
+    "format_report",
+    "jsonable",
     "result_directory",
     "column_unit",
     "save_result",

@@ -22,12 +22,12 @@ import numpy as np
 from pydantic import Field, ValidationError
 
 from .errors import InputError
-from .execution import Controller, _Strict, execute_columns
+from .execution import Controller, StrictSpec, execute_columns
 from .robot import Robot, format_validation_error, robot_from_dict
 from .spec import read_yaml
 
 
-class Scenario(_Strict):
+class Scenario(StrictSpec):
     """One perturbed plant (module docstring); the defaults are the nominal model."""
 
     name: str = Field(default="nominal", min_length=1, max_length=80)
@@ -39,7 +39,7 @@ class Scenario(_Strict):
     disturbance_torque: float = Field(default=0.0, ge=-10, le=10, description="N m")
 
 
-class RandomSample(_Strict):
+class RandomSample(StrictSpec):
     """A seeded sample of scenarios, each factor uniform in its range."""
 
     samples: int = Field(ge=1, le=1000)
@@ -51,7 +51,7 @@ class RandomSample(_Strict):
     disturbance_max: float = Field(default=0.01, ge=0, le=10, description="N m")
 
 
-class ScenarioFile(_Strict):
+class ScenarioFile(StrictSpec):
     """A robustness file: explicit scenarios and/or a random sample."""
 
     scenarios: tuple[Scenario, ...] = ()

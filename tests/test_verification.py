@@ -70,13 +70,19 @@ def test_shipped_pushing_stage_verifies_in_metres(capsys) -> None:  # noqa: ANN0
 
 
 def test_voltage_tampered_by_10_percent_fails(tmp_path: Path, capsys) -> None:  # noqa: ANN001
-    d = _copy(PUSH, tmp_path)
-    _scale_column(d, "leg1_theta4_voltage", 1.1)
-    _restamp(d)  # even with a matching checksum
+    """A 10 % change of one saved voltage, even with a matching checksum, is caught by the
+    electrical equation (the swing's replay is fast; it fails the 1 mm tolerance anyway, so
+    the test checks that the tamper adds its own failure)."""
+    d = _copy(SWING, tmp_path)
+    code, before, _ = _verify([str(d)], capsys)
+    assert not any("electrical" in f for f in before["failures"])
+    _scale_column(d, "leg2_theta2_voltage", 1.1)
+    _restamp(d)
     code, rep, err = _verify([str(d)], capsys)
     assert code == EXIT_VERIFY_FAILED
     assert "electrical-equation residual" in err and len(err.strip().splitlines()) == 1
-    assert rep["electrical"]["worst_motor"] == "leg1_theta4"
+    assert rep["electrical"]["worst_motor"] == "leg2_theta2"
+    assert rep["electrical"]["max_residual_v"] > 0.5  # 10 % of up to 11.3 V
 
 
 def test_shipped_swing_fails_visibly() -> None:
