@@ -183,5 +183,5 @@ def test_non_finite_voltage_fails_without_a_traceback(tmp_path: Path, capsys) ->
     _scale_column(d, "leg2_theta2_voltage", float("nan"))
     _restamp(d)
     code, _, err = _verify([str(d)], capsys)
-    assert code == EXIT_VERIFY_FAILED and "not finite" in err
+    assert code == EXIT_VERIFY_FAILED and "non-finite leg2_theta2_voltage" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
