@@ -30,7 +30,7 @@ from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages import make_stage, replay
 from .transcription import Guess, Solution, collocation_errors
-from .verification import CHECKSUM_KEY, Tolerances, file_checksum, verify_columns
+from .verification import CHECKSUM_KEY, Tolerances, file_checksum, flat_report, verify_columns
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -439,7 +439,7 @@ def _accept(result: StageResult, directory: Path, tolerance: float) -> None:
     report = verify_result(directory)
     interrupts.check("the verification")
     reasons = acceptance_failures(report, tolerance)
-    result.summary["verification"] = report
+    result.summary["verification"] = flat_report(report)
     result.summary["acceptance"] = {
         "accepted": not reasons,
         "tolerance_rad": tolerance,

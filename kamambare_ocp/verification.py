@@ -412,8 +412,17 @@ def verify_columns(
     return report
 
 
+def flat_report(report: dict[str, Any]) -> dict[str, Any]:
+    """The report with the re-simulation's figures at the top (``summary.json["verification"]``:
+    ``max_joint_drift``, ``landing_error``, ... beside ``poses``, ``electrical``, ``energies``,
+    ``checksum``, ``failures``, ``passed``, ``tolerances``)."""
+    rest = {k: v for k, v in report.items() if k != "resimulation"}
+    return {**(report.get("resimulation") or {}), **rest}
+
+
 __all__ = [
     "CHECKSUM_KEY",
+    "flat_report",
     "Tolerances",
     "check_electrical",
     "check_energies",
