@@ -401,6 +401,10 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--warm", action="store_true", help="seed points from solved neighbours")
     start.add_argument("--cold", action="store_true", help="every point from its default guess")
     sw.add_argument("--plots", action="store_true", help="figures in every point's directory")
+    sw.add_argument(
+        "--tolerance", type=_finite(0.0), default=0.05, help="max joint drift of a point, rad"
+    )
+    sw.add_argument("--no-verify", action="store_true", help="no re-simulation of the points")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
     v = sub.add_parser(

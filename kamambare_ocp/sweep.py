@@ -40,7 +40,7 @@ import numpy as np
 from .errors import InputError
 from .ocp import strategies
 from .ocp.strategies import MultiStart
-from .results import SUMMARY, StageResult, save_result, solve_problem
+from .results import DEFAULT_TOLERANCE, SUMMARY, StageResult, save_result, solve_problem
 from .spec import Problem
 from .sweep_spec import SweepPoint, load_sweep, points_from_overrides
 from .transcription import Grid, Guess, interpolate_guess
@@ -153,6 +153,7 @@ def solve_point(
     seed_from: str | None = None,
     plots: bool = False,
     sweep: str = "sweep",
+    tolerance: float | None = DEFAULT_TOLERANCE,
 ) -> PointOutcome:
     """Solve one point and render its result directory (runs on a worker; never raises)."""
     t0 = time.perf_counter()
@@ -166,7 +167,7 @@ def solve_point(
         "worker": worker,
     }
     try:
-        result = solve_problem(point.problem, guess=seed)
+        result = solve_problem(point.problem, verify=False, guess=seed)
     except InputError as exc:  # e.g. limits that cannot hold the robot at this point
         return PointOutcome(
             point.index, point.key, "bad_input", False, None, "", error=str(exc), worker=worker
@@ -187,7 +188,7 @@ def solve_point(
         )
     meta["wall_time_s"] = time.perf_counter() - t0
     result.summary["sweep_point"] = meta
-    files, directory = _render(result, plots)
+    files, directory = _render(result, plots, tolerance)
     new_seed = None
     if result.success and result.solution is not None:
         s = result.solution
@@ -207,15 +208,18 @@ def solve_point(
     )
 
 
-def _render(result: StageResult, plots: bool) -> tuple[dict[str, bytes], str]:
-    """The result directory's files, written by :func:`save_result` into a scratch folder."""
+def _render(
+    result: StageResult, plots: bool, tolerance: float | None
+) -> tuple[dict[str, bytes], str]:
+    """The result directory's files, written by :func:`save_result` into a scratch folder (with
+    ``tolerance`` re-simulated and accepted or not, as a single solve: ``<id>.unverified``)."""
     with tempfile.TemporaryDirectory(prefix="kamambare-point-") as tmp:
         render = None
         if plots:
             from .plots import render_result
 
             render = render_result
-        final = save_result(result, tmp, force=True, render=render)
+        final = save_result(result, tmp, force=True, render=render, tolerance=tolerance)
         files = {
             str(p.relative_to(final)): p.read_bytes()
             for p in sorted(final.rglob("*"))
@@ -389,6 +393,11 @@ class SweepRun:
         return sum(1 for r in self.table.rows if not r.get("success"))
 
     @property
+    def unverified(self) -> int:
+        """Converged points whose re-simulation failed the acceptance (``<id>.unverified``)."""
+        return sum(1 for r in self.table.rows if r.get("success") and r.get("accepted") is False)
+
+    @property
     def solves_per_minute(self) -> float:
         return 60.0 * self.solved / self.wall_time_s if self.wall_time_s > 0 else 0.0
 
@@ -454,7 +463,8 @@ def _resumed(
         if p.key not in done:
             continue
         d, summary = done[p.key]
-        name = p.point_id if summary.get("success") else f"{p.point_id}.failed"
+        suffix = d.name[d.name.find(".") :] if "." in d.name else ""
+        name = p.point_id + suffix
         if d.name != name and not (d.parent / name).exists():
             d = d.rename(d.parent / name)  # the same solve at another index of the sweep
         status = str(summary.get("status"))
@@ -475,6 +485,7 @@ def run_points(
     resume: bool = False,
     plots: bool = False,
     progress: bool = False,
+    tolerance: float | None = DEFAULT_TOLERANCE,
 ) -> SweepRun:
     """Solve validated points on ``client``; write each under ``out_dir/points/`` if given.
 
@@ -516,6 +527,7 @@ def run_points(
                     by_index[src].point_id if src is not None else None,
                     plots,
                     sweep,
+                    tolerance,
                     pure=False,
                 )
                 running[fut] = i
@@ -575,6 +587,7 @@ def run_sweep(
     plots: bool = False,
     progress: bool = False,
     workers: int | None = None,
+    tolerance: float | None = DEFAULT_TOLERANCE,
 ) -> Any:
     """Solve ``base_problem`` with each ``{dotted field: value}`` of ``overrides_list``.
 
@@ -595,6 +608,7 @@ def run_sweep(
             resume=resume,
             plots=plots,
             progress=progress,
+            tolerance=tolerance,
         )
     if out is not None:
         write_outputs(Path(out), run, {"name": name, "base_problem": base_problem.name})
@@ -620,6 +634,7 @@ def write_outputs(root: Path, run: SweepRun, info: dict[str, Any]) -> list[Path]
         "resumed": run.resumed,
         "succeeded": len(ok),
         "failed": run.failed,
+        "unverified": run.unverified,
         "workers": run.workers,
         "warm_start": run.warm_start,
         "wall_time_s": run.wall_time_s,
@@ -644,6 +659,7 @@ def run_sweep_file(
     plots: bool = False,
     progress: bool = True,
     warm_start: bool | None = None,
+    tolerance: float | None = DEFAULT_TOLERANCE,
 ) -> tuple[SweepRun, list[Path]]:
     """Run a sweep file (``kamambare-ocp sweep``): validate, solve, write; returns the run."""
     spec, _base, points = load_sweep(path)
@@ -664,6 +680,7 @@ def run_sweep_file(
             resume=resume,
             plots=plots,
             progress=progress,
+            tolerance=tolerance,
         )
     info = {"name": spec.name, "sweep_file": str(path), "base_problem": spec.problem}
     return run, write_outputs(root, run, info)
@@ -759,8 +776,9 @@ def solve_on_cluster(
 
 # ------------------------------------------------------------------------------ command line
 def cli_sweep(args: Any) -> int:
-    """``kamambare-ocp sweep``: 0 if every point converged, 3 if any failed (all in the table)."""
-    from .errors import EXIT_OK, EXIT_SOLVER_FAILED
+    """``kamambare-ocp sweep``: 0 if every point converged and passed the re-simulation, 3 if
+    any did not converge, else 4 if any failed the re-simulation (every point is in the table)."""
+    from .errors import EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED
 
     run, paths = run_sweep_file(
         args.file,
@@ -772,11 +790,12 @@ def cli_sweep(args: Any) -> int:
         plots=args.plots,
         progress=not args.quiet,
         warm_start=True if args.warm else False if args.cold else None,
+        tolerance=None if args.no_verify else args.tolerance,
     )
     n = len(run.table)
     print(
-        f"points         {n}: {n - run.failed} converged, {run.failed} failed "
-        f"({run.solved} solved, {run.resumed} resumed)"
+        f"points         {n}: {n - run.failed} converged, {run.failed} failed, "
+        f"{run.unverified} unverified ({run.solved} solved, {run.resumed} resumed)"
     )
     print(
         f"time           {run.wall_time_s:.1f} s on {run.workers} worker(s), "
@@ -793,6 +812,10 @@ def cli_sweep(args: Any) -> int:
                 file=sys.stderr,
             )
         return EXIT_SOLVER_FAILED
+    if run.unverified:
+        for r in [r for r in run.table.rows if r.get("accepted") is False][:10]:
+            print(f"kamambare-ocp: point {r['point']}: {r.get('acceptance')}", file=sys.stderr)
+        return EXIT_VERIFY_FAILED
     return EXIT_OK
 
 

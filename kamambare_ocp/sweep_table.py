@@ -2,7 +2,9 @@
 
 Columns (SI units, the unit in the name): ``point`` (directory name), ``index``, ``key`` (hash
 of the resolved problem), the varied fields by dotted name, ``status`` (Ipopt's status in words,
-``bad_input``, ``error`` or ``worker_lost``), ``success``, ``source`` (``solved`` in this run or
+``bad_input``, ``error`` or ``worker_lost``), ``success``, ``accepted`` (the re-simulation
+passed the tolerance, as for a single solve; empty without verification) and ``acceptance``
+(why not), ``source`` (``solved`` in this run or
 ``resumed`` from an earlier one), ``error``, ``warm_start_from``, ``iterations``,
 ``construction_time_s``, ``solve_time_s``, ``wall_time_s``, ``objective_J``, ``energy_<term>_J``
 for every energy term, ``peak_current_A`` / ``peak_voltage_V`` (largest |i|, |V| over every motor
@@ -28,7 +30,7 @@ import numpy as np
 
 #: Leading columns, in order (the varied fields follow ``key``).
 LEAD = ("point", "index", "key")
-STATUS = ("status", "success", "source", "error", "warm_start_from")
+STATUS = ("status", "success", "accepted", "source", "error", "warm_start_from")
 
 
 def _peaks(motors: dict[str, Any]) -> dict[str, Any]:
@@ -61,6 +63,10 @@ def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     row.update(_peaks(summary.get("motors") or {}))
     row["max_constraint_violation"] = summary.get("max_constraint_violation")
     row["collocation_error_estimate"] = summary.get("collocation_error_estimate")
+    acc = summary.get("acceptance")
+    if acc:
+        row["accepted"] = acc.get("accepted")
+        row["acceptance"] = "; ".join(acc.get("reasons") or []) or None
     for k, v in (summary.get("verification") or {}).items():
         if isinstance(v, (int, float)) and not isinstance(v, bool) or v is None:
             row[f"verify_{k}"] = v

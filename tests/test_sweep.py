@@ -216,6 +216,11 @@ def test_sweep_matches_one_by_one(client, tmp_path: Path) -> None:  # noqa: ANN0
         cur = max(np.abs(res.columns[c]).max() for c in res.columns if c.endswith("_current"))
         assert row["peak_current_A"] == pytest.approx(cur, rel=1e-12)
         assert res.summary["sweep_point"]["key"] == row["key"]
+        # the acceptance of a single solve: re-simulated from the files, 0.05 rad
+        drift = res.summary["verification"]["max_joint_drift"]
+        assert row["verify_max_joint_drift"] == drift
+        assert row["accepted"] is (drift <= 0.05)
+        assert row["point"].endswith(".unverified") is (drift > 0.05)
     back = SweepTable.read_csv(tmp_path / "cold" / "sweep.csv")
     assert back.fields == cold.fields and back.columns == cold.columns
     np.testing.assert_allclose(back.column("objective_J"), cold.column("objective_J"), rtol=1e-15)
@@ -250,7 +255,7 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     cmd = [sys.executable, "-m", "kamambare_ocp.cli", "sweep", str(sweep), "--out", str(out)]
     addr = client.scheduler.address
     proc = subprocess.Popen(
-        [*cmd, "--scheduler", addr, "--quiet"],
+        [*cmd, "--scheduler", addr, "--tolerance", "10", "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -272,7 +277,18 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     assert main(["sweep", str(sweep), "--out", str(out), "--quiet"]) == EXIT_BAD_INPUT
     assert "--resume" in capsys.readouterr().err
     code = main(
-        ["sweep", str(sweep), "--out", str(out), "--resume", "--scheduler", addr, "--quiet"]
+        [
+            "sweep",
+            str(sweep),
+            "--out",
+            str(out),
+            "--resume",
+            "--scheduler",
+            addr,
+            "--tolerance",
+            "10",
+            "--quiet",
+        ]
     )
     assert code == EXIT_OK
     after = _complete_dirs(points)
@@ -293,7 +309,20 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
         assert abs(index[r["warm_start_from"]] - r["index"]) == 1
     # a second resume computes nothing
     assert (
-        main(["sweep", str(sweep), "--out", str(out), "--resume", "--scheduler", addr, "--quiet"])
+        main(
+            [
+                "sweep",
+                str(sweep),
+                "--out",
+                str(out),
+                "--resume",
+                "--scheduler",
+                addr,
+                "--tolerance",
+                "10",
+                "--quiet",
+            ]
+        )
         == EXIT_OK
     )
     assert "(0 solved, 4 resumed)" in capsys.readouterr().out
@@ -301,7 +330,20 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     # a point added in front: one solve; the others keep their files under their new index
     _sweep_file(tmp_path, [250.0, *RATIOS], name="killed", warm_start=True)
     assert (
-        main(["sweep", str(sweep), "--out", str(out), "--resume", "--scheduler", addr, "--quiet"])
+        main(
+            [
+                "sweep",
+                str(sweep),
+                "--out",
+                str(out),
+                "--resume",
+                "--scheduler",
+                addr,
+                "--tolerance",
+                "10",
+                "--quiet",
+            ]
+        )
         == EXIT_OK
     )
     assert "(1 solved, 4 resumed)" in capsys.readouterr().out
