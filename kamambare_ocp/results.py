@@ -23,6 +23,7 @@ import numpy as np
 
 from . import __version__, atomic, interrupts
 from .errors import InputError, VerificationError
+from .grip import grip_summary
 from .measures import singularity_summary
 from .ocp.stage import Stage
 from .ocp.strategies import MultiStart
@@ -272,6 +273,9 @@ def summarize(
         "robot": ocp.robot.model_dump(mode="json"),
         "units": {k: column_unit(k) for k in columns},
     }
+    grip = grip_summary(ocp.robot.grip, columns)
+    if grip is not None:  # the share of every gripper's envelope used (robot.grip)
+        summary["grip"] = grip
     if "closure_residual" in columns:  # pushing stage: the loop closure at every point, m
         summary["max_closure_residual_m"] = float(np.max(columns["closure_residual"]))
     if baseline and baseline.get("objective"):
@@ -334,12 +338,22 @@ def check_static_limits(ocp: Stage) -> None:
             )
 
 
+def check_static_grip(ocp: Stage) -> None:
+    """Refuse a grip envelope that cannot hold the robot still at the stage's start or end
+    (the stage's ``static_grip_check``, if it has one; :class:`InputError` naming the gripper
+    and the component)."""
+    check = getattr(ocp, "static_grip_check", None)
+    if check is not None:
+        check()
+
+
 def build_checked(problem: Problem) -> tuple[Stage, float]:
     """The problem's OCP and its construction time (s), the limits checked (:class:`InputError`)."""
     t0 = time.perf_counter()
     ocp = make_stage(problem)
     construction = time.perf_counter() - t0
     check_static_limits(ocp)
+    check_static_grip(ocp)
     return ocp, construction
 
 

@@ -133,6 +133,29 @@ class Friction(_Frozen):
     sign_width: Number = Field(gt=0)
 
 
+class Grip(_Frozen):
+    """The holding envelope of one gripper, in its own frame (z along the surface normal, away
+    from the surface; the wrench is the one the surface applies on the gripper at its gripping
+    point A).  Defaults (the paper gives none): docs/assumptions.md, "Gripper envelope".
+
+    Holds when, with ``f_n = f_z`` (> 0 pressed on the surface) and ``s = safety_factor``:
+    ``-f_n <= pull_off / s``; ``|f_t| <= (friction f_n + shear_adhesion) / s``;
+    ``|(m_x, m_y)| <= peel_moment / s``; ``|m_z| <= twist_moment / s``.
+    """
+
+    pull_off: Number = Field(default=100.0, gt=0, description="N, largest pull-off force")
+    friction: Number = Field(default=0.5, ge=0, description="friction coefficient of the shear")
+    shear_adhesion: Number = Field(
+        default=120.0, ge=0, description="N, shear held at zero normal force (claws, adhesion)"
+    )
+    peel_moment: Number = Field(default=50.0, gt=0, description="N m, in-plane (peel) moment")
+    twist_moment: Number = Field(default=25.0, gt=0, description="N m, moment about the normal")
+    safety_factor: Number = Field(default=1.5, ge=1, description="every limit divided by it")
+    enforce: bool = Field(
+        default=True, description="constrain the optimum (false: only report the use)"
+    )
+
+
 class Robot(_Frozen):
     """The whole robot description."""
 
@@ -145,6 +168,7 @@ class Robot(_Frozen):
     surface: Surface
     motor: Motor
     friction: Friction
+    grip: Grip = Grip()
 
     @field_validator("links")
     @classmethod

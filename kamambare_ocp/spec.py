@@ -102,6 +102,25 @@ class Strategy(_Spec):
         return v
 
 
+class Margins(_Spec):
+    """Robustness margins of the optimum (README, "Margins").  The singularity margin stays
+    the top-level ``singularity_margin`` field (docs/decisions.md)."""
+
+    friction_use: Number = Field(
+        default=1.0,
+        gt=0,
+        le=1,
+        description="share of the Coulomb (stiction) cone a standing joint may rely on: stuck "
+        "joints keep |sigma| <= friction_use (Coulomb friction modes only)",
+    )
+    gripper_clearance: Number = Field(
+        default=0.0,
+        ge=0,
+        description="m, least height of a gripper in the air above the surface away from its "
+        "footholds (swing: a flat-top profile in time; pushing stage: the locked legs' grippers)",
+    )
+
+
 class Solver(_Spec):
     """Ipopt settings."""
 
@@ -297,6 +316,7 @@ class Problem(_Spec):
     objective: Objective = "copper"
     limits: Limits
     singularity_margin: Number | None = Field(default=None, ge=0)
+    margins: Margins = Margins()
     solver: Solver = Solver()
     strategy: Strategy = Strategy()
     multistart: MultiStart = MultiStart()
@@ -388,6 +408,7 @@ __all__ = [
     "Horizon",
     "LegOnAir",
     "Limits",
+    "Margins",
     "MultiStart",
     "Objective",
     "PlatformPose",

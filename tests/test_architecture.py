@@ -38,6 +38,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "dynamics",
             "motor",
             "closed_chain",
+            "grip",
             "coupler",
             "stance",
             "paper_example",

@@ -82,3 +82,17 @@ friction:
   coulomb: 0.1              # N m
   viscous: 0.5              # N m s / rad
   sign_width: 1.0e-3        # rad/s, smoothing width of sgn(qdot)
+
+# Gripper holding envelope, in the gripper's own frame (z normal to the surface), per clinging
+# gripper.  ASSUMPTION: the paper gives none; orders of magnitude and sources in
+# docs/assumptions.md ("Gripper envelope").  A constraint at every collocation point of every
+# stage with clinging legs (enforce: false only reports the use); every limit is divided by the
+# safety factor.
+grip:
+  pull_off: 100.0        # N, largest force pulling the gripper off the surface
+  friction: 0.5          # shear limit = friction * normal force + shear_adhesion
+  shear_adhesion: 120.0  # N, shear held at zero normal force (claws / spines / adhesion)
+  peel_moment: 50.0      # N m, in-plane moment |(m_x, m_y)| (peels the gripper off)
+  twist_moment: 25.0     # N m, |m_z| about the surface normal
+  safety_factor: 1.5     # every limit divided by it
+  enforce: true

@@ -28,8 +28,11 @@ def mode_bounds(
     iqd: np.ndarray,
     isg: np.ndarray,
     M: np.ndarray,
+    use: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Variable bounds ``(lbx, ubx)`` (nw P,) with the rates and signs fixed by the modes.
+    """Variable bounds ``(lbx, ubx)`` (nw P,) with the rates and signs fixed by the modes;
+    a stuck joint's sign within ``+-use`` (``margins.friction_use``: the share of the stiction
+    cone the optimum may rely on; a moving joint's sign is the full ``+-1``).
 
     Parameters
     ----------
@@ -41,14 +44,16 @@ def mode_bounds(
         Indices of the rates and of the friction signs within a point's variables (m,) each.
     M
         Modes (m, P) in {-1, 0, 1}.
+    use
+        Share of the stiction cone a stuck joint may use, (0, 1].
     """
     lo = lbx.reshape(shape, order="F").copy()
     hi = ubx.reshape(shape, order="F").copy()
     pos, neg, still = M > 0, M < 0, M == 0
     lo[iqd] = np.where(pos | still, 0.0, lo[iqd])
     hi[iqd] = np.where(neg | still, 0.0, hi[iqd])
-    lo[isg] = np.where(pos, 1.0, -1.0)
-    hi[isg] = np.where(neg, -1.0, 1.0)
+    lo[isg] = np.where(pos, 1.0, np.where(neg, -1.0, -use))
+    hi[isg] = np.where(neg, -1.0, np.where(pos, 1.0, use))
     return lo.ravel("F"), hi.ravel("F")
 
 
@@ -60,12 +65,14 @@ def update_modes(
     isg: np.ndarray,
     qd: np.ndarray,
     sigma: np.ndarray,
+    use: float = 1.0,
 ) -> tuple[np.ndarray, int]:
     """One active-set step on the friction modes from a solution's bound multipliers.
 
     A joint in a moving mode that stands still (``|qd| < STAND_TOL``) and whose fixed friction
     sign or rate bound is pushed towards less friction becomes stuck; a stuck joint on the
-    verge of slipping (``sigma = +-1``) whose rate is pushed in that direction starts moving.
+    verge of slipping (``sigma = +-use``, the share of the stiction cone it may use) whose
+    rate is pushed in that direction starts moving.
     The first point stays stuck (rest).  Returns the new modes (m, P) and the number of changes.
 
     ``lam_x`` (nw P,) are the bound multipliers, ``qd`` and ``sigma`` (m, P) the solution's
@@ -77,8 +84,8 @@ def update_modes(
     M2 = M.copy()
     M2[(M == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
     M2[(M == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
-    M2[(M == 0) & (sigma > 1 - 1e-6) & (lq > MODE_TOL)] = 1
-    M2[(M == 0) & (sigma < -1 + 1e-6) & (lq < -MODE_TOL)] = -1
+    M2[(M == 0) & (sigma > use - 1e-6) & (lq > MODE_TOL)] = 1
+    M2[(M == 0) & (sigma < -use + 1e-6) & (lq < -MODE_TOL)] = -1
     M2[:, 0] = 0
     return M2, int((M2 != M).sum())
 

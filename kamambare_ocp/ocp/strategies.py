@@ -184,6 +184,8 @@ class FrictionModes:
     ``rates``/``signs``: block names of the joint rates and of the friction signs, with the
     rows of each that carry a mode (``rate_rows``, ``sign_rows``, equal length).  ``widen``:
     how many times an infeasible first pattern is retried with widened moving windows.
+    ``use``: the share of the stiction cone a stuck joint may rely on (``margins.friction_use``:
+    stuck joints keep ``|sigma| <= use``).
     """
 
     rates: str
@@ -191,6 +193,7 @@ class FrictionModes:
     rate_rows: Any = None
     sign_rows: Any = None
     widen: int = 2
+    use: float = 1.0
     name: str = "friction_modes"
     modes: np.ndarray | None = None
 
@@ -221,7 +224,7 @@ class FrictionModes:
         iqd, isg = self._idx(ctx)
         shape = (ctx.layout.nw, ctx.nlp.grid.points)
         ctx.nlp.lbx, ctx.nlp.ubx = mode_bounds(
-            ctx.base_lbx, ctx.base_ubx, shape, iqd, isg, self.modes
+            ctx.base_lbx, ctx.base_ubx, shape, iqd, isg, self.modes, self.use
         )
 
     def start(self, ctx: SolveContext, guess: Guess) -> None:
@@ -245,7 +248,7 @@ class FrictionModes:
         iqd, isg = self._idx(ctx)
         qd, sg = self.values(ctx.layout, sol)
         shape = (ctx.layout.nw, ctx.nlp.grid.points)
-        M2, n = update_modes(self.modes, sol.lam_x, shape, iqd, isg, qd, sg)
+        M2, n = update_modes(self.modes, sol.lam_x, shape, iqd, isg, qd, sg, self.use)
         if n:
             self.apply(ctx, M2)
         return {"mode_changes": n} if n else {}

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..coupler import CouplerCoordinates, choose_crank_leg
 from ..errors import InputError
+from ..grip import grip_columns, refuse_envelope
 from ..ocp.registry import register_stage
 from ..ocp.strategies import Continuation, FrictionModes, Plan, Solve, SolveContext, run_plan
 from ..singularity import ROTATED_EULER_FRAME
@@ -27,7 +28,15 @@ from ..spec import Problem
 from ..transcription import CollocationNLP, Guess, Solution, make_grid
 from .common import baseline_report, energy_terms, quadrature_weights, solver_options
 from .pushing_guess import PushingGuess, coulomb_sign
-from .pushing_model import QD_MAX, QDD_MAX, PushingModel, declare_full, declare_minimal
+from .pushing_model import (
+    QD_MAX,
+    QDD_MAX,
+    PushingModel,
+    declare_full,
+    declare_minimal,
+    grip_wrenches,
+    least_grip_use,
+)
 from .pushing_setup import (
     PushingSetup,
     derive_foothold_yaw,
@@ -74,6 +83,12 @@ class PushingStage:
             "joint_acc_max": problem.limits.joint_acc_max or QDD_MAX,
         }
         self.continuation = self._continuation()
+        if problem.margins.friction_use < 1 and self.friction != "coulomb":
+            raise InputError(
+                "margins.friction_use",
+                "needs strategy.friction: coulomb (smooth friction tanh(qd / w) has no "
+                "stiction to limit; docs/decisions.md)",
+            )
         fs = 1.0 if self.continuation else None
         if coupler is not None:
             self.dae, self.boundary, self.layout = declare_minimal(self.model, self.bounds, fs)
@@ -150,9 +165,9 @@ class PushingStage:
         problem only), else one solve."""
         sp = self.problem.strategy
         if self.friction == "coulomb":
-            return Plan(
-                Solve(), [FrictionModes("rate", "friction_sign", widen=sp.widen)], sp.max_rounds
-            )
+            use = self.problem.margins.friction_use
+            modes = FrictionModes("rate", "friction_sign", widen=sp.widen, use=use)
+            return Plan(Solve(), [modes], sp.max_rounds)
         if self.continuation and guess.lam_x is None:
             return Plan(Continuation("friction_scale", self.continuation), [], 1)
         return Plan(Solve(), [], 1)
@@ -193,7 +208,10 @@ class PushingStage:
         P = q.shape[1]
         out = {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
         if self.coupler is not None:
-            out["lambda"] = self.model.constraint_wrench(q, qd, qdd, i)
+            if "wrench" in lay.blocks:  # grip rows: the wrench is a variable
+                out["lambda"] = lay.get(sol, "wrench")
+            else:
+                out["lambda"] = self.model.constraint_wrench(q, qd, qdd, i)
             out["gamma"] = np.zeros((6, P))
             if self.model.pinv:
                 Gm = np.array(self.coupler.velocity_map.map(P)(lay.get(sol, "coordinates")), float)
@@ -213,9 +231,18 @@ class PushingStage:
         rotated surface frame of Fig. 8(b); the surface wrench on each clinging gripper ({O}
         axes, N and N m) and the loop-closure position residual (m)."""
         sp = self.split(sol)
-        return pushing_columns(
+        cols = pushing_columns(
             self.setup, self.grid.t, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"], sp["lambda"]
         )
+        cols.update(grip_columns(self.robot.grip, grip_wrenches(self.model, cols)))
+        return cols
+
+    def static_grip_check(self) -> None:
+        """Refuse a grip envelope that cannot hold the chain still at the start or the end
+        (:class:`InputError` naming the gripper and the component)."""
+        coul = self.friction == "coulomb"
+        for where, q in (("start", self.setup.q_start), ("target", self.setup.q_target)):
+            refuse_envelope(self.robot.grip, least_grip_use(self.model, q, coul), where)
 
     def energies(self, sol: Solution) -> dict[str, float]:
         """Energy terms (J) of the driven motors, the magnetic energy change, the passive

@@ -266,6 +266,8 @@ class PushingGuess:
             qm, qdm, qddm = (np.array(v, float) for v in cp.motion.map(P)(xi, xid, xidd))
             vals.update(coordinates=xi, coordinate_rate=xid, coordinate_acc=xidd)
             vals.update(angle=qm, rate=qdm, acc=qddm)
+            if "wrench" in layout.blocks:  # grip rows: the wrench is a variable
+                vals["wrench"] = sp["lambda"]
             if self.model.pinv:
                 G = [np.array(cp.velocity_map(xi[:, k]), float) for k in range(P)]
                 vals["alpha"] = np.array(

@@ -35,6 +35,7 @@ import casadi as ca
 import numpy as np
 
 from ..coupler import CouplerCoordinates
+from ..grip import envelope_rows, gripper_frame_wrench, least_use_at_rest
 from ..kinematics import LegKinematics
 from ..ocp.builder import Layout, OCPBuilder
 from ..transcription import DAE, Boundary
@@ -72,6 +73,8 @@ class PushingModel:
         self.pinv = setup.spec.torque_split == "pseudo_inverse"
         self.nd = len(setup.driven)
         self.lowest_offset = self._lowest_offset()
+        self.grip = setup.robot.grip
+        self.grip_enforced = self.grip.enforce
         self._wrench_fn: dict[int, ca.Function] = {}
 
     def joint_torques(
@@ -101,9 +104,11 @@ class PushingModel:
         platform plane (on the closure manifold every such point keeps its offset)."""
         rb = self.setup.robot
         offsets = [0.0]
+        self.locked_tip_offsets = []
         for leg, ql in self.setup.locked.items():
             outs = LegKinematics(rb, leg).fk_air(ca.DM(ql))
             offsets += [float(np.array(p_, float).ravel()[2]) for p_ in outs[1:]]
+            self.locked_tip_offsets.append(float(np.array(outs[1], float).ravel()[2]))
         return min(offsets)
 
     def pose_rows(self, b: OCPBuilder, q: Any) -> None:
@@ -114,6 +119,9 @@ class PushingModel:
         st = self.setup
         T_P = st.chain.kinematics(q)[0]
         b.path("clearance", T_P[2, 3] + self.lowest_offset, st.spec.clearance.surface, np.inf, 0.05)
+        gc = st.problem.margins.gripper_clearance
+        if gc > 0 and self.locked_tip_offsets:  # margins: the locked legs' grippers
+            b.path("gripper_clearance", T_P[2, 3] + min(self.locked_tip_offsets), gc, np.inf, 0.05)
         mg = st.problem.singularity_margin
         if mg is not None:
             from ..singularity import clinging_leg_singularity_margin_function
@@ -148,6 +156,80 @@ class PushingModel:
         for k in range(P):
             lam[:, k] = np.linalg.lstsq(J[:, 8 * k : 8 * k + 8].T, r[:, k], rcond=None)[0]
         return lam
+
+
+def gripper_frames(model: PushingModel) -> dict[int, np.ndarray]:
+    """``{leg: R_A}`` (3, 3): each clinging gripper's frame in {O} (its foothold frame)."""
+    cc = model.setup.chain
+    return {cc.root_leg: cc.T_O_G[:3, :3], cc.other_leg: cc.T_O_target[:3, :3]}
+
+
+def declare_grip_rows(
+    model: PushingModel,
+    b: OCPBuilder,
+    q: Any,
+    qd: Any,
+    qdd: Any,
+    tau_j: Any,
+    lam: Any = None,
+) -> None:
+    """The grippers' envelope rows (:mod:`kamambare_ocp.grip`) on both clinging grippers.
+
+    Minimal coordinates (``lam`` None): the cut gripper's wrench ``lambda`` (6, {O} axes, at
+    A) becomes the algebraic block ``wrench`` and the virtual-work rows give way to the full
+    dynamics ``M qdd + b - tau_joint - J_c^T lambda = 0`` (8 rows; their projection on the
+    motion, ``G^T (...)``, is the virtual work), regular where ``J_c`` has rank 6; full
+    coordinates pass their ``wrench`` block.  The root gripper's wrench follows from the
+    tree's base reaction (:meth:`ClosedChain.inverse_dynamics`).  One path block
+    ``leg<l>_grip`` (pull, shear, peel, twist) per gripper.
+    """
+    cc = model.setup.chain
+    if lam is None:
+        lam = b.algebraic(
+            "wrench", [f"lambda_{k}" for k in range(6)], lb=-LAMBDA_MAX, ub=LAMBDA_MAX,
+            scale=LAMBDA_SCALE,
+        )  # fmt: skip
+        b.residual("dynamics", cc.rnea_expr(q, qd, qdd, lam)[0] - tau_j)
+    _, w_root, w_other = cc.inverse_dynamics(q, qd, qdd, lam)
+    frames = gripper_frames(model)
+    for leg, w in ((cc.root_leg, w_root), (cc.other_leg, w_other)):
+        rows, lb, ub, sc = envelope_rows(model.grip, gripper_frame_wrench(frames[leg], w))
+        b.path(f"leg{leg}_grip", rows, lb, ub, sc)
+
+
+def grip_wrenches(model: PushingModel, cols: dict[str, np.ndarray]) -> dict[int, np.ndarray]:
+    """``{leg: (6, P)}``: each clinging gripper's wrench in its own frame, from the saved
+    columns ``leg<l>_wrench_*`` ({O} axes)."""
+    frames = gripper_frames(model)
+    keys = ("fx", "fy", "fz", "mx", "my", "mz")
+    return {
+        leg: gripper_frame_wrench(R, np.array([cols[f"leg{leg}_wrench_{a}"] for a in keys]))
+        for leg, R in frames.items()
+    }
+
+
+def least_grip_use(model: PushingModel, q: np.ndarray, coulomb: bool) -> dict[str, Any]:
+    """The least share of the grip envelope that holds the chain still at ``q`` (8,) within
+    the current and voltage limits (:func:`kamambare_ocp.grip.least_use_at_rest`): torques
+    ``n k_t min(I_max, V_max / R)`` at the driven joints, none at the passive ones; with
+    Coulomb friction also the stiction ``friction_use * c`` at every joint (the gear-mesh loss's
+    share is left out: a conservative check)."""
+    st = model.setup
+    cc, rb, lim = st.chain, st.robot, st.problem.limits
+    m = rb.motor
+    i_max = min(lim.current_max, lim.voltage_max / m.resistance)
+    S = ca.DM(selection_matrix(st.driven)).T
+    nf = 8 if coulomb else 0
+    tau = ca.SX.sym("tau", model.nd + nf)
+    lam = ca.SX.sym("lambda", 6)
+    z = ca.DM.zeros(8)
+    tau_j = S @ tau[: model.nd] + (tau[model.nd :] if nf else 0)
+    res = cc.rnea_expr(ca.DM(q), z, z, lam)[0] - tau_j
+    _, w_root, w_other = cc.inverse_dynamics(ca.DM(q), z, z, lam)
+    balance = ca.Function("grip_balance", [tau, lam], [res, w_root, w_other])
+    stic = st.problem.margins.friction_use * rb.friction.coulomb
+    tmax = np.r_[np.full(model.nd, m.gear_ratio * m.torque_constant * i_max), np.full(nf, stic)]
+    return least_use_at_rest(model.grip, balance, gripper_frames(model), model.nd + nf, tmax)
 
 
 def declare_minimal(
@@ -203,7 +285,10 @@ def declare_minimal(
     b.ode("coordinate_rate", xidd)
     if model.full:
         b.ode("current", V - m.resistance * i - emf)
-    b.residual("virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
+    if model.grip_enforced:  # the wrench as variables, the full dynamics (declare_grip_rows)
+        declare_grip_rows(model, b, q, qd, qdd, tau_j)
+    else:
+        b.residual("virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
     b.residual("angle_map", q - q_m)
     b.residual("rate_map", qd - qd_m, rs)
     b.residual("acc_map", qdd - qdd_m, acs)
@@ -273,6 +358,8 @@ def declare_full(
     if model.full:
         b.ode("current", V - m.resistance * i - emf)
     b.residual("dynamics", cc.rnea_expr(q, qd, qdd, lam)[0] - tau_j)
+    if model.grip_enforced:
+        declare_grip_rows(model, b, q, qd, qdd, tau_j, lam)
     if not model.full:
         b.residual("armature", V - m.resistance * i - emf)
     if model.pinv:
@@ -301,6 +388,10 @@ __all__ = [
     "QD_MAX",
     "QD_SCALE",
     "declare_full",
+    "declare_grip_rows",
     "declare_minimal",
+    "grip_wrenches",
+    "gripper_frames",
+    "least_grip_use",
     "selection_matrix",
 ]

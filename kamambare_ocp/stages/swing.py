@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics import LegDynamics
+from ..errors import InputError
 from ..kinematics import JOINT_NAMES, LegKinematics
 from ..motor import JointDrive
 from ..ocp.builder import Layout, OCPBuilder
@@ -260,6 +261,12 @@ class SwingStage:
         self.robot = self.setup.robot
         sp = problem.strategy
         self.friction = sp.friction or "coulomb"
+        if problem.margins.friction_use < 1 and self.friction != "coulomb":
+            raise InputError(
+                "margins.friction_use",
+                "needs strategy.friction: coulomb (smooth friction tanh(qd / w) has no "
+                "stiction to limit; docs/decisions.md)",
+            )
         self.model = SwingModel(self.setup, problem.electrical_model == "full", self.friction)
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
@@ -313,7 +320,8 @@ class SwingStage:
             ups.append(Screening(self.selection, self._violations))
         if self.friction == "coulomb":
             mi = self.model.moving_index()
-            ups.append(FrictionModes("rate", "friction_sign", None, mi, widen=sp.widen))
+            use = self.problem.margins.friction_use
+            ups.append(FrictionModes("rate", "friction_sign", None, mi, sp.widen, use))
         return Plan(Solve(), ups, sp.max_rounds)
 
     def _violations(self, sol: Solution, selection: Any) -> Any:

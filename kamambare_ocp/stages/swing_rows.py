@@ -1,7 +1,9 @@
 """The swing's candidate path rows and neighbour pairs, and their screening.
 
 Path rows (per swinging leg, at every point): the gripper lifts at least a parabola in time
-of height ``tip_height``; the gripper joint and the knee stay ``surface`` above the surface;
+of height ``tip_height`` and, with ``margins.gripper_clearance`` ``c``, at least the flat-top
+profile ``c (1 - (2 s - 1)^8)`` (``s = t / t_f``: 0 at the footholds, 0.83 c at s = 0.1);
+the gripper joint and the knee stay ``surface`` above the surface;
 the gripper stays in a corridor around its foothold chord and below ``max_height``; the knee,
 gripper joint and tip stay on the outer side of the hip.  With the quasi-static model the
 current limits are path rows; with a ``singularity_margin`` the leg's singularity measure.
@@ -101,6 +103,10 @@ class SwingRows:
         O, Pp = self.points[lm.leg]["O"], self.points[lm.leg]["P"]
         tag = f"leg{lm.leg}"
         self._add(O["tip"][2] - cl.tip_height * 4 * s * (1 - s), 0.0, np.inf, 0.05, f"{tag}_lift")
+        gc = self.model.setup.problem.margins.gripper_clearance
+        if gc > 0:  # margins: a flat-top profile, 0 at the footholds, gc from 10 % of the swing
+            prof = 1 - (2 * s - 1) ** 8
+            self._add(O["tip"][2] - gc * prof, 0.0, np.inf, 0.05, f"{tag}_gripper_clearance")
         for name in ("gripper_joint", "knee"):
             self._add(O[name][2], cl.surface, np.inf, 0.05, f"{tag}_{name}_clearance")
         chord = lm.target - lm.start
