@@ -371,6 +371,11 @@ class ClosedChain:
             ["tau", "wrench_root", "wrench_other"],
         )
 
+    def root_wrench(self, f: ca.SX, n: ca.SX) -> ca.SX:
+        """Surface wrench ``[f; n]`` (6,) on the root gripper at A_r ({O} axes) from the
+        tree's base reaction at G_r (the last two outputs of :meth:`rnea_expr`)."""
+        return self._root_wrench(f, n)
+
     def _root_wrench(self, f: ca.SX, n: ca.SX) -> ca.SX:
         """Surface wrench on the root gripper at A_r from the tree's base reaction at G_r."""
         L5 = self.robot.L["L5"]

@@ -229,6 +229,10 @@ def plot_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - 
         figs["platform.png"] = platform_figure(cols)
     if any("_wrench_" in k for k in cols):
         figs["gripper_wrenches.png"] = wrench_figure(cols)
+    if any(k.endswith("_grip_use") for k in cols):
+        from .plots_grip import grip_figure
+
+        figs["grip.png"] = grip_figure(cols, result.summary)
     out = []
     for name, fig in figs.items():
         name_stage(fig, result.summary)

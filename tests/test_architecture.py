@@ -71,6 +71,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "plots",
             "plots_workspace",
             "plots_singularity",
+            "plots_grip",
             "analysis",
             "notebook",
             "scene",

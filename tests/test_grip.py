@@ -8,6 +8,7 @@ KKT system of closed_chain.py, a different computation from the OCP's residual r
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 import yaml
 
 from kamambare_ocp.cli import main
+from kamambare_ocp.closed_chain import ClosedChain, min_norm_split
 from kamambare_ocp.errors import EXIT_BAD_INPUT, InputError
 from kamambare_ocp.grip import COMPONENTS, envelope_use, gripper_frame_wrench
 from kamambare_ocp.ocp.friction_modes import mode_bounds
@@ -22,6 +24,7 @@ from kamambare_ocp.results import check_static_grip, solve_problem
 from kamambare_ocp.robot import Grip
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
+from kamambare_ocp.stages.swing_grip import swing_base_wrench_values
 
 ROOT = Path(__file__).resolve().parents[1]
 PUSH = ROOT / "problems" / "pushing_stage.yaml"
@@ -173,3 +176,59 @@ def test_friction_use_needs_coulomb_friction() -> None:
     with pytest.raises(InputError) as exc:
         make_stage(p)
     assert exc.value.field == "margins.friction_use"
+
+
+# ------------------------------------------------------------------------------ swing
+def _swing_at_rest(ocp, attr: str) -> dict:  # noqa: ANN001
+    st = ocp.setup
+    q = np.concatenate([getattr(lm, attr) for lm in st.legs])[:, None]
+    z = np.zeros_like(q)
+    return ocp.holding.wrenches(swing_base_wrench_values(ocp.holding, ocp.model, q, z, z))
+
+
+def test_holding_reactions_equal_the_closed_chain_min_norm_split() -> None:
+    """The swing's holding-gripper wrenches (per-leg RNEA and the platform's balance) equal
+    the minimum-norm torque split of the closed chain of the holding legs with the swinging
+    legs locked at their footholds (closed_chain.py: another tree, the KKT of eq. 64)."""
+    ocp = make_stage(load_problem(SWING).with_overrides(horizon={"nodes": 4}))
+    st, hr = ocp.setup, ocp.holding
+    T = st.pose.matrix()
+    for attr in ("q_start", "q_target"):
+        wg = _swing_at_rest(ocp, attr)
+        yaw = {}
+        for leg in hr.legs:
+            R = T[:3, :3] @ hr.R_PA[leg]
+            yaw[leg] = math.atan2(R[1, 0], R[0, 0])
+        locked = {lm.leg: getattr(lm, attr) for lm in st.legs}
+        feet = {leg: np.r_[a, 0.0] for leg, a in st.spec.clinging.items()}
+        cc = ClosedChain(st.robot, feet, locked, yaw)
+        q = cc.configuration(st.clinging_q)
+        assert np.abs(np.array(cc.closure(q), float)).max() < 1e-10
+        M = np.array(cc.mass_matrix(q), float)
+        b = np.array(cc.bias(q, np.zeros(8)), float).ravel()
+        J = np.array(cc.constraint_jacobian(q), float)
+        _, lam, _ = min_norm_split(M, b, J, np.zeros(8), np.zeros(8), np.arange(8))
+        z8 = np.zeros(8)
+        _, w_root, w_other = (
+            np.array(v, float).ravel() for v in cc.inverse_dynamics(q, z8, z8, lam)
+        )
+        for leg, ref in ((cc.root_leg, w_root), (cc.other_leg, w_other)):
+            mine = hr.wrench_O(leg, np.asarray(wg[leg]).reshape(6, 1)).ravel()
+            assert np.abs(mine - ref).max() < 1e-9
+
+
+def test_swing_reports_and_limits_the_holding_grippers() -> None:
+    """Swing N = 8 with the peel moment limited to 1 % above what the legs at rest need (the
+    unconstrained optimum needs 8 % more on the way): the holding grippers' use is in the
+    columns and the summary, the limit holds at every point, and the optimum pays for it
+    (5.0536 J without, tests/data/regression_values)."""
+    p = load_problem(SWING).with_overrides(horizon={"nodes": 8}, solver={"print_level": 0})
+    rest = _swing_at_rest(make_stage(p), "q_start").values()
+    limit = 1.01 * 50.0 * max(envelope_use(Grip(), w)["peel"][0] for w in rest)
+    tight = p.with_overrides(robot={"grip": {"peel_moment": limit, "safety_factor": 1.0}})
+    res = solve_problem(tight, verify=False)
+    assert res.success and res.summary["grip"]["holds"]
+    assert set(res.summary["grip"]["grippers"]) == {"leg1", "leg3"}
+    for k in (1, 3):
+        assert res.columns[f"leg{k}_grip_peel"].max() <= 1 + 1e-6
+    assert res.objective > 5.0536 * (1 + 1e-4)

@@ -27,6 +27,7 @@ from ..spatial import zyz_angles
 from ..spec import Problem
 from ..transcription import CollocationNLP, Guess, Solution, make_grid
 from .common import baseline_report, energy_terms, quadrature_weights, solver_options
+from .pushing_grip import grip_pass
 from .pushing_guess import PushingGuess, coulomb_sign
 from .pushing_model import (
     QD_MAX,
@@ -180,6 +181,8 @@ class PushingStage:
             ctx.interrupted = interrupted
         plan = self.plan(g)
         sol = run_plan(ctx, plan, g)
+        sol = grip_pass(self, sol, self.plan, interrupted)  # the envelope rows if needed
+        plan = getattr(self, "grip_plan", plan)
         if self.friction == "coulomb":
             self.modes = plan.updaters[0].modes
             sol.stats["friction_law_violation"] = self.friction_law_violation(sol)

@@ -74,7 +74,6 @@ class PushingModel:
         self.nd = len(setup.driven)
         self.lowest_offset = self._lowest_offset()
         self.grip = setup.robot.grip
-        self.grip_enforced = self.grip.enforce
         self._wrench_fn: dict[int, ca.Function] = {}
 
     def joint_torques(
@@ -172,6 +171,7 @@ def declare_grip_rows(
     qdd: Any,
     tau_j: Any,
     lam: Any = None,
+    base: tuple[Any, Any] | None = None,
 ) -> None:
     """The grippers' envelope rows (:mod:`kamambare_ocp.grip`) on both clinging grippers.
 
@@ -179,8 +179,9 @@ def declare_grip_rows(
     A) becomes the algebraic block ``wrench`` and the virtual-work rows give way to the full
     dynamics ``M qdd + b - tau_joint - J_c^T lambda = 0`` (8 rows; their projection on the
     motion, ``G^T (...)``, is the virtual work), regular where ``J_c`` has rank 6; full
-    coordinates pass their ``wrench`` block.  The root gripper's wrench follows from the
-    tree's base reaction (:meth:`ClosedChain.inverse_dynamics`).  One path block
+    coordinates pass their ``wrench`` block and the tree's base reaction ``base`` (the last
+    outputs of :meth:`ClosedChain.rnea_expr`, reused).  The root gripper's wrench follows
+    from that base reaction (:meth:`ClosedChain.root_wrench`).  One path block
     ``leg<l>_grip`` (pull, shear, peel, twist) per gripper.
     """
     cc = model.setup.chain
@@ -189,8 +190,11 @@ def declare_grip_rows(
             "wrench", [f"lambda_{k}" for k in range(6)], lb=-LAMBDA_MAX, ub=LAMBDA_MAX,
             scale=LAMBDA_SCALE,
         )  # fmt: skip
-        b.residual("dynamics", cc.rnea_expr(q, qd, qdd, lam)[0] - tau_j)
-    _, w_root, w_other = cc.inverse_dynamics(q, qd, qdd, lam)
+        tau, f_b, n_b = cc.rnea_expr(q, qd, qdd, lam)
+        b.residual("dynamics", tau - tau_j)
+        base = (f_b, n_b)
+    assert base is not None
+    w_root, w_other = cc.root_wrench(*base), lam
     frames = gripper_frames(model)
     for leg, w in ((cc.root_leg, w_root), (cc.other_leg, w_other)):
         rows, lb, ub, sc = envelope_rows(model.grip, gripper_frame_wrench(frames[leg], w))
@@ -233,9 +237,10 @@ def least_grip_use(model: PushingModel, q: np.ndarray, coulomb: bool) -> dict[st
 
 
 def declare_minimal(
-    model: PushingModel, bounds: dict, friction_scale: float | None
+    model: PushingModel, bounds: dict, friction_scale: float | None, grip: bool = False
 ) -> tuple[DAE, Boundary, Layout]:
-    """The minimal-coordinate NLP (module docstring) on a builder."""
+    """The minimal-coordinate NLP (module docstring) on a builder; ``grip``: with the
+    grippers' envelope rows (:func:`declare_grip_rows`)."""
     st, cp, m = model.setup, model.coupler, model.setup.robot.motor
     assert cp is not None
     cc, drv, lim = st.chain, st.drive, st.problem.limits
@@ -285,7 +290,7 @@ def declare_minimal(
     b.ode("coordinate_rate", xidd)
     if model.full:
         b.ode("current", V - m.resistance * i - emf)
-    if model.grip_enforced:  # the wrench as variables, the full dynamics (declare_grip_rows)
+    if grip:  # the wrench as variables, the full dynamics (declare_grip_rows)
         declare_grip_rows(model, b, q, qd, qdd, tau_j)
     else:
         b.residual("virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
@@ -311,9 +316,14 @@ def declare_minimal(
 
 
 def declare_full(
-    model: PushingModel, bounds: dict, friction_scale: float | None, coulomb: bool
+    model: PushingModel,
+    bounds: dict,
+    friction_scale: float | None,
+    coulomb: bool,
+    grip: bool = False,
 ) -> tuple[DAE, Boundary, Layout]:
-    """The full-coordinate NLP (module docstring) on a builder."""
+    """The full-coordinate NLP (module docstring) on a builder; ``grip``: with the grippers'
+    envelope rows (:func:`declare_grip_rows`)."""
     st, m = model.setup, model.setup.robot.motor
     cc, drv, lim = st.chain, st.drive, st.problem.limits
     qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
@@ -357,9 +367,10 @@ def declare_full(
     b.ode("rate", qdd)
     if model.full:
         b.ode("current", V - m.resistance * i - emf)
-    b.residual("dynamics", cc.rnea_expr(q, qd, qdd, lam)[0] - tau_j)
-    if model.grip_enforced:
-        declare_grip_rows(model, b, q, qd, qdd, tau_j, lam)
+    tau_r, f_b, n_b = cc.rnea_expr(q, qd, qdd, lam)
+    b.residual("dynamics", tau_r - tau_j)
+    if grip:
+        declare_grip_rows(model, b, q, qd, qdd, tau_j, lam, (f_b, n_b))
     if not model.full:
         b.residual("armature", V - m.resistance * i - emf)
     if model.pinv:

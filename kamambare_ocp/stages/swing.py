@@ -31,6 +31,7 @@ import numpy as np
 
 from ..dynamics import LegDynamics
 from ..errors import InputError
+from ..grip import grip_columns
 from ..kinematics import JOINT_NAMES, LegKinematics
 from ..motor import JointDrive
 from ..ocp.builder import Layout, OCPBuilder
@@ -47,6 +48,12 @@ from .common import (
     quadrature_weights,
     quintic,
     solver_options,
+)
+from .swing_grip import (
+    HoldingReactions,
+    declare_holding_grip_rows,
+    holding_columns,
+    static_holding_check,
 )
 from .swing_guess import SwingGuess
 from .swing_rows import SwingRows
@@ -226,6 +233,7 @@ def declare_swing(
         b.ode("current", model.V - m.resistance * model.i - st.drive.back_emf(model.qd4))
     b.residual("dynamics", model.dyn_res)
     rows.declare(b, *selection)
+    declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
     b.objective(
         objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4)
     )
@@ -276,6 +284,7 @@ class SwingStage:
             "joint_rate_max": problem.limits.joint_rate_max or QD_MAX,
             "joint_acc_max": problem.limits.joint_acc_max or QDD_MAX,
         }
+        self.holding = HoldingReactions(self.setup) if self.setup.clinging_q else None
         g = self.initial_guess()
         sel = self.rows.screen(g, self.grid) if sp.screening else self.rows.everything()
         self.selection = sel
@@ -401,7 +410,16 @@ class SwingStage:
         for leg, tip in self.tip_positions(sp["q"]).items():
             for a_, row in zip("xyz", tip, strict=True):
                 cols[f"leg{leg}_tip_{a_}"] = row
+        if self.holding is not None:  # the holding grippers' wrenches and envelope use
+            hc = holding_columns(self.holding, self.model, sp)
+            cols.update(hc["columns"])
+            cols.update(grip_columns(self.robot.grip, hc["gripper"]))
         return cols
+
+    def static_grip_check(self) -> None:
+        """Refuse a grip envelope that the holding grippers exceed with the swinging legs at
+        rest at their start or target footholds (:class:`InputError`)."""
+        static_holding_check(self.holding, self.model)
 
     def tip_positions(self, q: np.ndarray) -> dict[int, np.ndarray]:
         """Gripper tips (3, P) in {O} (m) of the swinging legs at the joint angles ``q``."""
