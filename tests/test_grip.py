@@ -76,12 +76,17 @@ def test_envelope_use_closed_form() -> None:
     assert envelope_use(g, np.array([[1.0], [0], [-300.0], [0], [0], [0]]))["shear"][0] == np.inf
 
 
-def test_reported_wrench_equals_closed_chain_forward_dynamics(pushed) -> None:
-    """The wrench of the OCP (an algebraic variable with the full dynamics) equals the reaction
-    of the closed chain's KKT forward dynamics driven by the solution's joint torques."""
-    p = pushed.problem
+@pytest.mark.parametrize("case", ["pushed", "pushed_tight"])
+def test_reported_wrench_equals_closed_chain_forward_dynamics(case, request) -> None:  # noqa: ANN001
+    """The reported wrench equals the reaction of the closed chain's KKT forward dynamics
+    driven by the solution's joint torques: recovered after the solve (default envelope, not
+    reached: no rows) and an algebraic variable of the NLP with the full dynamics (tight)."""
+    res = request.getfixturevalue(case)
+    rounds = [r["strategy"] for r in res.summary["solver_rounds"]]
+    assert any(r.startswith("grip_rows/") for r in rounds) == (case == "pushed_tight")
+    p = res.problem
     ocp = make_stage(p)
-    cols = pushed.columns
+    cols = res.columns
     cc = ocp.setup.chain
     names = ocp.setup.joint_names
     q = np.array([cols[n] for n in names])
@@ -229,6 +234,7 @@ def test_swing_reports_and_limits_the_holding_grippers() -> None:
     res = solve_problem(tight, verify=False)
     assert res.success and res.summary["grip"]["holds"]
     assert set(res.summary["grip"]["grippers"]) == {"leg1", "leg3"}
+    assert any(r["strategy"].startswith("grip_rows/") for r in res.summary["solver_rounds"])
     for k in (1, 3):
         assert res.columns[f"leg{k}_grip_peel"].max() <= 1 + 1e-6
     assert res.objective > 5.0536 * (1 + 1e-4)

@@ -33,6 +33,7 @@ STAGE_FIGURES = (
     "joint_space",
     "joint_torques",
     "gripper_path",
+    "gripper_wrenches",  # the holding legs' grippers
     "currents",
     "voltages",
     "energy",
@@ -294,7 +295,7 @@ def test_notebook_runs_headless(
     compare = figures / f"compare_{RADAU}_vs_{TRAPEZOIDAL}"
     assert sorted(p.stem for p in compare.glob("*.png")) == sorted(COMPARE_FIGURES)
     written = list(figures.rglob("*.png"))
-    assert len(images) == len(written) == 11  # every written figure is also shown inline
+    assert len(images) == len(written) == 12  # every written figure is also shown inline
     for p in written:
         assert p.stat().st_size > 1000 and p.read_bytes()[:8] == PNG_MAGIC
     assert not (figures / "pushing_stage").exists()

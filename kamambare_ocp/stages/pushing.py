@@ -99,15 +99,7 @@ class PushingStage:
         tr = problem.transcription
         self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
         self.guesser = PushingGuess(self.model, self.grid, sp.guess, self.friction == "coulomb")
-        self.nlp = CollocationNLP(
-            self.dae,
-            self.boundary,
-            self.grid,
-            cost_scale=COST_SCALE,
-            solver_options=self._ipopt_options(),
-            parallel=sp.threads,
-            compile=problem.solver.compile,
-        )
+        self.nlp = self.build_nlp()
         self._best: Solution | None = None
         self._last: Solution | None = None
         self.build_time = time.perf_counter() - t0
@@ -120,6 +112,18 @@ class PushingStage:
             return ()
         given = self.problem.strategy.continuation
         return tuple(CONTINUATION if given is None else given)
+
+    def build_nlp(self) -> CollocationNLP:
+        """The collocation NLP of the stage's current ``dae`` and ``boundary``."""
+        return CollocationNLP(
+            self.dae,
+            self.boundary,
+            self.grid,
+            cost_scale=COST_SCALE,
+            solver_options=self._ipopt_options(),
+            parallel=self.problem.strategy.threads,
+            compile=self.problem.solver.compile,
+        )
 
     def _ipopt_options(self) -> dict[str, Any]:
         extra = dict(SOLVE_OPTIONS)

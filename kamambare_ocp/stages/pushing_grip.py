@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..ocp.strategies import SolveContext, run_plan
-from ..transcription import CollocationNLP, Solution
+from ..transcription import Solution
 from .pushing_model import declare_full, declare_minimal
 
 #: relative tolerance of the envelope check of an optimum without the rows
@@ -39,14 +39,7 @@ def build_grip_nlp(stage: Any) -> None:
         coul = stage.friction == "coulomb"
         dae, bnd, lay = declare_full(stage.model, stage.bounds, fs, coul, grip=True)
     stage.dae, stage.boundary, stage.layout = dae, bnd, lay
-    stage.nlp = CollocationNLP(
-        dae,
-        bnd,
-        stage.grid,
-        cost_scale=stage.nlp.cost_scale,
-        solver_options=stage._ipopt_options(),
-        parallel=stage.problem.strategy.threads,
-    )
+    stage.nlp = stage.build_nlp()
     stage.grip_rows = True
 
 

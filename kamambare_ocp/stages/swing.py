@@ -54,6 +54,7 @@ from .swing_grip import (
     declare_holding_grip_rows,
     holding_columns,
     static_holding_check,
+    swing_grip_pass,
 )
 from .swing_guess import SwingGuess
 from .swing_rows import SwingRows
@@ -198,7 +199,11 @@ class SwingModel:
 
 
 def declare_swing(
-    model: SwingModel, rows: SwingRows, selection: tuple[list[int], list[int]], bounds: dict
+    model: SwingModel,
+    rows: SwingRows,
+    selection: tuple[list[int], list[int]],
+    bounds: dict,
+    grip: bool = False,
 ) -> tuple[Any, Any, Layout]:
     """The swing's NLP on a builder: blocks ``angle, rate, current`` (states; ``current``
     with the full model), ``acc, friction_sign`` (algebraic; the sign with Coulomb friction),
@@ -233,7 +238,8 @@ def declare_swing(
         b.ode("current", model.V - m.resistance * model.i - st.drive.back_emf(model.qd4))
     b.residual("dynamics", model.dyn_res)
     rows.declare(b, *selection)
-    declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
+    if grip:
+        declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
     b.objective(
         objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4)
     )
@@ -285,6 +291,7 @@ class SwingStage:
             "joint_acc_max": problem.limits.joint_acc_max or QDD_MAX,
         }
         self.holding = HoldingReactions(self.setup) if self.setup.clinging_q else None
+        self.grip_rows = False  # the holding grippers' rows, added when needed (swing_grip)
         g = self.initial_guess()
         sel = self.rows.screen(g, self.grid) if sp.screening else self.rows.everything()
         self.selection = sel
@@ -294,7 +301,7 @@ class SwingStage:
     def _build(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
         self.selection = selection
         self.dae, self.boundary, self.layout = declare_swing(
-            self.model, self.rows, selection, self.bounds
+            self.model, self.rows, selection, self.bounds, self.grip_rows
         )
         opts = solver_options(self.problem, SOLVE_OPTIONS)
         return CollocationNLP(
@@ -333,6 +340,11 @@ class SwingStage:
             ups.append(FrictionModes("rate", "friction_sign", None, mi, sp.widen, use))
         return Plan(Solve(), ups, sp.max_rounds)
 
+    def build_nlp(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
+        """The NLP with the selected rows (and the holding grippers' rows when
+        ``grip_rows``)."""
+        return self._build(selection)
+
     def _violations(self, sol: Solution, selection: Any) -> Any:
         rows, pairs = selection
         bad_rows, bad_pairs = self.rows.violations(self.split(sol), self.grid)
@@ -346,6 +358,7 @@ class SwingStage:
             ctx.interrupted = interrupted
         sol = run_plan(ctx, self.plan(), g)
         self.nlp = ctx.nlp
+        sol = swing_grip_pass(self, sol, interrupted)  # the holding grippers' rows if needed
         sol.stats["friction"] = self.friction
         sol.stats["friction_law_violation"] = self.friction_law_violation(sol)
         return sol

@@ -30,6 +30,7 @@ import numpy as np
 from ..dynamics import LegDynamics, rnea
 from ..grip import envelope_rows, envelope_use, refuse_envelope
 from ..kinematics import LegKinematics
+from ..ocp.strategies import SolveContext, run_plan
 
 WRENCH_KEYS = ("fx", "fy", "fz", "mx", "my", "mz")
 
@@ -154,6 +155,35 @@ def swing_base_wrench_values(
     return np.array(f.map(q.shape[1])(q, qd, qdd), float)
 
 
+def swing_grip_pass(stage: Any, sol: Any, interrupted: Any = None) -> Any:
+    """Verify a swing's optimum against the holding grippers' envelope; if it leaves it,
+    rebuild the NLP with the rows (``stage.grip_rows``) and solve again with the stage's plan
+    from its initial guess.  Without the rows the NLP is about 1.5 times faster per
+    iteration (N = 30: 4.7 s against 7.3 s); an optimum that keeps within the envelope is
+    also the optimum with the rows.  The rounds of both passes are in ``stats["rounds"]``."""
+    hr = stage.holding
+    if hr is None or not hr.grip.enforce or stage.grip_rows or not sol.success:
+        return sol
+    cols = stage.columns(sol)
+    worst = max(float(v.max()) for k, v in cols.items() if k.endswith("_grip_use"))
+    if worst <= (1 + 1e-6) / hr.grip.safety_factor:
+        return sol
+    first = list(sol.stats.get("rounds", []))
+    stage.grip_rows = True
+    stage.nlp = stage.build_nlp(stage.selection)
+    g0 = stage.initial_guess()
+    ctx = SolveContext(stage.nlp, stage.layout, rebuild=stage.build_nlp)
+    if interrupted is not None:
+        ctx.interrupted = interrupted
+    sol2 = run_plan(ctx, stage.plan(), g0)
+    stage.nlp = ctx.nlp
+    sol2.stats["rounds"] = first + [
+        {**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]
+    ]
+    sol2.stats["grip_use_without_rows"] = worst
+    return sol2
+
+
 def static_holding_check(hr: HoldingReactions | None, model: Any) -> None:
     """Refuse an envelope that the holding grippers exceed with the swinging legs at rest at
     their start or target footholds (InputError naming the gripper and the component)."""
@@ -180,5 +210,6 @@ __all__ = [
     "declare_holding_grip_rows",
     "holding_columns",
     "static_holding_check",
+    "swing_grip_pass",
     "swing_base_wrench_values",
 ]
