@@ -13,7 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import InputError
 from .strict import Integer, IntKey, Number, load_yaml
@@ -151,7 +159,7 @@ class Grip(_Frozen):
     peel_moment: Number = Field(default=50.0, gt=0, description="N m, in-plane (peel) moment")
     twist_moment: Number = Field(default=25.0, gt=0, description="N m, moment about the normal")
     safety_factor: Number = Field(default=1.5, ge=1, description="every limit divided by it")
-    enforce: bool = Field(
+    enforce: StrictBool = Field(
         default=True, description="constrain the optimum (false: only report the use)"
     )
 
