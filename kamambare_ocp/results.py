@@ -261,8 +261,11 @@ def summarize(
         "transcription": {
             "method": ocp.grid.method,
             "degree": ocp.grid.degree,
-            "intervals": ocp.grid.intervals,
-            "points": ocp.grid.points,
+            "intervals": sol.grid.intervals,
+            "points": sol.grid.points,
+            "uniform": sol.grid.uniform,
+            # the interval boundaries (s): the mesh the solution lives on
+            "boundaries_s": [float(v) for v in sol.grid.boundaries],
         },
         "resolved": ocp.resolved(),
         "verification": verification,
@@ -357,6 +360,36 @@ def build_checked(problem: Problem) -> tuple[Stage, float]:
     return ocp, construction
 
 
+def _refine_mesh(
+    problem: Problem, ocp: Stage, sol: Solution, say: Callable[[str], None]
+) -> tuple[Stage, Solution, dict[str, Any]]:
+    """Refine the mesh from the first solve until ``transcription.mesh_tolerance`` holds
+    (:func:`kamambare_ocp.mesh.refine_solve`); the final OCP, its solution and the record."""
+    from .mesh import refine_solve
+
+    tr = problem.transcription
+
+    def on_mesh(mesh: np.ndarray) -> Stage:
+        fractions = [float(v) for v in mesh]
+        return make_stage(
+            problem.with_overrides(
+                horizon={"nodes": len(mesh) - 1}, transcription={"mesh": fractions}
+            )
+        )
+
+    res = refine_solve(
+        on_mesh,
+        ocp.grid.mesh,
+        float(tr.mesh_tolerance),
+        max_intervals=tr.max_intervals,
+        measure=tr.mesh_error,
+        first=(ocp, sol),
+        log=say,
+    )
+    say(f"mesh refinement: {res.reason}, {res.solution.grid.intervals} intervals")
+    return res.nlp, res.solution, {**res.as_dict(), "tolerance": tr.mesh_tolerance}
+
+
 def solve_problem(
     problem: Problem,
     *,
@@ -382,6 +415,9 @@ def solve_problem(
         guess = guess(ocp)
     sol = ocp.solve(guess)
     say(f"solve: {sol.status}, {sol.iterations} iterations, objective {sol.objective:.6g} J")
+    refinement = None
+    if problem.transcription.mesh_tolerance is not None and sol.success:
+        ocp, sol, refinement = _refine_mesh(problem, ocp, sol, say)
     ms = problem.multistart
     multistart = None
     if ms.runs > 0:
@@ -404,6 +440,8 @@ def solve_problem(
         multistart=multistart,
         construction_time=construction,
     )
+    # the rounds of the mesh refinement (transcription.mesh_tolerance), None when off
+    summary["mesh_refinement"] = refinement
     try:
         summary["singularity"] = singularity_summary(summary, columns)
     except Exception as exc:  # noqa: BLE001 - a report, never a reason to lose a solve

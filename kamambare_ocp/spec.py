@@ -49,6 +49,37 @@ class Transcription(_Spec):
     degree: Integer = Field(
         default=3, ge=1, le=9, description="collocation points per interval (radau)"
     )
+    mesh: tuple[float, ...] | None = Field(
+        default=None,
+        description="interval boundaries as fractions of the duration, from 0 to 1, "
+        "horizon.nodes + 1 of them (None: equal intervals)",
+    )
+    mesh_tolerance: float | None = Field(
+        default=None,
+        gt=0,
+        description="refine the mesh (kamambare_ocp.mesh) until every interval's collocation "
+        "error estimate is at most this; None: no refinement",
+    )
+    max_intervals: int = Field(
+        default=400, ge=2, le=5000, description="bound on the refined mesh's intervals"
+    )
+    mesh_error: Literal["ode", "all"] = Field(
+        default="ode",
+        description="what mesh_tolerance bounds: 'ode', the ODE part of the collocation error "
+        "estimate (the local state error), or 'all', with the algebraic part (which stays O(1) "
+        "where a friction mode switches inside an interval)",
+    )
+
+    @field_validator("mesh")
+    @classmethod
+    def _mesh(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+        if v is None:
+            return v
+        if len(v) < 2 or abs(v[0]) > 1e-12 or abs(v[-1] - 1.0) > 1e-12:
+            raise ValueError("the interval boundaries must run from 0 to 1")
+        if any(b <= a for a, b in zip(v[:-1], v[1:], strict=True)):
+            raise ValueError("the interval boundaries must increase strictly")
+        return v
 
 
 class Limits(_Spec):
@@ -336,6 +367,12 @@ class Problem(_Spec):
             raise ValueError("stage leg_on_air needs a leg_on_air section")
         if self.stage == "pushing_stage" and self.pushing_stage is None:
             raise ValueError("stage pushing_stage needs a pushing_stage section")
+        mesh = self.transcription.mesh
+        if mesh is not None and len(mesh) != self.horizon.nodes + 1:
+            raise ValueError(
+                f"transcription.mesh has {len(mesh)} boundaries, horizon.nodes = "
+                f"{self.horizon.nodes} intervals need {self.horizon.nodes + 1}"
+            )
         return self
 
     def resolved_robot(self) -> Robot:

@@ -165,6 +165,44 @@ class Grid:
         """Indices of the interval boundaries (N + 1 nodes)."""
         return np.arange(0, self.points, self.per_interval)
 
+    @property
+    def boundaries(self) -> np.ndarray:
+        """(N + 1,) interval boundaries, s (the node times)."""
+        return self.t[self.node_indices]
+
+    @property
+    def uniform(self) -> bool:
+        """Whether all intervals have the length ``duration / N`` (to 1e-9 relative)."""
+        h = np.diff(self.boundaries)
+        return bool(np.allclose(h, self.duration / self.intervals, rtol=1e-9, atol=0.0))
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(N,) interval lengths ``h_k``, s (exactly ``duration / N`` on a uniform grid)."""
+        if self.uniform:
+            return np.full(self.intervals, self.duration / self.intervals)
+        return np.diff(self.boundaries)
+
+    @property
+    def mesh(self) -> np.ndarray:
+        """(N + 1,) interval boundaries as fractions of the duration (0 ... 1)."""
+        return self.boundaries / self.duration
+
+    def times(self, s: np.ndarray) -> np.ndarray:
+        """(N, len(s)) times (s) of the fractions ``s`` of every interval."""
+        return _interval_times(self.intervals, self.duration, self.mesh, np.asarray(s, float))
+
+
+def _interval_times(N: int, duration: float, mesh: np.ndarray | None, s: np.ndarray) -> np.ndarray:
+    """(N, len(s)) times of the fractions ``s`` of every interval; ``mesh`` (N + 1,) boundary
+    fractions, None or uniform: ``(k + s) duration / N`` (the uniform grid's exact times)."""
+    k = np.arange(N)[:, None]
+    h = duration / N
+    if mesh is None or np.allclose(np.diff(mesh) * N, 1.0, rtol=1e-9, atol=0.0):
+        return (k + s[None, :]) * h
+    b = np.asarray(mesh, float) * duration
+    return b[:-1, None] + s[None, :] * np.diff(b)[:, None]
+
 
 def _lagrange_diff_matrix(tau: np.ndarray) -> np.ndarray:
     """``D[i, j] = l_j'(tau_i)`` for the Lagrange basis on ``tau``."""
@@ -190,8 +228,26 @@ def lagrange_basis(tau: np.ndarray, s: np.ndarray) -> np.ndarray:
     return B
 
 
-def make_grid(method: str, degree: int, intervals: int, duration: float) -> Grid:
-    """Point layout of a scheme over ``[0, duration]`` with ``intervals`` equal intervals."""
+def _check_mesh(mesh: Any, intervals: int) -> np.ndarray:
+    """``mesh`` as (N + 1,) boundary fractions from 0 to 1, strictly increasing."""
+    b = np.asarray(mesh, float)
+    if b.ndim != 1 or len(b) != intervals + 1:
+        raise InputError("transcription.mesh", f"needs {intervals + 1} interval boundaries")
+    if not np.all(np.isfinite(b)) or abs(b[0]) > 1e-12 or abs(b[-1] - 1) > 1e-12:
+        raise InputError("transcription.mesh", "the boundaries must run from 0 to 1")
+    if np.any(np.diff(b) <= 0):
+        raise InputError("transcription.mesh", "the boundaries must increase strictly")
+    b = b.copy()
+    b[0], b[-1] = 0.0, 1.0
+    return b
+
+
+def make_grid(method: str, degree: int, intervals: int, duration: float, mesh: Any = None) -> Grid:
+    """Point layout of a scheme over ``[0, duration]`` with ``intervals`` intervals.
+
+    ``mesh``: (N + 1,) interval boundaries as fractions of the duration, from 0 to 1 (None:
+    equal intervals).
+    """
     if method == "radau":
         tau = np.r_[0.0, np.array(ca.collocation_points(degree, "radau"))]
     elif method == "hermite_simpson":
@@ -202,15 +258,34 @@ def make_grid(method: str, degree: int, intervals: int, duration: float) -> Grid
         degree = 1
     else:
         raise InputError("transcription.method", f"unknown scheme {method!r}")
-    h = duration / intervals
     m = len(tau) - 1
-    t = [0.0]
-    owner = [0]
-    for k in range(intervals):
-        for j in range(1, m + 1):
-            t.append((k + tau[j]) * h)
-            owner.append(k)
-    return Grid(method, degree, intervals, duration, tau, np.array(t), np.array(owner))
+    b = None if mesh is None else _check_mesh(mesh, intervals)
+    t = np.r_[0.0, _interval_times(intervals, duration, b, tau[1:]).ravel()]
+    if b is not None:
+        t[m::m] = b[1:] * duration  # the nodes exactly at the boundaries
+    owner = np.r_[0, np.repeat(np.arange(intervals), m)]
+    return Grid(method, degree, intervals, duration, tau, t, owner)
+
+
+def grid_from_times(method: str, degree: int, t: np.ndarray, tol: float = 1e-9) -> Grid:
+    """The grid of a scheme whose point times are ``t`` (P,), e.g. a saved time column.
+
+    The interval boundaries are the node times; raises ``ValueError`` if ``t`` is not such a
+    grid (wrong number of points, or interior points off the scheme's fractions by more than
+    ``tol`` times the duration).
+    """
+    t = np.asarray(t, float)
+    m = len(make_grid(method, degree, 1, 1.0).tau) - 1
+    if t.ndim != 1 or len(t) < m + 1 or (len(t) - 1) % m or t[0] != 0.0 or t[-1] <= 0:
+        raise ValueError(f"{len(t)} times are not a {method} grid from t = 0")
+    N = (len(t) - 1) // m
+    duration = float(t[-1])
+    mesh = t[::m] / duration
+    uniform = np.allclose(np.diff(mesh) * N, 1.0, rtol=1e-9, atol=0.0)
+    g = make_grid(method, degree, N, duration, None if uniform else mesh)
+    if np.abs(g.t - t).max() > tol * duration:
+        raise ValueError(f"the times are not a {method} (degree {degree}) collocation grid")
+    return g
 
 
 def _scheme_triplets(
@@ -220,7 +295,7 @@ def _scheme_triplets(
     ``= E*(X @ Dx) - F @ Df``) and the quadrature weights ``w`` (P,)."""
     P = grid.points
     N = grid.intervals
-    h = grid.duration / N
+    h = grid.lengths  # (N,) interval lengths
     tau = grid.tau
     m = grid.per_interval
     k = np.arange(N)
@@ -242,8 +317,8 @@ def _scheme_triplets(
         val = np.broadcast_to(D[1:, :][None], (N, m, m + 1)).ravel()
         dx = (pt, col, val)
         ci = np.arange(N * m)
-        df = ((ci // m) * m + ci % m + 1, ci, np.full(N * m, h))
-        np.add.at(w, (k[:, None] * m + np.arange(m + 1)[None]).ravel(), np.tile(h * B, N))
+        df = ((ci // m) * m + ci % m + 1, ci, h[ci // m])
+        np.add.at(w, (k[:, None] * m + np.arange(m + 1)[None]).ravel(), (h[:, None] * B).ravel())
     elif grid.method == "hermite_simpson":
         a, mid, b = 2 * k, 2 * k + 1, 2 * k + 2
         c1, c2 = 2 * k, 2 * k + 1
@@ -261,22 +336,14 @@ def _scheme_triplets(
         df = (
             np.r_[a, b, a, mid, b],
             np.r_[c1, c1, c2, c2, c2],
-            np.r_[
-                np.full(N, h / 8),
-                np.full(N, -h / 8),
-                np.full(N, h / 6),
-                np.full(N, 4 * h / 6),
-                np.full(N, h / 6),
-            ],
+            np.r_[h / 8, -h / 8, h / 6, 4 * h / 6, h / 6],
         )
-        np.add.at(
-            w, np.r_[a, mid, b], np.r_[np.full(N, h / 6), np.full(N, 4 * h / 6), np.full(N, h / 6)]
-        )
+        np.add.at(w, np.r_[a, mid, b], np.r_[h / 6, 4 * h / 6, h / 6])
     else:  # trapezoidal
         a, b = k, k + 1
         dx = (np.r_[a, b], np.r_[k, k], np.r_[np.full(N, -1.0), np.full(N, 1.0)])
-        df = (np.r_[a, b], np.r_[k, k], np.full(2 * N, h / 2))
-        np.add.at(w, np.r_[a, b], np.full(2 * N, h / 2))
+        df = (np.r_[a, b], np.r_[k, k], np.r_[h / 2, h / 2])
+        np.add.at(w, np.r_[a, b], np.r_[h / 2, h / 2])
     return dx, df, w
 
 
@@ -470,9 +537,12 @@ class CollocationNLP:
         Dx_dm, Df_dm, w_dm = _scheme_matrices(grid)
         dx_t, df_t, wq = _scheme_triplets(grid)
         ncol = Dx_dm.shape[1]
-        h = grid.duration / grid.intervals
         E = np.asarray(dae.mass_diag, float)
-        dscale = np.maximum(E * sx, h * np.asarray(dae.ode_scale, float))
+        # (nx, ncol) row scale of every defect column: max(E x_scale, h_k ode_scale), h_k the
+        # length of the column's interval
+        col_h = grid.lengths[np.arange(ncol) // (ncol // grid.intervals)]
+        ode_sc = np.asarray(dae.ode_scale, float)
+        dscale = np.maximum((E * sx)[:, None], ode_sc[:, None] * col_h[None, :])
         S = grid.t / grid.duration
 
         # ---------------------------------------------------------------- point functions
@@ -565,10 +635,8 @@ class CollocationNLP:
         S_dm = ca.DM(S).T
         F, G, H, _ = mapped(pt_eval, P)(Wm, S_dm, Pm)
         Xs = Wm[:nx, :]
-        lin = ca.DM(E * sx / dscale)
-        defect = ca.repmat(lin, 1, ncol) * (Xs @ Dx_dm) - (F @ Df_dm) / ca.repmat(
-            ca.DM(dscale), 1, ncol
-        )
+        lin = ca.DM((E * sx)[:, None] / dscale)
+        defect = lin * (Xs @ Dx_dm) - (F @ Df_dm) / ca.DM(dscale)
         J = (mapped(pt_cost, P)(Wm, S_dm, Pm) @ w_dm) / cost_scale
         g_parts = [ca.vec(defect), ca.vec(G), ca.vec(H)]
         n_def = nx * ncol
@@ -617,14 +685,14 @@ class CollocationNLP:
             cc[:, None] * nx + rF[None, :],
             pp[:, None] * nw + cF[None, :],
             pp[:, None] * nbJ + eF[None, :],
-            -vals[:, None] / dscale[rF][None, :],
+            -vals[:, None] / dscale[rF[None, :], cc[:, None]],
         )
         pp, cc, vals = dx_t
         a = np.arange(nx)
         asm.add_const(
             cc[:, None] * nx + a[None, :],
             pp[:, None] * nw + a[None, :],
-            vals[:, None] * (E * sx / dscale)[None, :],
+            vals[:, None] * ((E * sx)[None, :] / dscale[a[None, :], cc[:, None]]),
         )
         # algebraic equations and path constraints: one block per point
         for lo, hi, off in ((nx, nx + ng_alg, off_G), (nx + ng_alg, nout, off_H)):
@@ -667,7 +735,7 @@ class CollocationNLP:
         # ---------------------------------------------------------------- Hessian of the Lagrangian
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", ng)
-        lamD = ca.reshape(lam_g[:n_def], nx, ncol) / ca.repmat(ca.DM(dscale), 1, ncol)
+        lamD = ca.reshape(lam_g[:n_def], nx, ncol) / ca.DM(dscale)
         mu_F = -(lamD @ Df_dm.T)
         mu_G = ca.reshape(lam_g[off_G:off_H], ng_alg, P)
         mu_H = ca.reshape(lam_g[off_H:off_N], nh, P)
@@ -876,11 +944,15 @@ def interpolate_guess(sol: Solution | Guess, source: Grid, target: Grid) -> Gues
     through the interval's points (the collocation polynomial for the states); times beyond the
     last interval use the last one.  Multipliers are not carried over.
     """
-    h = source.duration / source.intervals
-    k = np.minimum(
-        (target.t * (source.duration / target.duration) / h).astype(int), source.intervals - 1
-    )
-    s = target.t * (source.duration / target.duration) / h - k
+    ts = target.t * (source.duration / target.duration)
+    if source.uniform:
+        h = source.duration / source.intervals
+        k = np.minimum((ts / h).astype(int), source.intervals - 1)
+        s = ts / h - k
+    else:
+        b, hk = source.boundaries, source.lengths
+        k = np.clip(np.searchsorted(b, ts, side="right") - 1, 0, source.intervals - 1)
+        s = (ts - b[k]) / hk[k]
     out = []
     for arr in (sol.x, sol.z, sol.u):
         res = np.zeros((arr.shape[0], target.points))
@@ -979,7 +1051,7 @@ class CollocationErrors:
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready summary: both maxima, where they occur, the per-interval maxima."""
-        h = self.grid.duration / self.grid.intervals
+        b = self.grid.boundaries
         out: dict[str, Any] = {
             "definition": (
                 "per interval, (int |E x' - f| dt + E |state gap|) / max(E x_scale, h ode_scale)"
@@ -991,7 +1063,7 @@ class CollocationErrors:
             "worst_interval": int(np.argmax(self.per_interval)),
         }
         k = out["worst_interval"]
-        out["worst_interval_time_s"] = [k * h, (k + 1) * h]
+        out["worst_interval_time_s"] = [float(b[k]), float(b[k + 1])]
         for key, arr, names in (
             ("ode", self.ode, self.x_names),
             ("algebraic", self.alg, tuple(f"alg[{j}]" for j in range(self.alg.shape[0]))),
@@ -1069,15 +1141,16 @@ def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationE
     s_chk = (a + (b - a) * (xi[None, :] + 1) / 2).ravel()
     w_chk = ((b - a) * wi[None, :] / 2).ravel()  # sums to 1
     r, res_alg = collocation_residuals(dae, sol, s_chk)
-    h = g.duration / g.intervals
-    dscale = np.maximum(np.asarray(dae.mass_diag, float) * dae.x_scale, h * dae.ode_scale)
-    ode = h * (np.abs(r) @ w_chk) / dscale[:, None]
+    h = g.lengths[None, :]  # (1, N)
+    E_xs = (np.asarray(dae.mass_diag, float) * dae.x_scale)[:, None]
+    dscale = np.maximum(E_xs, np.asarray(dae.ode_scale, float)[:, None] * h)  # (nx, N)
+    ode = h * (np.abs(r) @ w_chk) / dscale
     # stored states the trajectory does not pass through (HS: midpoint, trapezoidal: end)
     N, m = g.intervals, g.per_interval
     x_pts = _trajectory(dae, sol, g.tau)[0].reshape(dae.nx, N, m + 1)
     idx = np.arange(N)[:, None] * m + np.arange(m + 1)[None, :]
     gap = np.abs(x_pts - np.asarray(sol.x, float)[:, idx]).max(axis=2)
-    ode += np.asarray(dae.mass_diag, float)[:, None] * gap / dscale[:, None]
+    ode += np.asarray(dae.mass_diag, float)[:, None] * gap / dscale
     ascale = np.asarray(dae.alg_scale, float)[:, None, None]
     alg = (np.abs(res_alg) / ascale).max(axis=2, initial=0.0)
     return CollocationErrors(g, tuple(dae.x_names), ode, alg)
@@ -1089,7 +1162,8 @@ def _trajectory(
     """The scheme's trajectory of :func:`collocation_errors` at the fractions ``s`` of every
     interval: ``x``, ``E x'``, ``z``, ``u`` (n, N * len(s)), interval-major, and ``t / t_f``."""
     g = sol.grid
-    N, m, h, nc = g.intervals, g.per_interval, g.duration / g.intervals, len(s)
+    N, m, nc = g.intervals, g.per_interval, len(s)
+    h = np.repeat(g.lengths, nc)[None, :]  # (1, N * nc) the interval length of every sample
     nx = dae.nx
     B = _error_bases(g, s)
     E = np.asarray(dae.mass_diag, float)
@@ -1114,7 +1188,7 @@ def _trajectory(
     EXd = E[:, None] * on_intervals(x, B["bdx"]) / h + on_intervals(F_pts, B["bdf"])
     EXd = np.where(diff[:, None], EXd, 0.0)
     Zc, Uc = on_intervals(z, B["bzu"]), on_intervals(u, B["bzu"])
-    Sc = ((np.arange(N)[:, None] + s[None, :]) * h / g.duration).reshape(1, N * nc)
+    Sc = (g.times(s) / g.duration).reshape(1, N * nc)
     return Xc, EXd, Zc, Uc, Sc
 
 
@@ -1170,6 +1244,7 @@ __all__ = [
     "collocation_error",
     "collocation_errors",
     "collocation_residuals",
+    "grid_from_times",
     "interpolate_guess",
     "lagrange_basis",
     "make_grid",

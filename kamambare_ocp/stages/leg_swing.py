@@ -17,7 +17,7 @@ from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spec import Problem
 from ..stance import PlanarPose
-from ..transcription import make_grid
+from ..transcription import grid_from_times
 
 FRICTION_MODELS = ("coulomb", "smooth")
 #: sign smoothing (rad/s) of the re-simulation of a "coulomb" solution (stiction, see
@@ -105,9 +105,7 @@ def simulate_swing(
     i_saved = np.array([columns[f"{k}_current"] for k in names])
     n = len(names)
     tr = problem.transcription
-    grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
-    if grid.points != len(t):
-        raise ValueError(f"{len(t)} saved points, the problem's grid has {grid.points}")
+    grid = grid_from_times(tr.method, tr.degree, t)  # the saved grid (it may be nonuniform)
     tau_pts = grid.tau
     ctrl = tau_pts[1:] if grid.method == "radau" else tau_pts  # nodes of the control polynomial
     nc = len(ctrl)
@@ -136,13 +134,13 @@ def simulate_swing(
         if full
         else np.r_[q_saved[:, 0], qd_saved[:, 0]]
     )
-    h = grid.duration / grid.intervals
+    h = grid.lengths
     X = np.zeros((len(x0), grid.points))
     X[:, 0] = x0
     for k in range(grid.intervals):
         idx = grid.interval_points(k)
         uk = V[:, idx[1:]] if grid.method == "radau" else V[:, idx]
-        r = F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), h])
+        r = F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), h[k]])
         X[:, idx[1:]] = np.array(r["xf"])
     q_sim = X[:n]
     tips = tip_report(robot, problem, t, q_sim, q_saved)

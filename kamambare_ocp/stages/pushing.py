@@ -97,7 +97,9 @@ class PushingStage:
             coul = self.friction == "coulomb"
             self.dae, self.boundary, self.layout = declare_full(self.model, self.bounds, fs, coul)
         tr = problem.transcription
-        self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+        self.grid = make_grid(
+            tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration, tr.mesh
+        )
         self.guesser = PushingGuess(self.model, self.grid, sp.guess, self.friction == "coulomb")
         self.nlp = self.build_nlp()
         self._best: Solution | None = None

@@ -65,7 +65,7 @@ from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
 from ..spec import Problem
-from ..transcription import make_grid
+from ..transcription import grid_from_times
 from .pushing import PushingSetup, setup_pushing
 
 BAUMGARTE = 5.0  # 1/s, simulation only
@@ -221,11 +221,11 @@ def voltage_segments(problem: Problem, t: np.ndarray, V: np.ndarray, kind: str) 
     grid = None
     if kind != "linear":
         tr = problem.transcription
-        g = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
-        if g.points == len(t) and np.allclose(g.t, t, rtol=0, atol=1e-9):
-            grid = g
-        elif kind == "collocation":
-            raise ValueError("the saved time column is not the grid of the problem")
+        try:  # the saved grid (it may be nonuniform)
+            grid = grid_from_times(tr.method, tr.degree, t)
+        except ValueError:
+            if kind == "collocation":
+                raise ValueError("the saved time column is not a collocation grid") from None
     if grid is None:
         n = len(t) - 1
         idx = np.arange(n)
@@ -240,7 +240,7 @@ def voltage_segments(problem: Problem, t: np.ndarray, V: np.ndarray, kind: str) 
     start = np.arange(N) * m
     pts = start[:, None] + np.arange(1, m + 1)[None]
     coeffs = np.stack([V[:, start[k] + ev] @ Vinv.T for k in range(N)])
-    return Segments("collocation", start, pts, tau[1:], np.full(N, grid.duration / N), coeffs)
+    return Segments("collocation", start, pts, tau[1:], grid.lengths, coeffs)
 
 
 def _segment_integrator(f: ca.Function, nx: int, nd: int, seg: Segments) -> ca.Function:

@@ -283,7 +283,9 @@ class SwingStage:
             )
         self.model = SwingModel(self.setup, problem.electrical_model == "full", self.friction)
         tr = problem.transcription
-        self.grid = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
+        self.grid = make_grid(
+            tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration, tr.mesh
+        )
         self.rows = SwingRows(self.model)
         self.guesser = SwingGuess(self.model, self.rows, self.grid, sp.guess)
         self.bounds = {

@@ -1,0 +1,168 @@
+"""Error-controlled mesh refinement (:mod:`kamambare_ocp.mesh`).
+
+* The rule (:func:`refine_mesh`): nothing changes where every estimate is within the
+  tolerance; a bad interval is split into ``ceil((e / (safety tol))^(1/p))`` pieces (2 ...
+  ``max_split``); pairs of tiny neighbours merge; the size bound rations splits, worst first.
+* The loop (:func:`refine_solve`) on an OCP with a fast burst: ``x' = u - x^3``, track a tanh step
+  of width 0.01 s at t = 0.5 s with weight 1e4 (time constant 0.01 s).  From 10 equal
+  intervals the estimate drops below the tolerance; the final mesh is fine at the burst and
+  coarse elsewhere, with fewer intervals than a uniform grid that would need for the same
+  estimate, and its objective agrees with a fine uniform solve.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from kamambare_ocp.mesh import estimate_order, refine_mesh, refine_solve, uniform_mesh
+from kamambare_ocp.transcription import (
+    DAE,
+    Boundary,
+    CollocationNLP,
+    Guess,
+    collocation_errors,
+    make_grid,
+)
+
+TOL = 1e-4
+
+
+def test_rule_split_merge_and_budget() -> None:
+    b = uniform_mesh(6)
+    ok = np.full(6, 0.5 * TOL)
+    same = refine_mesh(b, ok, TOL, 4)
+    np.testing.assert_array_equal(same.mesh, b)
+    e = ok.copy()
+    e[2] = 16 * 0.5 * TOL  # (16)^(1/4) = 2 pieces
+    e[4] = 1e6  # clipped to max_split
+    upd = refine_mesh(b, e, TOL, 4, max_split=4)
+    assert list(upd.pieces) == [1, 1, 2, 1, 4, 1]
+    assert upd.intervals == 10
+    np.testing.assert_allclose(np.diff(upd.mesh)[[2, 3]], 1 / 12)
+    np.testing.assert_allclose(np.diff(upd.mesh)[5:9], 1 / 24)
+    # NaN is split the most; tiny neighbours merge in pairs
+    e = np.array([1e-12, 1e-12, 1e-12, np.nan, 1e-12, 1e-12])
+    upd = refine_mesh(b, e, TOL, 3)
+    assert list(upd.pieces) == [0, 1, 1, 4, 0, 1] and upd.merged == 2
+    np.testing.assert_allclose(upd.mesh, np.r_[0, 2, 3, 3.25, 3.5, 3.75, 4, 6] / 6)
+    # the bound: room for one more interval, the worst one gets it
+    e = ok.copy()
+    e[1], e[3] = 10 * TOL, 100 * TOL
+    upd = refine_mesh(b, e, TOL, 3, max_intervals=7)
+    assert list(upd.pieces) == [1, 1, 1, 2, 1, 1]
+    with pytest.raises(ValueError):
+        refine_mesh(b, ok[:-1], TOL, 3)
+    assert estimate_order("radau", 3) == 3 and estimate_order("trapezoidal", 1) == 2
+
+
+def _burst_dae() -> DAE:
+    x, z, u, s = ca.SX.sym("x", 1), ca.SX.sym("z", 0), ca.SX.sym("u", 1), ca.SX.sym("s")
+    a = [x, z, u, s]
+    r = ca.tanh((s - 0.5) / 0.01)
+    e = np.array([])
+    return DAE(
+        ("x",),
+        (),
+        ("u",),
+        ca.Function("ode", a, [u - x**3]),
+        ca.Function("alg", a, [ca.SX(0, 1)]),
+        ca.Function("path", a, [ca.SX(0, 1)]),
+        ca.Function("cost", a, [1e4 * (x[0] - r) ** 2 + u[0] ** 2]),
+        np.ones(1),
+        np.array([-np.inf]),
+        np.array([np.inf]),
+        e,
+        e,
+        np.array([-np.inf]),
+        np.array([np.inf]),
+        e,
+        e,
+        np.ones(1),
+        e,
+        np.array([100.0]),
+        np.ones(1),
+        e,
+        e,
+    )
+
+
+class _BurstOCP:
+    """The burst OCP on a mesh: ``grid``, ``dae`` and ``solve(guess)`` (what refine_solve
+    needs)."""
+
+    def __init__(self, mesh: np.ndarray) -> None:
+        self.dae = _burst_dae()
+        self.grid = make_grid("radau", 3, len(mesh) - 1, 1.0, mesh)
+        bnd = Boundary(np.array([-1.0]))
+        self.nlp = CollocationNLP(self.dae, bnd, self.grid, solver_options={"tol": 1e-10})
+
+    def solve(self, guess: Guess | None):
+        P = self.grid.points
+        if guess is None:
+            guess = Guess(-np.ones((1, P)), np.zeros((0, P)), np.zeros((1, P)))
+        sol = self.nlp.solve(guess)
+        assert sol.success, sol.status
+        return sol
+
+
+def test_refinement_resolves_a_fast_burst() -> None:
+    res = refine_solve(_BurstOCP, uniform_mesh(10), TOL, max_intervals=150, max_rounds=10)
+    errs = [r.error for r in res.rounds]
+    assert res.converged, (res.reason, errs, [r.intervals for r in res.rounds])
+    assert errs[0] > 100 * TOL and errs[-1] <= TOL
+    assert errs[-1] == pytest.approx(collocation_errors(res.nlp.dae, res.solution).max)
+    g = res.solution.grid
+    h = g.lengths
+    k_min = int(np.argmin(h))
+    assert abs(g.boundaries[k_min] - 0.5) < 0.05  # finest at the burst
+    assert h.max() > 20 * h.min()  # coarse elsewhere
+    # a uniform grid of the same size does not reach the tolerance
+    uni = _BurstOCP(uniform_mesh(g.intervals))
+    assert collocation_errors(uni.dae, uni.solve(None)).max > 10 * TOL
+    # the objective agrees with a fine uniform solve
+    fine = _BurstOCP(uniform_mesh(400)).solve(None)
+    assert res.solution.objective == pytest.approx(fine.objective, rel=1e-5)
+    info = res.as_dict()
+    assert info["converged"] and len(info["rounds"]) == len(res.rounds)
+    assert info["final_mesh"][0] == 0.0 and info["final_mesh"][-1] == 1.0
+
+
+def test_refinement_stops_at_the_bound() -> None:
+    res = refine_solve(_BurstOCP, uniform_mesh(10), 1e-12, max_intervals=24, max_rounds=6)
+    assert not res.converged and "cannot grow" in res.reason
+    assert all(r.intervals <= 24 for r in res.rounds)
+    assert res.solution.grid.intervals <= 24
+
+
+def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) -> None:
+    """``transcription.mesh_tolerance`` in a problem file: solve_problem refines, the summary
+    lists the rounds and the final (nonuniform) interval boundaries, and the saved result
+    re-simulates from its own time column (verify) with the drift of the in-process check."""
+    from pathlib import Path
+
+    from kamambare_ocp.results import StageResult, solve_problem, verify_result
+    from kamambare_ocp.spec import load_problem
+
+    root = Path(__file__).resolve().parents[1]
+    p = load_problem(root / "problems" / "leg_on_air.yaml").with_overrides(
+        horizon={"nodes": 12},
+        solver={"print_level": 0},
+        transcription={"mesh_tolerance": 1e-2, "max_intervals": 20},
+    )
+    res = solve_problem(p)
+    assert res.success
+    mr = res.summary["mesh_refinement"]
+    assert len(mr["rounds"]) >= 2 and mr["rounds"][0]["intervals"] == 12
+    tr = res.summary["transcription"]
+    assert 12 < tr["intervals"] <= 20 and not tr["uniform"]
+    b = np.array(tr["boundaries_s"])
+    assert len(b) == tr["intervals"] + 1 and b[0] == 0.0 and b[-1] == pytest.approx(60.0)
+    np.testing.assert_array_equal(b, res.columns["time"][::3])  # Radau-3: nodes every 3 points
+    assert res.problem.horizon.nodes == tr["intervals"]  # the problem as solved: its mesh
+    res.write(tmp_path)
+    again = verify_result(tmp_path)
+    for k in ("max_joint_drift", "max_tip_drift"):
+        assert again[k] == pytest.approx(res.summary["verification"][k], rel=1e-6, abs=1e-12)
+    assert StageResult.load(tmp_path).summary["mesh_refinement"]["rounds"] == mr["rounds"]
