@@ -179,8 +179,8 @@ class RefinementRound:
 
 @dataclass
 class RefinementResult:
-    """The last solve, its NLP, the rounds, and why the loop stopped (``converged``: the
-    estimate is within the tolerance on every interval)."""
+    """The kept solve (the smallest estimate), its NLP, every round, and why the loop stopped
+    (``converged``: the estimate is within the tolerance on every interval)."""
 
     solution: Solution
     nlp: Any
@@ -240,15 +240,16 @@ def refine_solve(
     Returns
     -------
     RefinementResult
-        The last successful solve (or the first solve if none succeeded) with every round.
-        Stops when the estimate is within ``tol`` (converged), when the mesh does not change
-        (the bound is reached), after ``max_rounds`` solves, or when a re-solve fails (the
-        previous solution is returned).
+        The successful solve with the smallest estimate (the first solve if none succeeded)
+        with every round; the next round always starts from the latest solve.  Stops when the
+        estimate is within ``tol`` (converged), when the mesh does not change (the bound is
+        reached), after ``max_rounds`` solves, or when a re-solve fails.
     """
     say = log or (lambda _msg: None)
     mesh = np.asarray(mesh, float)
     result: RefinementResult | None = None
     merged = 0
+    best = np.inf
     for _ in range(max_rounds):
         t0 = time.perf_counter()
         if first is not None:
@@ -284,7 +285,8 @@ def refine_solve(
         if not sol.success:
             result.reason = f"the solve on {rec.intervals} intervals failed ({sol.status})"
             return result
-        result.solution, result.nlp = sol, nlp
+        if err < best:  # the solution kept: the smallest estimate so far
+            result.solution, result.nlp, best = sol, nlp, err
         if err <= tol:
             result.converged, result.reason = True, f"estimate {err:.2e} <= {tol:g}"
             return result
