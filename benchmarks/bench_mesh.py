@@ -106,7 +106,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--measures", nargs="+", default=["ode"], choices=["ode", "all"])
     ap.add_argument("--max-intervals", type=int, default=400)
     ap.add_argument("--max-rounds", type=int, default=6)
-    ap.add_argument("--uniform", type=int, nargs="+", default=[100])
+    ap.add_argument("--uniform", type=int, nargs="*", default=[100])
+    ap.add_argument(
+        "--reference-copper", type=float, help="J, skip the N = 400 solve (from an earlier run)"
+    )
     args = ap.parse_args(argv)
     base = load_problem(ROOT / "problems" / "leg_on_air.yaml").with_overrides(
         solver={"print_level": 0}
@@ -115,13 +118,16 @@ def main(argv: list[str] | None = None) -> None:
         f"{'case':22s} {'N':>5s} {'solve s':>8s} {'iter':>6s} {'copper J':>10s} {'d %':>8s} "
         f"{'est all':>9s} {'est ode':>9s} {'land mm':>9s} {'drift mm':>9s}  status"
     )
-    t0 = time.perf_counter()
-    ref_ocp = _on_mesh(base)(uniform_mesh(400))
-    ref_sol = ref_ocp.solve(ref_ocp.initial_guess())
-    ref_row = row("uniform 400 (ref)", ref_ocp, ref_sol, time.perf_counter() - t0, 0, None)
-    ref_row["iter"] = ref_sol.iterations
-    ref = ref_row["copper"]
-    show(ref_row)
+    if args.reference_copper is None:
+        t0 = time.perf_counter()
+        ref_ocp = _on_mesh(base)(uniform_mesh(400))
+        ref_sol = ref_ocp.solve(ref_ocp.initial_guess())
+        ref_row = row("uniform 400 (ref)", ref_ocp, ref_sol, time.perf_counter() - t0, 0, None)
+        ref_row["iter"] = ref_sol.iterations
+        ref = ref_row["copper"]
+        show(ref_row)
+    else:
+        ref = args.reference_copper
     for N in args.uniform:
         t0 = time.perf_counter()
         ocp = _on_mesh(base)(uniform_mesh(N))

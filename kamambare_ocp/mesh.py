@@ -76,6 +76,7 @@ def refine_mesh(
     max_split: int = 4,
     safety: float = 0.5,
     merge: float = 0.05,
+    max_length: float = 1.0,
 ) -> MeshUpdate:
     """The next mesh from per-interval error estimates.
 
@@ -98,6 +99,8 @@ def refine_mesh(
     merge
         Merge two neighbours when the merged estimate ``max(e1, e2) 2^p`` is below
         ``merge * tol``.
+    max_length
+        No merged interval longer than this fraction of the duration.
 
     Returns
     -------
@@ -121,7 +124,7 @@ def refine_mesh(
     merged = 0
     j = 0
     while j < N - 1:
-        if tiny[j] and tiny[j + 1]:
+        if tiny[j] and tiny[j + 1] and b[j + 2] - b[j] <= max_length * (1 + 1e-9):
             pieces[j] = 0  # merged into the right neighbour
             merged += 1
             j += 2
@@ -235,7 +238,10 @@ def refine_solve(
         interval -- a friction-mode switch -- keeps the algebraic part O(1) at any h), or a
         function of the :class:`~kamambare_ocp.transcription.CollocationErrors`.
     rule
-        Passed to :func:`refine_mesh` (``max_split``, ``safety``, ``merge``).
+        Passed to :func:`refine_mesh` (``max_split``, ``safety``, ``merge``, ``max_length``;
+        by default no merged interval is longer than the first mesh's longest: a quiet phase
+        is never coarser than it started, so a friction-mode switch that moves into it between
+        rounds does not land in a coarse interval).
 
     Returns
     -------
@@ -247,6 +253,7 @@ def refine_solve(
     """
     say = log or (lambda _msg: None)
     mesh = np.asarray(mesh, float)
+    rule.setdefault("max_length", float(np.diff(mesh).max()))
     result: RefinementResult | None = None
     merged = 0
     best = np.inf

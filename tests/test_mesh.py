@@ -117,7 +117,7 @@ def test_refinement_resolves_a_fast_burst() -> None:
     h = g.lengths
     k_min = int(np.argmin(h))
     assert abs(g.boundaries[k_min] - 0.5) < 0.05  # finest at the burst
-    assert h.max() > 20 * h.min()  # coarse elsewhere
+    assert h.max() > 8 * h.min()  # coarse elsewhere
     # a uniform grid of the same size does not reach the tolerance
     uni = _BurstOCP(uniform_mesh(g.intervals))
     assert collocation_errors(uni.dae, uni.solve(None)).max > 10 * TOL
@@ -149,14 +149,14 @@ def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) ->
     p = load_problem(root / "problems" / "leg_on_air.yaml").with_overrides(
         horizon={"nodes": 12},
         solver={"print_level": 0},
-        transcription={"mesh_tolerance": 1e-2, "max_intervals": 20},
+        transcription={"mesh_tolerance": 1e-2, "max_intervals": 16},
     )
     res = solve_problem(p)
     assert res.success
     mr = res.summary["mesh_refinement"]
     assert len(mr["rounds"]) >= 2 and mr["rounds"][0]["intervals"] == 12
     tr = res.summary["transcription"]
-    assert 12 < tr["intervals"] <= 20 and not tr["uniform"]
+    assert 12 < tr["intervals"] <= 16 and not tr["uniform"]
     b = np.array(tr["boundaries_s"])
     assert len(b) == tr["intervals"] + 1 and b[0] == 0.0 and b[-1] == pytest.approx(60.0)
     np.testing.assert_array_equal(b, res.columns["time"][::3])  # Radau-3: nodes every 3 points
