@@ -45,7 +45,7 @@ from .errors import InputError
 from .kinematics import JOINT_NAMES
 from .robot import Robot, robot_from_dict
 from .spec import Problem, problem_from_dict
-from .transcription import lagrange_basis, make_grid
+from .transcription import grid_from_times, lagrange_basis
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -90,11 +90,13 @@ class Tolerances:
 
 # ------------------------------------------------------------------------------ helpers
 def _grid(problem: Problem, t: np.ndarray):  # noqa: ANN202 - Grid or None
+    """The saved grid, read from the time column (it may be nonuniform); None if it is not a
+    grid of the problem's scheme."""
     tr = problem.transcription
-    g = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
-    if g.points != len(t) or not np.allclose(g.t, t, rtol=0, atol=1e-9):
+    try:
+        return grid_from_times(tr.method, tr.degree, t)
+    except ValueError:
         return None
-    return g
 
 
 def _motor_names(problem: Problem, summary: dict[str, Any]) -> list[str]:
