@@ -162,7 +162,7 @@ def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) ->
     np.testing.assert_array_equal(b, res.columns["time"][::3])  # Radau-3: nodes every 3 points
     assert res.problem.horizon.nodes == tr["intervals"]  # the problem as solved: its mesh
     res.write(tmp_path)
-    again = verify_result(tmp_path)
-    for k in ("max_joint_drift", "max_tip_drift"):
+    again = verify_result(tmp_path)["resimulation"]
+    for k in ("max_joint_drift", "max_tip_drift", "landing_error"):
         assert again[k] == pytest.approx(res.summary["verification"][k], rel=1e-6, abs=1e-12)
     assert StageResult.load(tmp_path).summary["mesh_refinement"]["rounds"] == mr["rounds"]
