@@ -95,15 +95,19 @@ class JointDrive:
         qdd: ca.SX,
         sign: ca.SX | None = None,
         friction_scale: ca.SX | float = 1.0,
+        current_abs: ca.SX | None = None,
     ) -> ca.SX:
         """Torque delivered to the link: ``n k_t i - tau_gear - tau_friction - n^2 J_m qdd``.
 
         ``sign``: the friction sign; ``None`` is the smoothed ``tanh(qd / w)`` of eq. 60, a
         variable ``sigma`` in [-1, 1] the set-valued Coulomb law (friction modes).
         ``friction_scale`` multiplies the Coulomb friction and the gear-mesh loss (a
-        continuation parameter; 1 is the model).
+        continuation parameter; 1 is the model).  ``current_abs``: an exact expression of
+        ``|i|`` for the gear-mesh loss (e.g. ``s i`` with a current-sign mode ``s``, A); None
+        is :func:`smooth_abs`.
         """
-        if sign is None and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
+        plain = sign is None and current_abs is None
+        if plain and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
             return (
                 self.gear_torque(i)
                 - self.gear_loss_torque(i, qd)
@@ -113,7 +117,8 @@ class JointDrive:
         m, f = self.motor, self.friction
         sg = smooth_sign(qd, f.sign_width) if sign is None else sign
         nk = m.gear_ratio * m.torque_constant
-        gear_loss = friction_scale * (1 - m.gear_efficiency) * nk * smooth_abs(i) * sg
+        ia = smooth_abs(i) if current_abs is None else current_abs
+        gear_loss = friction_scale * (1 - m.gear_efficiency) * nk * ia * sg
         return (
             nk * i
             - gear_loss

@@ -6,7 +6,8 @@ the bounds without strategy edits.  A plan is
 * a *start* (:class:`Solve` or :class:`Continuation`): solves from the guess;
 * *updaters* (:class:`FrictionModes`, :class:`Screening`) run in an active-set loop
   (:func:`run_plan`): after each solve every updater may change the problem (bounds, the
-  selected rows); while any did, the NLP is re-solved warm-started.
+  selected rows); while any did, the NLP is re-solved warm-started.  An updater with a
+  ``final(sol)`` method chooses the plan's result (e.g. the best round after a revert).
 
 Continuation and friction-mode rounds change only NLP parameters and bounds: they never build
 an NLP.  Screening adds constraint rows and so rebuilds (through the stage's ``rebuild``).
@@ -376,7 +377,11 @@ def run_plan(ctx: SolveContext, plan: Plan, guess: Guess) -> Solution:
         if not changes and not rebuilt:
             break
         g, opts = warm(sol, duals=not rebuilt)
-        sol = ctx.solve(g, opts, "active_set", mode_changes=changes.get("mode_changes", 0))
+        extra = {k: v for k, v in changes.items() if k != "mode_changes"}
+        sol = ctx.solve(g, opts, "active_set", mode_changes=changes.get("mode_changes", 0), **extra)
+    for u in plan.updaters:
+        if hasattr(u, "final"):
+            sol = u.final(sol)
     rounds = ctx.rounds[first:]
     stats = dict(sol.stats)
     stats["rounds"] = [r.as_dict() for r in rounds]

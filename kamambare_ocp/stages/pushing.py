@@ -20,6 +20,7 @@ import numpy as np
 from ..coupler import CouplerCoordinates, choose_crank_leg
 from ..errors import InputError
 from ..grip import grip_columns, refuse_envelope
+from ..ocp.chain_modes import ChainFrictionModes, FrictionlessSeed
 from ..ocp.registry import register_stage
 from ..ocp.strategies import Continuation, FrictionModes, Plan, Solve, SolveContext, run_plan
 from ..singularity import ROTATED_EULER_FRAME
@@ -68,11 +69,6 @@ class PushingStage:
         sp, st = problem.strategy, self.setup
         self.friction = sp.friction or "smooth"
         self.coordinates = st.spec.coordinates
-        if self.coordinates == "minimal" and self.friction == "coulomb":
-            raise InputError(
-                "strategy.friction",
-                "Coulomb friction modes need pushing_stage.coordinates: full",
-            )
         coupler = None
         if self.coordinates == "minimal":
             leg = choose_crank_leg(st.chain, [st.q_start, st.q_target])
@@ -90,11 +86,13 @@ class PushingStage:
                 "needs strategy.friction: coulomb (smooth friction tanh(qd / w) has no "
                 "stiction to limit; docs/decisions.md)",
             )
-        fs = 1.0 if self.continuation else None
+        coul = self.friction == "coulomb"
+        fs = 1.0 if self.continuation or (coul and coupler is not None) else None
         if coupler is not None:
-            self.dae, self.boundary, self.layout = declare_minimal(self.model, self.bounds, fs)
+            self.dae, self.boundary, self.layout = declare_minimal(
+                self.model, self.bounds, fs, coulomb=coul
+            )
         else:
-            coul = self.friction == "coulomb"
             self.dae, self.boundary, self.layout = declare_full(self.model, self.bounds, fs, coul)
         tr = problem.transcription
         self.grid = make_grid(
@@ -168,9 +166,18 @@ class PushingStage:
         return self.model.joint_torques(i, qd, qdd, sig)
 
     def plan(self, guess: Guess) -> Plan:
-        """Coulomb: friction modes on every joint; smooth: the friction continuation (a cold
-        problem only), else one solve."""
+        """Coulomb: friction modes on every joint (minimal coordinates: the chain's modes and
+        current signs, :class:`.ChainFrictionModes`); smooth: the friction continuation (a
+        cold problem only), else one solve."""
         sp = self.problem.strategy
+        if self.friction == "coulomb" and self.coupler is not None:
+            modes = self.chain_modes()
+            start = (
+                FrictionlessSeed("friction_scale", "current_abs_smoothing", modes)
+                if guess.lam_x is None
+                else Solve()
+            )
+            return Plan(start, [modes], sp.max_rounds)
         if self.friction == "coulomb":
             use = self.problem.margins.friction_use
             modes = FrictionModes("rate", "friction_sign", widen=sp.widen, use=use)
@@ -178,6 +185,33 @@ class PushingStage:
         if self.continuation and guess.lam_x is None:
             return Plan(Continuation("friction_scale", self.continuation), [], 1)
         return Plan(Solve(), [], 1)
+
+    def chain_modes(self) -> ChainFrictionModes:
+        """The friction-mode updater of the minimal coordinates: the four pitch joints tied to
+        the femur-angle rate (``theta2' = xi_0'``, ``theta3' = -xi_0'``), the current signs of
+        the exact ``|i|``."""
+        cp, st = self.coupler, self.setup
+        assert cp is not None
+        tied = {1: (0, 1), 2: (0, -1), 5: (0, 1), 6: (0, -1)}
+        m, f = self.robot.motor, self.robot.friction
+        a = (1 - m.gear_efficiency) * m.gear_ratio * m.torque_constant
+        vmap: dict[int, ca.Function] = {}
+
+        def velocity_map(xi: np.ndarray) -> np.ndarray:
+            P = xi.shape[1]
+            if P not in vmap:
+                vmap[P] = cp.velocity_map.map(P)
+            return np.array(vmap[P](xi), float).reshape(8, P, 2, order="F").transpose(1, 0, 2)
+
+        def weights(sol: Solution) -> np.ndarray:
+            i = self.layout.get(sol, "current")
+            W = np.full((8, i.shape[1]), f.coulomb)
+            W[st.driven] += a * np.abs(i)
+            return W
+
+        blocks = ("coordinate_rate", "rate", "friction_sign", "current", "current_sign")
+        sp = self.problem.strategy
+        return ChainFrictionModes(blocks, tied, velocity_map, weights, widen=sp.widen)
 
     def solve(self, guess: Guess | None = None, interrupted: Any = None) -> Solution:
         """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`)."""
@@ -191,6 +225,7 @@ class PushingStage:
         plan = getattr(self, "grip_plan", plan)
         if self.friction == "coulomb":
             self.modes = plan.updaters[0].modes
+            sol.stats["friction_modes_reverted"] = bool(getattr(plan.updaters[0], "reverted", 0))
             sol.stats["friction_law_violation"] = self.friction_law_violation(sol)
         sol.stats["friction"] = self.friction
         self._last = sol
@@ -205,7 +240,11 @@ class PushingStage:
         if self.friction != "coulomb":
             return 0.0
         lay = self.layout
-        return friction_law_violation(lay.get(sol, "rate"), lay.get(sol, "friction_sign"))
+        v = friction_law_violation(lay.get(sol, "rate"), lay.get(sol, "friction_sign"))
+        if lay.has("current_sign"):  # |i| = s i: s = +-1 and s i >= 0
+            i, s = lay.get(sol, "current"), lay.get(sol, "current_sign")
+            v = max(v, float(np.abs(np.abs(s) - 1).max()), float(np.maximum(-s * i, 0).max()))
+        return v
 
     # ------------------------------------------------------------------ results
     def split(self, sol: Solution) -> dict[str, np.ndarray]:
@@ -222,6 +261,8 @@ class PushingStage:
             else:
                 out["lambda"] = self.model.constraint_wrench(q, qd, qdd, i)
             out["gamma"] = np.zeros((6, P))
+            if self.friction == "coulomb":
+                out["sigma"] = lay.get(sol, "friction_sign")
             if self.model.pinv:
                 Gm = np.array(self.coupler.velocity_map.map(P)(lay.get(sol, "coordinates")), float)
                 al = lay.get(sol, "alpha")

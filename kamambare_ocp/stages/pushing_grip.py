@@ -32,11 +32,12 @@ def within_envelope(stage: Any, sol: Solution) -> tuple[bool, float]:
 
 def build_grip_nlp(stage: Any) -> None:
     """Rebuild the stage's NLP with the envelope rows (``stage.dae, boundary, layout, nlp``)."""
-    fs = 1.0 if stage.continuation else None
+    coul = stage.friction == "coulomb"
     if stage.coupler is not None:
-        dae, bnd, lay = declare_minimal(stage.model, stage.bounds, fs, grip=True)
+        fs = 1.0 if stage.continuation or coul else None
+        dae, bnd, lay = declare_minimal(stage.model, stage.bounds, fs, grip=True, coulomb=coul)
     else:
-        coul = stage.friction == "coulomb"
+        fs = 1.0 if stage.continuation else None
         dae, bnd, lay = declare_full(stage.model, stage.bounds, fs, coul, grip=True)
     stage.dae, stage.boundary, stage.layout = dae, bnd, lay
     stage.nlp = stage.build_nlp()

@@ -268,6 +268,9 @@ class PushingGuess:
             vals.update(angle=qm, rate=qdm, acc=qddm)
             if "wrench" in layout.blocks:  # grip rows: the wrench is a variable
                 vals["wrench"] = sp["lambda"]
+            if sig is not None:
+                vals["friction_sign"] = sig
+                vals["current_sign"] = np.where(sp["i"] < 0, -1.0, 1.0)
             if self.model.pinv:
                 G = [np.array(cp.velocity_map(xi[:, k]), float) for k in range(P)]
                 vals["alpha"] = np.array(

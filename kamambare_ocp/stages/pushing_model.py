@@ -37,6 +37,7 @@ import numpy as np
 from ..coupler import CouplerCoordinates
 from ..grip import envelope_rows, gripper_frame_wrench, least_use_at_rest
 from ..kinematics import LegKinematics
+from ..motor import smooth_abs
 from ..ocp.builder import Layout, OCPBuilder
 from ..transcription import DAE, Boundary
 from .common import objective_integrand
@@ -77,11 +78,19 @@ class PushingModel:
         self._wrench_fn: dict[int, ca.Function] = {}
 
     def joint_torques(
-        self, i: Any, qd: Any, qdd: Any, sig: Any = None, friction_scale: Any = 1.0
+        self,
+        i: Any,
+        qd: Any,
+        qdd: Any,
+        sig: Any = None,
+        friction_scale: Any = 1.0,
+        current_abs: Any = None,
     ) -> Any:
         """Torques the drives deliver to the links (8,): motor torque at the driven joints,
         friction and rotor inertia only at the passive ones (``sig`` (8,): the friction sign
-        variable, else the smoothed sign)."""
+        variable, else the smoothed sign; ``current_abs`` (6,): an expression of ``|i|`` for
+        the gear-mesh loss, e.g. ``s i`` with the current-sign variable ``s``, else |i|
+        smoothed)."""
         st = self.setup
         drv = st.drive
         out = []
@@ -91,7 +100,8 @@ class PushingModel:
                 out.append(drv.passive_torque(qd[k], qdd[k], sg, friction_scale))
                 continue
             r = int(np.where(st.driven == k)[0][0])
-            out.append(drv.link_torque(i[r], qd[k], qdd[k], sg, friction_scale))
+            ia = None if current_abs is None else current_abs[r]
+            out.append(drv.link_torque(i[r], qd[k], qdd[k], sg, friction_scale, ia))
         return ca.vertcat(*out)
 
     def driven(self, v: Any) -> Any:
@@ -237,10 +247,16 @@ def least_grip_use(model: PushingModel, q: np.ndarray, coulomb: bool) -> dict[st
 
 
 def declare_minimal(
-    model: PushingModel, bounds: dict, friction_scale: float | None, grip: bool = False
+    model: PushingModel,
+    bounds: dict,
+    friction_scale: float | None,
+    grip: bool = False,
+    coulomb: bool = False,
 ) -> tuple[DAE, Boundary, Layout]:
     """The minimal-coordinate NLP (module docstring) on a builder; ``grip``: with the
-    grippers' envelope rows (:func:`declare_grip_rows`)."""
+    grippers' envelope rows (:func:`declare_grip_rows`); ``coulomb``: the exact Coulomb law
+    (algebraic ``friction_sign`` (8) and ``current_sign`` (6) blocks, both fixed or bounded
+    per point by the chain's friction modes, :mod:`kamambare_ocp.ocp.chain_modes`)."""
     st, cp, m = model.setup, model.coupler, model.setup.robot.motor
     assert cp is not None
     cc, drv, lim = st.chain, st.drive, st.problem.limits
@@ -280,11 +296,19 @@ def declare_minimal(
     if not model.full:
         i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
     al = b.algebraic("alpha", ["alpha_0", "alpha_1"], scale=10.0) if model.pinv else None
+    sig = iabs = None
+    if coulomb:
+        sig = b.algebraic("friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
+        cs = b.algebraic("current_sign", [f"{n}_current_sign" for n in mot], lb=-1, ub=1)
+        # |i| exact (s i, s = +-1 fixed by the current-sign modes) or, for a seeding round,
+        # smoothed (the NLP parameter current_abs_smoothing = 1)
+        sm = b.parameter("current_abs_smoothing", 0.0)
+        iabs = sm * smooth_abs(i) + (1 - sm) * cs * i
     V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
     fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
     q_m, qd_m, qdd_m = cp.motion(xi, xid, xidd)
     G = cp.velocity_map(xi)
-    tau_j = model.joint_torques(i, qd, qdd, None, fs)
+    tau_j = model.joint_torques(i, qd, qdd, sig, fs, iabs)
     emf = drv.back_emf(model.driven(qd))
     b.ode("coordinates", xid)
     b.ode("coordinate_rate", xidd)
