@@ -49,7 +49,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "paper",
         ),
     ),
-    ("transcription", ("transcription", "compiled", "mesh")),
+    ("transcription", ("transcription", "stage_form", "compiled", "mesh")),
     ("core", ("ocp",)),
     ("stages", ("stages",)),
     ("verification", ("verification",)),

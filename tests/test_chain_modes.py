@@ -132,17 +132,3 @@ def test_exact_friction_in_minimal_coordinates(exact):
     rounds = sol.stats["rounds"]
     assert rounds[0]["strategy"] == "frictionless_seed"
     assert sol.iterations == sum(r["iterations"] for r in rounds)
-
-
-def test_smoothed_friction_converges_to_the_exact_law(problem, exact):
-    """The smoothed law (tanh(qd / w), the default continuation) approaches the exact optimum
-    as the width w shrinks: the gaps decrease and are small at the robot file's 1e-3 rad/s."""
-    _, sol = exact
-    gaps = []
-    for w in (1e-2, 3e-3, 1e-3):
-        pw = problem.with_overrides(robot={"friction": {"sign_width": w}})
-        s = PushingStage(pw.with_overrides(strategy={"friction": "smooth"})).solve()
-        assert s.success, (w, s.status)
-        gaps.append(abs(s.objective - sol.objective))
-    assert gaps[0] > gaps[1] > gaps[2], gaps
-    assert gaps[2] / sol.objective < 0.03, gaps

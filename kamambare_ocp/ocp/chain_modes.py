@@ -34,6 +34,7 @@ import numpy as np
 
 from .builder import Layout
 from .friction_modes import MODE_TOL, STAND_TOL, widen_modes
+from .strategies import warm
 
 #: a friction sign within this of +-1 counts as saturated
 SAT_TOL = 1e-6
@@ -357,12 +358,21 @@ class ChainFrictionModes:
             return None
         return np.where(layout.get(sol, self.blocks[3]) < 0, -1, 1).astype(int)
 
-    def seed_currents(self, ctx: Any, sol: Any) -> None:
-        """The current-sign pattern of a solution's currents, with the friction modes kept."""
-        assert self.modes is not None
-        self.apply(ctx, self.modes, self._signs(ctx.layout, sol))
-        if self.current_switches is not None:
-            self.current_switches[:] = 0
+    def seed_currents(self, ctx: Any, sol: Any) -> int:
+        """The current-sign pattern of a solution's currents and the friction modes updated by
+        its multipliers (the solution of the pattern with the currents free); the number of
+        friction-mode changes."""
+        assert self.modes is not None and self.switches is not None
+        lay = ctx.layout
+        shape = (lay.nw, ctx.nlp.grid.points)
+        ix = self.index(lay)
+        st = self.state(lay, sol, sol.lam_x.reshape(shape, order="F"))
+        G = self.velocity_map(lay.get(sol, self.coordinates))
+        M2 = update_chain_modes(self.modes, st, ix, G, self.weights(sol))
+        n = int((M2 != self.modes).sum())
+        self.switches += M2 != self.modes
+        self.apply(ctx, M2, self._signs(lay, sol))
+        return n
 
 
 @dataclass(frozen=True)
@@ -372,9 +382,10 @@ class FrictionlessSeed:
     1. the problem without Coulomb friction and gear-mesh loss (``parameter`` at 0, no modes);
        its motion read as the first friction pattern (:meth:`ChainFrictionModes.seed`: a joint
        slower than ``rate_tol`` stands);
-    2. the problem with that pattern and ``|i|`` smoothed (``smoothing`` at 1): the currents'
-       signs are the first current-sign pattern;
-    3. the problem itself with both patterns.
+    2. the problem with that pattern and ``|i|`` smoothed (``smoothing`` at 1);
+    3. the problem itself, warm-started in primal and dual variables from step 2, with the
+       pattern updated by step 2's multipliers (:meth:`ChainFrictionModes.update`) and the
+       currents' signs of step 2 as the current-sign pattern.
 
     If step 1 or 2 fails, step 3 runs from the guess's pattern.
     """
@@ -406,8 +417,9 @@ class FrictionlessSeed:
         if s1 is None or not s1.success:
             nlp.lbx, nlp.ubx = lbx, ubx
             return ctx.solve(guess, None, "solve")
-        u.seed_currents(ctx, s1)
-        return ctx.solve(Guess(s1.x, s1.z, s1.u), None, "solve")
+        n = u.seed_currents(ctx, s1)
+        g, opts = warm(s1)
+        return ctx.solve(g, opts, "solve", mode_changes=n)
 
 
 __all__ = [
