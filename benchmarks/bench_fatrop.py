@@ -11,7 +11,8 @@ final friction pattern is then solved cold from the stage's initial guess by
 * ``fatrop``: fatrop on the stage-form NLP (``structure_detection: manual``).
 
 One row per solver: build (s), solve (s), iterations, objective (J), constraint violation and
-status.  A failed build (e.g. the structure rejected) prints its error.
+status (fatrop's own code: 0 converged).  A failed build (e.g. the structure rejected)
+prints its error.
 
 Usage::
 
@@ -33,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = {"swing": "leg_on_air.yaml", "pushing": "pushing_stage.yaml"}
 
 
-def rows_for(case: str, nodes: int, solvers: list[str]) -> list[dict]:
+def rows_for(case: str, nodes: int, solvers: list[str], max_iter: int = 1000) -> list[dict]:
     """The measured rows of one case and N."""
     p = load_problem(ROOT / "problems" / CASES[case]).with_overrides(
         horizon={"nodes": nodes}, solver={"print_level": 0}
@@ -50,7 +51,11 @@ def rows_for(case: str, nodes: int, solvers: list[str]) -> list[dict]:
                 build = nlp.build_time
                 sol = nlp.solve(guess)
             else:
-                sf = StageFormNLP(nlp, "fatrop" if name == "fatrop" else "ipopt")
+                kind = "fatrop" if name == "fatrop" else "ipopt"
+                lim = {"print_level": 0, "tol": 1e-8, "max_iter": max_iter}
+                if kind == "ipopt":
+                    lim["sb"] = "yes"
+                sf = StageFormNLP(nlp, kind, {kind: lim})
                 build = sf.build_time
                 sol = sf.solve(guess)
         except Exception as exc:  # noqa: BLE001 -- a solver that cannot take the NLP is a result
@@ -80,6 +85,7 @@ def main() -> None:
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--nodes", type=int, nargs="+", default=[25, 100])
     ap.add_argument("--solvers", nargs="+", default=["ipopt", "ipopt-stage", "fatrop"])
+    ap.add_argument("--max-iter", type=int, default=1000, help="per solve (stage-form solvers)")
     args = ap.parse_args()
     head = (
         f"{'case':<8} {'N':>4} {'solver':<12} {'build s':>8} {'solve s':>8} {'iter':>5} "
@@ -89,7 +95,7 @@ def main() -> None:
     print("-" * len(head))
     for case in args.cases:
         for n in args.nodes:
-            for r in rows_for(case, n, args.solvers):
+            for r in rows_for(case, n, args.solvers, args.max_iter):
                 if "error" in r:
                     print(f"{r['case']:<8} {r['N']:>4} {r['solver']:<12} error: {r['error']}")
                     continue

@@ -15,6 +15,14 @@ Usage::
     python benchmarks/bench_pushing.py --nodes 25 50 --methods radau trapezoidal
     python benchmarks/bench_pushing.py --drive smooth          # no gear-mesh loss, no Coulomb
     python benchmarks/bench_pushing.py --coordinates minimal full --nodes 25 50
+    python benchmarks/bench_pushing.py --friction smooth coulomb --compile on off --repeat 2
+
+``--friction``: the friction law (``strategy.friction``; default: the problem file's);
+``--compile``: the per-point functions compiled (``solver.compile``; default: the problem
+file's, i.e. on where the code has the option); ``--repeat``: solves per case (the iterations
+and objective of every repeat are printed: the same problem must give the same numbers).
+Old code (before a field existed) runs with the default only: compare old and new in one run
+with ``PYTHONPATH`` pointing at each checkout.
 """
 
 from __future__ import annotations
@@ -36,7 +44,14 @@ SMOOTH = {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}}
 
 
 def run_case(
-    nodes: int, scheme: str, drive: str, max_iter: int, max_wall: float, coordinates: str
+    nodes: int,
+    scheme: str,
+    drive: str,
+    max_iter: int,
+    max_wall: float,
+    coordinates: str,
+    friction: str | None = None,
+    compile_: str | None = None,
 ) -> dict:
     """Build and solve one case; returns the measured numbers."""
     method, degree = SCHEMES[scheme]
@@ -49,8 +64,12 @@ def run_case(
         ov["robot"] = SMOOTH
     problem = load_problem(ROOT / "problems" / "pushing_stage.yaml").with_overrides(**ov)
     t0 = time.perf_counter()
+    solver: dict = {"max_wall_time": max_wall}
+    if compile_ is not None:
+        solver["compile"] = compile_ == "on"
+    extra = {"strategy": {"friction": friction}} if friction else {}
     problem = problem.with_overrides(
-        solver={"max_wall_time": max_wall}, pushing_stage={"coordinates": coordinates}
+        solver=solver, pushing_stage={"coordinates": coordinates}, **extra
     )
     ocp = PushingStage(problem)
     t1 = time.perf_counter()
@@ -60,6 +79,8 @@ def run_case(
         "N": nodes,
         "scheme": scheme,
         "coords": coordinates,
+        "friction": sol.stats.get("friction", "smooth"),
+        "compiled": getattr(ocp.nlp, "compiled", False),
         "rounds": "+".join(str(r["iterations"]) for r in rounds) or "-",
         "build": t1 - t0,
         "solve": sol.solve_time,
@@ -77,25 +98,35 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", default=["radau"], choices=sorted(SCHEMES))
     ap.add_argument("--drive", choices=["full", "smooth"], default="full")
     ap.add_argument("--coordinates", nargs="+", default=["minimal"], choices=["minimal", "full"])
+    ap.add_argument("--friction", nargs="+", default=[None], choices=["smooth", "coulomb"])
+    ap.add_argument("--compile", nargs="+", default=[None], choices=["on", "off"])
+    ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--max-iter", type=int, default=1000)
     ap.add_argument("--max-wall", type=float, default=900.0)
     args = ap.parse_args()
     head = (
-        f"{'N':>5} {'scheme':<16} {'coords':<8} {'build s':>8} {'solve s':>9} {'iter':>5} "
-        f"{'rounds':<14} {'J':>11} {'viol':>9}  status"
+        f"{'N':>5} {'scheme':<8} {'coords':<8} {'friction':<8} {'cc':<3} {'build s':>8} "
+        f"{'solve s':>9} {'iter':>5} {'rounds':<26} {'J':>11} {'viol':>9}  status"
     )
     print(head)
     print("-" * len(head))
     for coords in args.coordinates:
-        for scheme in args.methods:
-            for n in args.nodes:
-                r = run_case(n, scheme, args.drive, args.max_iter, args.max_wall, coords)
-                print(
-                    f"{r['N']:>5} {r['scheme']:<16} {r['coords']:<8} {r['build']:>8.2f} "
-                    f"{r['solve']:>9.2f} {r['iter']:>5} {r['rounds']:<14} {r['J']:>11.5g} "
-                    f"{r['viol']:>9.1e}  {r['status']}",
-                    flush=True,
-                )
+        for fr in args.friction:
+            for cc in args.compile:
+                for scheme in args.methods:
+                    for n in args.nodes:
+                        for _ in range(args.repeat):
+                            r = run_case(
+                                n, scheme, args.drive, args.max_iter, args.max_wall, coords, fr, cc
+                            )
+                            print(
+                                f"{r['N']:>5} {r['scheme']:<8} {r['coords']:<8} "
+                                f"{r['friction']:<8} {'y' if r['compiled'] else 'n':<3} "
+                                f"{r['build']:>8.2f} {r['solve']:>9.2f} {r['iter']:>5} "
+                                f"{r['rounds']:<26} {r['J']:>11.6g} {r['viol']:>9.1e}  "
+                                f"{r['status']}",
+                                flush=True,
+                            )
 
 
 if __name__ == "__main__":

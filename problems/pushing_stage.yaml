@@ -61,5 +61,5 @@ pushing_stage:
   clearance:
     surface: 0.02    # m, knees, joints, hips, platform and locked legs above the surface
 strategy:
-  continuation: [0.0, 0.5]   # Coulomb friction and gear-mesh loss scaled by 0, 0.5, then 1 (docs/closed_chain.md, 9)
-  threads: 2                 # threads of the per-point evaluations (same iterates, faster on 2 cores)
+  friction: coulomb   # exact set-valued Coulomb law and |i| by friction modes (docs/closed_chain.md, 9)
+  threads: 2          # threads of the interpreted per-point evaluations (unused when compiled)

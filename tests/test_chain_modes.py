@@ -100,7 +100,7 @@ def problem():
 
 @pytest.fixture(scope="module")
 def exact(problem):
-    ocp = PushingStage(problem.with_overrides(strategy={"friction": "coulomb"}))
+    ocp = PushingStage(problem)  # the default: the exact law
     sol = ocp.solve()
     return ocp, sol
 

@@ -2,9 +2,10 @@
 solves with their re-simulation.
 
 The small solves use N = 10 intervals of the paper's case with the full drive (gear-mesh loss
-and Coulomb joint friction): the default formulation (minimal coordinates, smoothed friction
-reached by the friction continuation) and the full-coordinate one with set-valued friction
-modes (PushingStage(coordinates="full", friction="coulomb")); the cross-check of the two
+and Coulomb joint friction): the default formulation (minimal coordinates, the exact Coulomb law
+and |i| by the chain's friction modes), the smoothed law reached by the friction continuation
+(friction="smooth") and the full-coordinate form with set-valued friction modes
+(PushingStage(coordinates="full", friction="coulomb")); the cross-check of the two
 formulations and the guess-only checks use the smooth drive model (gear efficiency 1, no
 Coulomb friction).
 """
@@ -144,7 +145,16 @@ def test_guess_paths(problem):
 # ------------------------------------------------------------------------------ small solves
 @pytest.fixture(scope="module")
 def solved(problem):
-    """The default formulation: minimal coordinates, smoothed friction by continuation."""
+    """Minimal coordinates, smoothed friction by continuation."""
+    p = problem.with_overrides(horizon={"nodes": 10}, strategy={"friction": "smooth"}, **FULL)
+    ocp = PushingStage(p)
+    sol = ocp.solve()
+    return p, ocp, sol, ocp.columns(sol)
+
+
+@pytest.fixture(scope="module")
+def solved_exact(problem):
+    """The default formulation: minimal coordinates, the exact Coulomb law by friction modes."""
     p = problem.with_overrides(horizon={"nodes": 10}, **FULL)
     ocp = PushingStage(p)
     sol = ocp.solve()
@@ -162,7 +172,7 @@ def solved_full(problem):
     return p, ocp, sol, ocp.columns(sol)
 
 
-@pytest.fixture(params=["solved", "solved_full"])
+@pytest.fixture(params=["solved", "solved_exact", "solved_full"])
 def each_solve(request):
     return request.getfixturevalue(request.param)
 
@@ -216,8 +226,18 @@ def test_passive_joints_carry_no_motor_torque(each_solve):
         )
 
 
-def test_default_is_minimal_with_friction_continuation(solved):
-    """The default solve runs the friction continuation; its rounds add up."""
+def test_default_is_minimal_with_exact_friction(solved_exact):
+    """The default solve: minimal coordinates, the exact law, seeded by the frictionless
+    problem; its rounds add up."""
+    _, ocp, sol, _ = solved_exact
+    assert ocp.coordinates == "minimal" and ocp.friction == "coulomb"
+    rounds = sol.stats["rounds"]
+    assert rounds[0]["strategy"] == "frictionless_seed"
+    assert sol.iterations == sum(r["iterations"] for r in rounds)
+
+
+def test_smooth_friction_runs_the_continuation(solved):
+    """``friction: smooth`` runs the friction continuation; its rounds add up."""
     _, ocp, sol, _ = solved
     assert ocp.coordinates == "minimal" and ocp.friction == "smooth"
     rounds = sol.stats["rounds"]
@@ -268,10 +288,15 @@ def test_wrench_columns_balance_gravity_at_rest(solved):
     np.testing.assert_allclose(n, 0.0, atol=1e-9)
 
 
-def test_coulomb_friction_law_holds(solved_full):
+@pytest.fixture(params=["solved_exact", "solved_full"])
+def each_coulomb(request):
+    return request.getfixturevalue(request.param)
+
+
+def test_coulomb_friction_law_holds(each_coulomb):
     """Every point obeys Coulomb's law with stiction: sigma = sgn(qd) where the joint moves,
     |sigma| <= 1 where it stands; the friction modes are consistent with the rates."""
-    _, ocp, sol, _ = solved_full
+    _, ocp, sol, _ = each_coulomb
     assert ocp.friction == "coulomb"
     assert sol.stats["friction_law_violation"] < 1e-9
     sp = ocp.split(sol)

@@ -228,6 +228,7 @@ class ChainFrictionModes:
     coordinates: str = "coordinates"
     widen: int = 2
     max_switches: int = 3
+    rate_tol: float = 1e-9
     name: str = "friction_modes"
     modes: np.ndarray | None = None
     current_signs: np.ndarray | None = None
@@ -254,11 +255,11 @@ class ChainFrictionModes:
         i = None if cu is None else layout.get(sol, cu)
         return ChainState(layout.get(sol, xr), layout.get(sol, qr), layout.get(sol, sg), i, lam)
 
-    def modes_of(self, layout: Layout, g: Any, tol: float = 1e-9) -> tuple[np.ndarray, Any]:
-        """Modes read off a trajectory: the rates' signs (0 where a joint stands), the
-        currents' signs (+1 at 0)."""
+    def modes_of(self, layout: Layout, g: Any) -> tuple[np.ndarray, Any]:
+        """Modes read off a trajectory: the rates' signs (0 where a joint is slower than
+        :attr:`rate_tol`), the currents' signs (+1 at 0)."""
         qd = layout.get(g, self.blocks[1])
-        M = np.where(np.abs(qd) > tol, np.sign(qd), 0).astype(int)
+        M = np.where(np.abs(qd) > self.rate_tol, np.sign(qd), 0).astype(int)
         C = None
         if self.blocks[3] is not None:
             C = np.where(layout.get(g, self.blocks[3]) < 0, -1, 1).astype(int)
@@ -334,7 +335,7 @@ class ChainFrictionModes:
         b = self.best
         if b is None or sol is b[3]:
             return sol
-        if self.reverted or not sol.success or sol.objective > b[0]:
+        if self.reverted or not sol.success or sol.objective > b[0] * (1 + WORSE_TOL):
             self.reverted = True
             self.modes, self.current_signs = b[1], b[2]
             return b[3]

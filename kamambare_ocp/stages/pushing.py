@@ -2,10 +2,12 @@
 
 The model and its two formulations are in :mod:`.pushing_model`, the set-up from the problem
 file in :mod:`.pushing_setup`, the guesses in :mod:`.pushing_guess`; :class:`PushingStage`
-composes them with the solve plan of ``problem.strategy``: the friction continuation (smooth
-friction: the NLP parameter ``friction_scale`` at each fraction in turn) or the friction modes
-(Coulomb friction, full coordinates), and the saved columns, energies and the paper's
-pseudo-inverse baseline.
+composes them with the solve plan of ``problem.strategy``: the exact Coulomb law by friction
+modes (default in minimal coordinates: the chain's modes and current signs of
+:mod:`kamambare_ocp.ocp.chain_modes`, seeded by the frictionless problem; in full coordinates
+per-joint modes) or the smoothed law by the friction continuation (``friction: smooth``: the
+NLP parameter ``friction_scale`` at each fraction in turn), and the saved columns, energies
+and the paper's pseudo-inverse baseline.
 """
 
 from __future__ import annotations
@@ -67,8 +69,13 @@ class PushingStage:
         self.setup = setup_pushing(problem)
         self.robot = self.setup.robot
         sp, st = problem.strategy, self.setup
-        self.friction = sp.friction or "smooth"
         self.coordinates = st.spec.coordinates
+        # exact Coulomb friction in minimal coordinates; the full form keeps the smoothed law;
+        # a drive without Coulomb friction and gear-mesh loss has no friction law to treat
+        rb = self.robot
+        lossy = rb.friction.coulomb > 0 or rb.motor.gear_efficiency < 1
+        default = "coulomb" if self.coordinates == "minimal" else "smooth"
+        self.friction = (sp.friction or default) if lossy else "smooth"
         coupler = None
         if self.coordinates == "minimal":
             leg = choose_crank_leg(st.chain, [st.q_start, st.q_target])
@@ -100,6 +107,7 @@ class PushingStage:
         )
         self.guesser = PushingGuess(self.model, self.grid, sp.guess, self.friction == "coulomb")
         self.nlp = self.build_nlp()
+        self._bounds = (self.nlp.lbx.copy(), self.nlp.ubx.copy())
         self._best: Solution | None = None
         self._last: Solution | None = None
         self.build_time = time.perf_counter() - t0
@@ -216,6 +224,9 @@ class PushingStage:
     def solve(self, guess: Guess | None = None, interrupted: Any = None) -> Solution:
         """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`)."""
         g = guess if guess is not None else self.initial_guess()
+        # every solve starts from the bounds without friction modes (a plan leaves its last
+        # pattern in the NLP's bounds)
+        self.nlp.lbx, self.nlp.ubx = self._bounds[0].copy(), self._bounds[1].copy()
         ctx = SolveContext(self.nlp, self.layout)
         if interrupted is not None:
             ctx.interrupted = interrupted

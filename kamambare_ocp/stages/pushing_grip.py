@@ -41,6 +41,7 @@ def build_grip_nlp(stage: Any) -> None:
         dae, bnd, lay = declare_full(stage.model, stage.bounds, fs, coul, grip=True)
     stage.dae, stage.boundary, stage.layout = dae, bnd, lay
     stage.nlp = stage.build_nlp()
+    stage._bounds = (stage.nlp.lbx.copy(), stage.nlp.ubx.copy())  # without friction modes
     stage.grip_rows = True
 
 

@@ -8,8 +8,8 @@ swing_n8_full:                      # problems/leg_on_air.yaml, horizon.nodes 8,
   objective_J: 5.053572
   rel_tol: 1.0e-4
   status: Solve_Succeeded
-pushing_n10:                        # problems/pushing_stage.yaml, nodes 10 (minimal, continuation)
-  objective_J: 52.48804
+pushing_n10:                        # problems/pushing_stage.yaml, nodes 10 (minimal, exact friction)
+  objective_J: 51.27288
   rel_tol: 1.0e-4
   status: Solve_Succeeded
 pushing_n10_frictionless:           # nodes 10, gear efficiency 1, no Coulomb friction
