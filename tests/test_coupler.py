@@ -108,8 +108,11 @@ def test_crank_leg_choice(setup):
 def test_minimal_dae_matches_kkt_forward_dynamics(setup):
     """At random states and motor currents, the 8 algebraic equations of the minimal DAE,
     solved for (xi_acc, lambda), give the joint accelerations and the constraint wrench of
-    the KKT forward dynamics of the full closed chain with the same joint torques."""
-    problem = load_problem(PROBLEM).with_overrides(horizon={"nodes": 3})
+    the KKT forward dynamics of the full closed chain with the same joint torques (the
+    smoothed friction law: the exact one leaves the friction signs to the modes)."""
+    problem = load_problem(PROBLEM).with_overrides(
+        horizon={"nodes": 3}, strategy={"friction": "smooth"}
+    )
     ocp = PushingStage(problem)
     assert ocp.coordinates == "minimal"
     cp = ocp.coupler

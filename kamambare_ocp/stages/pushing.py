@@ -267,13 +267,14 @@ class PushingStage:
         P = q.shape[1]
         out = {"q": q, "qd": qd, "qdd": qdd, "i": i, "V": V}
         if self.coupler is not None:
+            sig = lay.get(sol, "friction_sign") if self.friction == "coulomb" else None
             if "wrench" in lay.blocks:  # grip rows: the wrench is a variable
                 out["lambda"] = lay.get(sol, "wrench")
             else:
-                out["lambda"] = self.model.constraint_wrench(q, qd, qdd, i)
+                out["lambda"] = self.model.constraint_wrench(q, qd, qdd, i, sig)
             out["gamma"] = np.zeros((6, P))
-            if self.friction == "coulomb":
-                out["sigma"] = lay.get(sol, "friction_sign")
+            if sig is not None:
+                out["sigma"] = sig
             if self.model.pinv:
                 Gm = np.array(self.coupler.velocity_map.map(P)(lay.get(sol, "coordinates")), float)
                 al = lay.get(sol, "alpha")

@@ -75,7 +75,7 @@ class PushingModel:
         self.nd = len(setup.driven)
         self.lowest_offset = self._lowest_offset()
         self.grip = setup.robot.grip
-        self._wrench_fn: dict[int, ca.Function] = {}
+        self._wrench_fn: dict[tuple[int, bool], ca.Function] = {}
 
     def joint_torques(
         self,
@@ -146,21 +146,34 @@ class PushingModel:
                 )
 
     def constraint_wrench(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, i: np.ndarray
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        qdd: np.ndarray,
+        i: np.ndarray,
+        sig: np.ndarray | None = None,
     ) -> np.ndarray:
         """The surface wrench on the cut gripper, ``lambda`` (6, P) (N, N m, {O} axes at its
         gripping point), from ``J_c^T lambda = M qdd + b - tau_joint`` by least squares (the
-        minimum-norm wrench where ``J_c`` loses rank)."""
+        minimum-norm wrench where ``J_c`` loses rank).  ``sig`` (8, P): the friction signs of
+        the exact law (then with the exact ``|i|``), else the smoothed law."""
         cc = self.setup.chain
         P = q.shape[1]
-        if P not in self._wrench_fn:
+        key = (P, sig is not None)
+        if key not in self._wrench_fn:
             qs, qds, qdds = (ca.SX.sym(k, 8) for k in ("q", "qd", "qdd"))
             i_s = ca.SX.sym("i", self.nd)
-            r = cc.rnea_expr(qs, qds, qdds, None)[0] - self.joint_torques(i_s, qds, qdds)
-            self._wrench_fn[P] = ca.Function(
-                "wrench_residual", [qs, qds, qdds, i_s], [r, cc.constraint_jacobian(qs)]
+            sg = ca.SX.sym("sigma", 8)
+            if sig is None:
+                tau = self.joint_torques(i_s, qds, qdds)
+            else:
+                tau = self.joint_torques(i_s, qds, qdds, sg, 1.0, ca.fabs(i_s))
+            r = cc.rnea_expr(qs, qds, qdds, None)[0] - tau
+            self._wrench_fn[key] = ca.Function(
+                "wrench_residual", [qs, qds, qdds, i_s, sg], [r, cc.constraint_jacobian(qs)]
             ).map(P)
-        r, J = (np.array(v, float) for v in self._wrench_fn[P](q, qd, qdd, i))
+        sgv = np.zeros((8, P)) if sig is None else sig
+        r, J = (np.array(v, float) for v in self._wrench_fn[key](q, qd, qdd, i, sgv))
         lam = np.zeros((6, P))
         for k in range(P):
             lam[:, k] = np.linalg.lstsq(J[:, 8 * k : 8 * k + 8].T, r[:, k], rcond=None)[0]
