@@ -94,6 +94,12 @@ class PushingStage:
                 "stiction to limit; docs/decisions.md)",
             )
         coul = self.friction == "coulomb"
+        if problem.margins.friction_use < 1 and coul and coupler is not None:
+            raise InputError(
+                "margins.friction_use",
+                "not supported by the minimal coordinates' friction modes yet (use "
+                "pushing_stage.coordinates: full)",
+            )
         fs = 1.0 if self.continuation or (coul and coupler is not None) else None
         if coupler is not None:
             self.dae, self.boundary, self.layout = declare_minimal(
