@@ -221,16 +221,27 @@ class PlatformPose(_Spec):
         return v
 
 
+Angles4 = tuple[Number, Number, Number, Number]
+
+
 class SwingLeg(_Spec):
-    """One swinging leg: from its foothold ``start`` to ``target`` (points on the surface, m)."""
+    """One swinging leg: from its foothold ``start`` to ``target`` (points on the surface, m).
+
+    ``start_angles`` / ``target_angles`` (theta1..theta4, rad; optional) replace the clinging
+    pose at that end, e.g. a leg that starts lifted from the pose it was locked in during a
+    push (``kamambare_ocp.gait``); theta4 is held during the swing, so both ends need the same.
+    """
 
     leg: Integer = Field(ge=1, le=4)
     start: tuple[Number, Number]
     target: tuple[Number, Number]
+    start_angles: Angles4 | None = None
+    target_angles: Angles4 | None = None
 
     @model_validator(mode="after")
     def _moves(self) -> SwingLeg:
-        if self.start == self.target:
+        lifted = self.start_angles is not None or self.target_angles is not None
+        if self.start == self.target and not lifted:
             raise ValueError(f"leg {self.leg}: target equals start (the leg would not move)")
         return self
 
@@ -246,6 +257,10 @@ class LegOnAir(_Spec):
     gripper_angle_deg: Number = Field(
         default=0.0, description="phi = theta4 of the swinging legs at both ends (section 5: 0)"
     )
+    clinging_angles: dict[IntKey, Angles4] = Field(
+        default_factory=dict,
+        description="joint angles (rad) of clinging legs (missing: the clinging pose, theta4 = 0)",
+    )
     clearance: Clearance = Clearance()
 
     @model_validator(mode="after")
@@ -258,6 +273,9 @@ class LegOnAir(_Spec):
                 raise ValueError(f"clinging: leg {k} does not exist (legs are 1..4)")
             if k in legs:
                 raise ValueError(f"clinging: leg {k} cannot both swing and cling")
+        for k in self.clinging_angles:
+            if k not in self.clinging:
+                raise ValueError(f"clinging_angles: leg {k} is not clinging")
         return self
 
 

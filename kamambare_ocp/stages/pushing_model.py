@@ -120,17 +120,29 @@ class PushingModel:
             self.locked_tip_offsets.append(float(np.array(outs[1], float).ravel()[2]))
         return min(offsets)
 
-    def pose_rows(self, b: OCPBuilder, q: Any) -> None:
+    def pose_rows(self, b: OCPBuilder, q: Any, prefix: str = "") -> None:
         """Configuration rows of both formulations: the lowest point of the platform and the
         locked legs ``surface`` above the surface (on the closure manifold the platform is
         parallel to it, so one row keeps every point clear), and the optional
         ``singularity_margin`` of both clinging legs."""
         st = self.setup
         T_P = st.chain.kinematics(q)[0]
-        b.path("clearance", T_P[2, 3] + self.lowest_offset, st.spec.clearance.surface, np.inf, 0.05)
+        b.path(
+            prefix + "clearance",
+            T_P[2, 3] + self.lowest_offset,
+            st.spec.clearance.surface,
+            np.inf,
+            0.05,
+        )
         gc = st.problem.margins.gripper_clearance
         if gc > 0 and self.locked_tip_offsets:  # margins: the locked legs' grippers
-            b.path("gripper_clearance", T_P[2, 3] + min(self.locked_tip_offsets), gc, np.inf, 0.05)
+            b.path(
+                prefix + "gripper_clearance",
+                T_P[2, 3] + min(self.locked_tip_offsets),
+                gc,
+                np.inf,
+                0.05,
+            )
         mg = st.problem.singularity_margin
         if mg is not None:
             from ..singularity import clinging_leg_singularity_margin_function
@@ -138,7 +150,7 @@ class PushingModel:
             for k, leg in enumerate(st.chain.legs):
                 f = clinging_leg_singularity_margin_function(st.robot, leg)
                 b.path(
-                    f"leg{leg}_singularity_margin",
+                    f"{prefix}leg{leg}_singularity_margin",
                     f(q[4 * k : 4 * k + 4]),
                     mg,
                     np.inf,
@@ -270,86 +282,109 @@ def declare_minimal(
     grippers' envelope rows (:func:`declare_grip_rows`); ``coulomb``: the exact Coulomb law
     (algebraic ``friction_sign`` (8) and ``current_sign`` (6) blocks, both fixed or bounded
     per point by the chain's friction modes, :mod:`kamambare_ocp.ocp.chain_modes`)."""
+
+    b = OCPBuilder()
+    b.objective(declare_minimal_into(b, model, bounds, friction_scale, grip=grip, coulomb=coulomb))
+    return b.build()
+
+
+def declare_minimal_into(
+    b: OCPBuilder,
+    model: PushingModel,
+    bounds: dict,
+    friction_scale: float | None,
+    prefix: str = "",
+    duration: Any = None,
+    nominal_duration: float = 1.0,
+    grip: bool = False,
+    coulomb: bool = False,
+) -> Any:
+    """Declare the minimal-coordinate pushing stage on ``b`` with its boundary conditions;
+    returns the Lagrange integrand (W).  ``prefix``, ``duration``, ``nominal_duration``: as
+    :func:`kamambare_ocp.stages.swing.declare_swing_into` (a phase of a multi-phase NLP);
+    ``grip``: as :func:`declare_minimal`."""
     st, cp, m = model.setup, model.coupler, model.setup.robot.motor
     assert cp is not None
     cc, drv, lim = st.chain, st.drive, st.problem.limits
+    T = (lambda e: e) if duration is None else (lambda e: duration * e)
+    ts = 1.0 if duration is None else nominal_duration
+    P = prefix
     rs, acs = QD_SCALE, QDD_SCALE
     qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
     jl = np.array(st.robot.joint_limits.as_list() * 2)
-    names, mot = st.joint_names, st.motor_names
-    crank = f"leg{cp.crank_leg}_crank_angle"
-    b = OCPBuilder()
+    names = [P + n for n in st.joint_names]
+    mot = [P + n for n in st.motor_names]
+    crank = f"{P}leg{cp.crank_leg}_crank_angle"
     th = (max(jl[1, 0], -jl[2, 1]), min(jl[1, 1], -jl[2, 0]))
     xi = b.state(
-        "coordinates",
-        ["femur_angle", crank],
-        lb=[th[0], -np.inf],
-        ub=[th[1], np.inf],
-        rate_scale=rs,
-    )
+        P + "coordinates", [P + "femur_angle", crank], lb=[th[0], -np.inf], ub=[th[1], np.inf],
+        rate_scale=rs * ts,
+    )  # fmt: skip
     xid = b.state(
-        "coordinate_rate", ["femur_angle_rate", f"{crank}_rate"], lb=-qd_max, ub=qd_max,
-        scale=rs, rate_scale=acs,
+        P + "coordinate_rate", [P + "femur_angle_rate", f"{crank}_rate"], lb=-qd_max,
+        ub=qd_max, scale=rs, rate_scale=acs * ts,
     )  # fmt: skip
     Vm, I = lim.voltage_max, lim.current_max
     if model.full:
         i = b.state(
-            "current", [f"{n}_current" for n in mot], lb=-I, ub=I, rate_scale=m.resistance,
-            mass=m.inductance,
+            P + "current", [f"{n}_current" for n in mot], lb=-I, ub=I,
+            rate_scale=m.resistance * ts, mass=m.inductance,
         )  # fmt: skip
     xidd = b.algebraic(
-        "coordinate_acc", ["femur_angle_acc", f"{crank}_acc"], lb=-qdd_max, ub=qdd_max, scale=acs
-    )
+        P + "coordinate_acc", [P + "femur_angle_acc", f"{crank}_acc"], lb=-qdd_max, ub=qdd_max,
+        scale=acs,
+    )  # fmt: skip
     jlo, jhi = np.full(8, -np.inf), np.full(8, np.inf)
     jrows = [0, 3, 4, 7]  # theta1 and theta4 of both legs (theta2 = -theta3 bounded through xi)
     jlo[jrows], jhi[jrows] = jl[jrows, 0], jl[jrows, 1]
-    q = b.algebraic("angle", names, lb=jlo, ub=jhi)
-    qd = b.algebraic("rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=rs)
-    qdd = b.algebraic("acc", [f"{n}_acc" for n in names], scale=acs)
+    q = b.algebraic(P + "angle", names, lb=jlo, ub=jhi)
+    qd = b.algebraic(P + "rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=rs)
+    qdd = b.algebraic(P + "acc", [f"{n}_acc" for n in names], scale=acs)
     if not model.full:
-        i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
-    al = b.algebraic("alpha", ["alpha_0", "alpha_1"], scale=10.0) if model.pinv else None
+        i = b.algebraic(P + "current", [f"{n}_current" for n in mot], lb=-I, ub=I)
+    al = (
+        b.algebraic(P + "alpha", [P + "alpha_0", P + "alpha_1"], scale=10.0) if model.pinv else None
+    )
     sig = iabs = None
     if coulomb:
-        sig = b.algebraic("friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
-        cs = b.algebraic("current_sign", [f"{n}_current_sign" for n in mot], lb=-1, ub=1)
+        sig = b.algebraic(P + "friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
+        cs = b.algebraic(P + "current_sign", [f"{n}_current_sign" for n in mot], lb=-1, ub=1)
         # |i| exact (s i, s = +-1 fixed by the current-sign modes) or, for a seeding round,
         # smoothed (the NLP parameter current_abs_smoothing = 1)
-        sm = b.parameter("current_abs_smoothing", 0.0)
+        sm = b.parameter(P + "current_abs_smoothing", 0.0)
         iabs = sm * smooth_abs(i) + (1 - sm) * cs * i
-    V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
-    fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
+    V = b.control(P + "voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
+    fs = b.parameter(P + "friction_scale", friction_scale) if friction_scale is not None else 1.0
     q_m, qd_m, qdd_m = cp.motion(xi, xid, xidd)
     G = cp.velocity_map(xi)
     tau_j = model.joint_torques(i, qd, qdd, sig, fs, iabs)
     emf = drv.back_emf(model.driven(qd))
-    b.ode("coordinates", xid)
-    b.ode("coordinate_rate", xidd)
+    b.ode(P + "coordinates", T(xid))
+    b.ode(P + "coordinate_rate", T(xidd))
     if model.full:
-        b.ode("current", V - m.resistance * i - emf)
+        b.ode(P + "current", T(V - m.resistance * i - emf))
     if grip:  # the wrench as variables, the full dynamics (declare_grip_rows)
         declare_grip_rows(model, b, q, qd, qdd, tau_j)
     else:
-        b.residual("virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
-    b.residual("angle_map", q - q_m)
-    b.residual("rate_map", qd - qd_m, rs)
-    b.residual("acc_map", qdd - qdd_m, acs)
+        b.residual(P + "virtual_work", G.T @ (cc.rnea_expr(q, qd, qdd, None)[0] - tau_j))
+    b.residual(P + "angle_map", q - q_m)
+    b.residual(P + "rate_map", qd - qd_m, rs)
+    b.residual(P + "acc_map", qdd - qdd_m, acs)
     if not model.full:
-        b.residual("armature", V - m.resistance * i - emf)
+        b.residual(P + "armature", V - m.resistance * i - emf)
     if model.pinv:
         S = ca.DM(selection_matrix(st.driven))
-        b.residual("min_norm_split", model.driven(tau_j) - S @ G @ al)
-    b.path("chart_margin", cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
-    model.pose_rows(b, q)
-    b.objective(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
+        b.residual(P + "min_norm_split", model.driven(tau_j) - S @ G @ al)
+    b.path(P + "chart_margin", cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
+    model.pose_rows(b, q, prefix)
     xi0, xi1 = cp.coordinates(st.q_start), cp.coordinates(st.q_target)
-    b.fix_initial("coordinates", xi0)
-    b.fix_initial("coordinate_rate", 0.0)
+    b.fix_initial(P + "coordinates", xi0)
+    b.fix_initial(P + "coordinate_rate", 0.0)
     if model.full:
-        b.initial("steady_current", V - m.resistance * i)
-    b.terminal("coordinates", xi - ca.DM(xi1))
-    b.terminal("coordinate_rate", xid / rs)
-    return b.build()
+        b.initial(P + "steady_current", V - m.resistance * i)
+    b.terminal(P + "coordinates", xi - ca.DM(xi1))
+    b.terminal(P + "coordinate_rate", xid / rs)
+    return T(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
 
 
 def declare_full(
@@ -441,5 +476,6 @@ __all__ = [
     "grip_wrenches",
     "gripper_frames",
     "least_grip_use",
+    "declare_minimal_into",
     "selection_matrix",
 ]

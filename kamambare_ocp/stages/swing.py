@@ -39,7 +39,7 @@ from ..ocp.registry import register_stage
 from ..ocp.strategies import FrictionModes, Plan, Screening, Solve, SolveContext, run_plan
 from ..robot import Robot
 from ..spec import LegOnAir, Problem
-from ..stance import PlanarPose, clinging_pose_ik
+from ..stance import PlanarPose, check_joint_limits, clinging_pose_ik
 from ..transcription import CollocationNLP, Guess, Solution, make_grid
 from .common import (
     baseline_report,
@@ -101,15 +101,19 @@ class SwingSetup:
 def _swing_leg(robot: Robot, pose: PlanarPose, k: int, sw: Any, phi: float) -> LegModel:
     ends = []
     for which in ("start", "target"):
-        ends.append(
-            clinging_pose_ik(
-                robot,
-                sw.leg,
-                pose,
-                np.array(getattr(sw, which)),
-                theta4=phi,
-                field=f"leg_on_air.swing.{k}.{which}",
+        field = f"leg_on_air.swing.{k}.{which}"
+        given = getattr(sw, f"{which}_angles")
+        if given is not None:
+            q = np.array(given, float)
+            check_joint_limits(robot, q, field + "_angles")
+        else:
+            q = clinging_pose_ik(
+                robot, sw.leg, pose, np.array(getattr(sw, which)), theta4=phi, field=field
             )
+        ends.append(q)
+    if abs(ends[0][3] - ends[1][3]) > 1e-12:
+        raise InputError(
+            f"leg_on_air.swing.{k}", "theta4 is held during a swing: the same at both ends"
         )
     return LegModel(
         sw.leg,
@@ -139,6 +143,9 @@ def setup_swing(problem: Problem) -> SwingSetup:
         )
         for leg, a in spec.clinging.items()
     }
+    for leg, qa in spec.clinging_angles.items():
+        check_joint_limits(robot, np.array(qa, float), f"leg_on_air.clinging_angles.{leg}")
+        clinging_q[leg] = np.array(qa, float)
     g_P = pose.matrix()[:3, :3].T @ np.array(robot.gravity())
     return SwingSetup(
         problem, robot, spec, pose, legs, clinging_q, g_P, JointDrive.from_robot(robot)
@@ -153,20 +160,27 @@ class SwingModel:
     (the state, or the quasi-static expression); ``dyn_res`` the RNEA residual (n,).
     """
 
-    def __init__(self, setup: SwingSetup, full: bool, friction: str) -> None:
+    def __init__(
+        self, setup: SwingSetup, full: bool, friction: str, s: ca.SX | None = None
+    ) -> None:
         self.setup, self.full, self.friction = setup, full, friction
         nL = len(setup.legs)
         n, nm = 4 * nL, 3 * nL
         self.n, self.nm = n, nm
         self.q, self.qd, self.qdd = (ca.SX.sym(k, nm) for k in ("q", "qd", "qdd"))
         self.i, self.V, self.sig = (ca.SX.sym(k, n) for k in ("i", "V", "sigma"))
-        self.s = ca.SX.sym("s")
-        phi = self.phi
+        self.s = ca.SX.sym("s") if s is None else s
+        th4 = self.theta4
 
-        def full4(v: ca.SX, fill: float) -> ca.SX:
-            return ca.vertcat(*[ca.vertcat(v[3 * k : 3 * k + 3], fill) for k in range(nL)])
+        def full4(v: ca.SX, fill: Any) -> ca.SX:
+            return ca.vertcat(*[ca.vertcat(v[3 * k : 3 * k + 3], fill[k]) for k in range(nL)])
 
-        self.q4, self.qd4, self.qdd4 = full4(self.q, phi), full4(self.qd, 0.0), full4(self.qdd, 0.0)
+        zero = [0.0] * nL
+        self.q4, self.qd4, self.qdd4 = (
+            full4(self.q, th4),
+            full4(self.qd, zero),
+            full4(self.qdd, zero),
+        )
         drv = setup.drive
         self.i_expr = self.i if full else drv.quasi_static_current(self.V, self.qd4)
         self.dyn_res = self._residual()
@@ -175,8 +189,19 @@ class SwingModel:
 
     @property
     def phi(self) -> float:
-        """The held gripper angle theta4, rad."""
+        """The gripper angle theta4 of the problem file, rad."""
         return math.radians(self.setup.spec.gripper_angle_deg)
+
+    @property
+    def theta4(self) -> list[float]:
+        """The held gripper angle theta4 of each swinging leg, rad (its start value)."""
+        return [float(lm.q_start[3]) for lm in self.setup.legs]
+
+    def held(self, points: int) -> np.ndarray:
+        """Full joint angles (n, points) with every moving joint 0 and theta4 held."""
+        q = np.zeros((self.n, points))
+        q[3::4] = np.array(self.theta4)[:, None]
+        return q
 
     def moving_index(self) -> np.ndarray:
         """Rows of the full joint vector (4 per leg) that carry states."""
@@ -205,62 +230,93 @@ def declare_swing(
     bounds: dict,
     grip: bool = False,
 ) -> tuple[Any, Any, Layout]:
-    """The swing's NLP on a builder: blocks ``angle, rate, current`` (states; ``current``
-    with the full model), ``acc, friction_sign`` (algebraic; the sign with Coulomb friction),
-    ``voltage`` (controls); the selected path rows and neighbour pairs of ``rows``."""
+    """The swing's NLP on its own builder (:func:`declare_swing_into`)."""
+    b = OCPBuilder(time=model.s)
+    b.objective(declare_swing_into(b, model, rows, selection, bounds, grip=grip))
+    return b.build()
+
+
+def declare_swing_into(
+    b: OCPBuilder,
+    model: SwingModel,
+    rows: SwingRows,
+    selection: tuple[list[int], list[int]],
+    bounds: dict,
+    prefix: str = "",
+    duration: Any = None,
+    nominal_duration: float = 1.0,
+    grip: bool = False,
+) -> Any:
+    """Declare the swing on ``b`` (its time symbol must be ``model.s``): blocks ``angle, rate,
+    current`` (states; ``current`` with the full model), ``acc, friction_sign`` (algebraic;
+    the sign with Coulomb friction), ``voltage`` (controls); the selected path rows and
+    neighbour pairs of ``rows``; the boundary conditions.  Returns the Lagrange integrand (W).
+
+    Every block and row name starts with ``prefix``.  ``duration`` (a symbol, s) puts the
+    phase on the normalised time ``s``: the right-hand sides and the integrand are multiplied
+    by it and the rows' scales by ``nominal_duration`` (a multi-phase NLP); ``None``: time in s.
+    """
     st, m = model.setup, model.setup.robot.motor
     lim = st.problem.limits
-    b = OCPBuilder(time=model.s)
     jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[model.moving_index()]
-    jm, jn = model.moving_names, model.joint_names
+    jm = [prefix + j for j in model.moving_names]
+    jn = [prefix + j for j in model.joint_names]
     qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
-    b.state("angle", jm, lb=jl[:, 0], ub=jl[:, 1], scale=Q_SCALE, rate_scale=QD_SCALE, sym=model.q)
+    T = (lambda e: e) if duration is None else (lambda e: duration * e)
+    ts = 1.0 if duration is None else nominal_duration
+    P = prefix
     b.state(
-        "rate", [f"{j}_rate" for j in jm], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
-        rate_scale=QDD_SCALE, sym=model.qd,
+        P + "angle", jm, lb=jl[:, 0], ub=jl[:, 1], scale=Q_SCALE, rate_scale=QD_SCALE * ts,
+        sym=model.q,
+    )  # fmt: skip
+    b.state(
+        P + "rate", [f"{j}_rate" for j in jm], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
+        rate_scale=QDD_SCALE * ts, sym=model.qd,
     )  # fmt: skip
     if model.full:
         I = lim.current_max
         b.state(
-            "current", [f"{j}_current" for j in jn], lb=-I, ub=I, scale=I_SCALE,
-            rate_scale=m.resistance, mass=m.inductance, sym=model.i,
+            P + "current", [f"{j}_current" for j in jn], lb=-I, ub=I, scale=I_SCALE,
+            rate_scale=m.resistance * ts, mass=m.inductance, sym=model.i,
         )  # fmt: skip
     b.algebraic(
-        "acc", [f"{j}_acc" for j in jm], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE, sym=model.qdd
-    )
+        P + "acc", [f"{j}_acc" for j in jm], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE,
+        sym=model.qdd,
+    )  # fmt: skip
     if model.friction == "coulomb":
-        b.algebraic("friction_sign", [f"{j}_friction_sign" for j in jn], lb=-1, ub=1, sym=model.sig)
+        b.algebraic(
+            P + "friction_sign", [f"{j}_friction_sign" for j in jn], lb=-1, ub=1, sym=model.sig
+        )
     Vm = lim.voltage_max
-    b.control("voltage", [f"{j}_voltage" for j in jn], lb=-Vm, ub=Vm, scale=V_SCALE, sym=model.V)
-    b.ode("angle", model.qd)
-    b.ode("rate", model.qdd)
+    b.control(
+        P + "voltage", [f"{j}_voltage" for j in jn], lb=-Vm, ub=Vm, scale=V_SCALE, sym=model.V
+    )
+    b.ode(P + "angle", T(model.qd))
+    b.ode(P + "rate", T(model.qdd))
     if model.full:
-        b.ode("current", model.V - m.resistance * model.i - st.drive.back_emf(model.qd4))
-    b.residual("dynamics", model.dyn_res)
-    rows.declare(b, *selection)
+        b.ode(P + "current", T(model.V - m.resistance * model.i - st.drive.back_emf(model.qd4)))
+    b.residual(P + "dynamics", model.dyn_res)
+    rows.declare(b, *selection, prefix=prefix)
     if grip:
         declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
-    b.objective(
-        objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4)
-    )
-    _swing_boundary(model, b)
-    return b.build()
+    _swing_boundary(model, b, prefix)
+    return T(objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4))
 
 
-def _swing_boundary(model: SwingModel, b: OCPBuilder) -> None:
+def _swing_boundary(model: SwingModel, b: OCPBuilder, prefix: str = "") -> None:
     """At rest at the start footholds (electrical steady state with the full model); at rest
     at the targets."""
     st = model.setup
     mi = model.moving_index()
     q0 = np.concatenate([lm.q_start for lm in st.legs])[mi]
     qf = np.concatenate([lm.q_target for lm in st.legs])[mi]
-    b.fix_initial("angle", q0)
-    b.fix_initial("rate", 0.0)
+    b.fix_initial(prefix + "angle", q0)
+    b.fix_initial(prefix + "rate", 0.0)
     if model.full:
         R = st.robot.motor.resistance
-        b.initial("steady_current", model.V - R * model.i, scale=R)
-    b.terminal("angle", model.q - ca.DM(qf), scale=1.0)
-    b.terminal("rate", model.qd, scale=QD_SCALE)
+        b.initial(prefix + "steady_current", model.V - R * model.i, scale=R)
+    b.terminal(prefix + "angle", model.q - ca.DM(qf), scale=1.0)
+    b.terminal(prefix + "rate", model.qd, scale=QD_SCALE)
 
 
 @register_stage("leg_on_air")
@@ -396,7 +452,7 @@ class SwingStage:
         lay, md = self.layout, self.model
         mi = md.moving_index()
         P = np.asarray(sol.x).shape[1]
-        q = np.full((md.n, P), md.phi)
+        q = md.held(P)
         qd, qdd = np.zeros((md.n, P)), np.zeros((md.n, P))
         q[mi], qd[mi], qdd[mi] = lay.get(sol, "angle"), lay.get(sol, "rate"), lay.get(sol, "acc")
         V = lay.get(sol, "voltage")
@@ -479,4 +535,11 @@ class SwingStage:
         return baseline_report("quintic joint trajectory", self.problem, st.drive, w, V, i, qd, qdd)
 
 
-__all__ = ["SwingModel", "SwingSetup", "SwingStage", "declare_swing", "setup_swing"]
+__all__ = [
+    "SwingModel",
+    "SwingSetup",
+    "SwingStage",
+    "declare_swing",
+    "declare_swing_into",
+    "setup_swing",
+]

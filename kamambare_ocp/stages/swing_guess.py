@@ -145,7 +145,7 @@ class SwingGuess:
             viol = max(np.max(glb - gv, initial=0), np.max(gv - gub, initial=0))
             if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0] - 1e-12:
                 best = (float(r["f"]), np.array(r["x"]).ravel())
-        out = np.full(md.n, md.phi)
+        out = md.held(1)[:, 0]
         out[mi] = best[1]
         if seeds == 0:
             self._rest = out.copy()
@@ -235,7 +235,7 @@ class SwingGuess:
                 st = self.setup
                 jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))
                 qr = np.clip(qr + perturb, jl[:, 0], jl[:, 1])
-                qr[3::4] = self.model.phi
+                qr[3::4] = self.model.theta4
             ref = self.rest_motion(t, qr)
         else:
             ref = self.reference_motion(t, perturb)

@@ -111,7 +111,8 @@ class SwingRows:
             self._add(O[name][2], cl.surface, np.inf, 0.05, f"{tag}_{name}_clearance")
         chord = lm.target - lm.start
         length = float(np.linalg.norm(chord[:2]))
-        c_dir = np.array([chord[0], chord[1], 0.0]) / length
+        # a lift in place (no chord): the corridor is a square about the foothold
+        c_dir = np.array([chord[0], chord[1], 0.0]) / length if length > 1e-9 else np.r_[0, 1, 0.0]
         n_dir = np.array([-c_dir[1], c_dir[0], 0.0])
         rel = O["tip"] - ca.DM(lm.start)
         self._add(
@@ -205,7 +206,7 @@ class SwingRows:
         md = self.model
         mi = md.moving_index()
         P = g.x.shape[1]
-        q = np.full((md.n, P), md.phi)
+        q = md.held(P)
         qd = np.zeros((md.n, P))
         q[mi], qd[mi] = g.x[: md.nm], g.x[md.nm : 2 * md.nm]
         return {"q": q, "qd": qd, "V": g.u}
@@ -230,12 +231,13 @@ class SwingRows:
         return {"path": path, "neighbour": float(np.maximum(-pv, 0).max(initial=0.0))}
 
     # ------------------------------------------------------------------ declaration
-    def declare(self, b: OCPBuilder, rows: list[int], pairs: list[int]) -> None:
-        """The selected rows (one block ``clearance``) and pairs (``neighbours``) on ``b``."""
+    def declare(self, b: OCPBuilder, rows: list[int], pairs: list[int], prefix: str = "") -> None:
+        """The selected rows (one block ``clearance``) and pairs (``neighbours``) on ``b``
+        (names after ``prefix``)."""
         if rows:
             sel = [self.rows[r] for r in rows]
             b.path(
-                "clearance",
+                prefix + "clearance",
                 ca.vertcat(*[self.exprs[r] for r in rows]),
                 [r.lb for r in sel],
                 [r.ub for r in sel],
@@ -243,7 +245,11 @@ class SwingRows:
             )
         if pairs:
             b.node_path(
-                "neighbours", ca.vertcat(*[self.pairs[k] for k in pairs]), 0.0, np.inf, 0.01
+                prefix + "neighbours",
+                ca.vertcat(*[self.pairs[k] for k in pairs]),
+                0.0,
+                np.inf,
+                0.01,
             )
 
     def geometry_rows(self) -> tuple[Any, np.ndarray, np.ndarray]:
