@@ -1,4 +1,5 @@
-"""Command line: ``kamambare-ocp {solve,cycle,sweep,verify,workspace,singularities,animate,urdf}``.
+"""Command line: ``kamambare-ocp {solve,cycle,climb,sweep,verify,workspace,singularities,animate,
+urdf}``.
 
 A thin shell over the Python API.  Exit codes, the same for every command:
 
@@ -32,6 +33,7 @@ from typing import Any, NoReturn
 
 from . import __version__, interrupts
 from .cli_animate import add_animation_parsers, animate_results
+from .cli_climb import add_climb_parser, cmd_verify_climb
 from .errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
@@ -283,8 +285,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     """Verify a saved result (re-simulation, poses, electrical equation, energies, checksum)."""
+    from .climb import is_climb
     from .results import jsonable, verify_result
     from .verification import Tolerances
+
+    if is_climb(args.results):
+        return cmd_verify_climb(args)
 
     tol = Tolerances(position_m=args.tolerance, joint_rad=args.joint_tolerance)
     report = verify_result(args.results, tol)
@@ -459,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", help="output directory (default: the results directory)")
     g.set_defaults(func=cmd_singularities)
     add_animation_parsers(sub, EPILOG, FMT)
+    add_climb_parser(sub, EPILOG, FMT)
     return p
 
 

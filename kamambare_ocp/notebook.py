@@ -17,9 +17,11 @@ Environment variables (read by the notebook through :func:`results_root`, :func:
 ``KAMAMBARE_COMPARE``
     two comma-separated result directories, replacing the notebook's ``COMPARE``;
 ``KAMAMBARE_ANIMATE``
-    the result directory whose animation is shown, replacing the notebook's ``ANIMATE``.
+    the result directory whose animation is shown, replacing the notebook's ``ANIMATE``;
 ``KAMAMBARE_SWEEPS``
-    comma-separated sweep directories (each with a ``sweep.csv``), replacing ``SWEEPS``.
+    comma-separated sweep directories (each with a ``sweep.csv``), replacing ``SWEEPS``;
+``KAMAMBARE_CLIMB``
+    the climb directory (``kamambare-ocp climb``) shown, replacing the notebook's ``CLIMB``.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ RESULTS_ENV = "KAMAMBARE_RESULTS"
 COMPARE_ENV = "KAMAMBARE_COMPARE"
 ANIMATE_ENV = "KAMAMBARE_ANIMATE"
 SWEEPS_ENV = "KAMAMBARE_SWEEPS"
+CLIMB_ENV = "KAMAMBARE_CLIMB"
 
 #: The paper's cases, in the order of the paper's figures.
 DEFAULT_RESULTS = ("leg_on_air", "pushing_stage")
@@ -536,8 +539,61 @@ def sweep_figures(table: SweepTable) -> dict[str, Figure]:
     return figures(table)
 
 
+# ---------------------------------------------------------------------- climbs
+def load_climb(
+    name: str | Path | None, root: str | Path, log: Log | None = print
+) -> tuple[dict, list[StageResult]] | None:
+    """A saved climb (``climb_summary.json`` and its phase results in order), or ``None``
+    with a printed reason."""
+    import json
+
+    if name is None:
+        return None
+    say = log or (lambda _m: None)
+    d = _resolve(os.environ.get(CLIMB_ENV, "").strip() or name, root)
+    f = d / "climb_summary.json"
+    if not f.is_file():
+        say(f"skipped climb {name}: no climb_summary.json in {d}")
+        return None
+    summary = json.loads(f.read_text())
+    phases = [StageResult.load(d / st["directory"]) for st in summary["stages"]]
+    return summary, phases
+
+
+def climb_table(summary: Mapping) -> str:
+    """One row per phase (kind, duration, status, energy, peaks), then the sequential solve
+    and the result per metre climbed."""
+    rows = [
+        [e["name"], e["kind"], _fmt(e["duration_s"]), e["status"], _fmt(e["objective_J"]),
+         _fmt(e["peak_current_A"], ".3g"), _fmt(e["peak_voltage_V"], ".3g")]
+        for e in summary["stages"]
+    ]  # fmt: skip
+    table = format_table(
+        ["phase", "kind", "duration s", "status", "copper J", "peak A", "peak V"], rows
+    )
+    sq = summary["sequential"]
+    return (
+        f"{table}\n{summary['name']}: {summary['height_m']:.3g} m in "
+        f"{summary['total_time_s']:.4g} s; sequential (fixed durations) "
+        f"{sq['objective_J_per_m']:.5g} J/m, {summary['mode']} {summary['objective_J_per_m']:.5g}"
+        f" J/m; joins {summary['joins']['max_jump']:.1e}"
+    )
+
+
+def climb_figures(summary: Mapping, phases: Sequence[StageResult]) -> dict[str, Figure]:
+    """The whole-climb figures (:mod:`kamambare_ocp.climb_plots`) by name."""
+    from .climb_plots import plot_energy, plot_motors, plot_path
+
+    return {
+        "climb_path": plot_path(dict(summary), list(phases)),
+        "climb_motors": plot_motors(dict(summary), list(phases)),
+        "climb_energy": plot_energy(dict(summary)),
+    }
+
+
 __all__ = [
     "ANIMATE_ENV",
+    "CLIMB_ENV",
     "COMPARE_ENV",
     "DEFAULT_SWEEPS",
     "DEFAULT_RESULTS",
@@ -546,6 +602,8 @@ __all__ = [
     "RESULTS_ENV",
     "animation_files",
     "SWEEPS_ENV",
+    "climb_figures",
+    "climb_table",
     "compare_figures",
     "energy_comparison_figure",
     "energy_rows",
@@ -556,6 +614,7 @@ __all__ = [
     "figures_dir",
     "format_table",
     "limits_table",
+    "load_climb",
     "load_pair",
     "load_result",
     "load_results",

@@ -22,6 +22,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "robot",
             "spatial",
             "spec",
+            "climb_spec",
             "__init__",
             # strict input, bounds, interrupts and atomic writes (issue 16)
             "strict",
@@ -51,7 +52,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ),
     ("transcription", ("transcription", "stage_form", "compiled", "mesh")),
     ("core", ("ocp",)),
-    ("stages", ("stages",)),
+    ("stages", ("stages", "gait", "climb_nlp")),
     ("verification", ("verification",)),
     (
         "results",
@@ -59,6 +60,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "measures",
             "results",
             "cycle",
+            "climb",
             "sweep_spec",
             "sweep_table",
             "execution",
@@ -80,9 +82,10 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "sweep",
             "sweep_plots",
             "plots_execution",
+            "climb_plots",
         ),
     ),
-    ("cli", ("cli", "cli_animate", "cli_execute")),
+    ("cli", ("cli", "cli_animate", "cli_execute", "cli_climb")),
 ]
 
 

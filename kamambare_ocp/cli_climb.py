@@ -1,0 +1,102 @@
+"""``kamambare-ocp climb`` and ``verify`` of a climb directory (the logic behind cli.py's lines)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from .errors import EXIT_OK, EXIT_SOLVER_FAILED, EXIT_VERIFY_FAILED
+
+
+def _err(msg: str) -> None:
+    print(f"kamambare-ocp: error: {msg}", file=sys.stderr)
+
+
+def cmd_climb(args: argparse.Namespace) -> int:
+    """Plan and solve a climb; print one line per phase and the energy per metre."""
+    from .climb import run_climb
+
+    log = (lambda m: None) if args.quiet else (lambda m: print(f"[climb] {m}", file=sys.stderr))
+    render = render_climb = None
+    if not args.no_plots:
+        from .climb_plots import render_climb
+        from .plots import render_result as render
+    s = run_climb(
+        args.file,
+        args.out,
+        cycles=args.cycles,
+        sequential=args.sequential,
+        nodes=args.nodes,
+        force=args.force,
+        log=log,
+        render=render,
+        render_climb=render_climb,
+    )
+    for e in s["stages"]:
+        print(
+            f"{e['name']:<10} {e['kind']:<6} {e['duration_s']:7.2f} s  {e['status']:<18} "
+            f"{e['objective_J']:9.4g} J  peak {e['peak_current_A']:.3g} A "
+            f"{e['peak_voltage_V']:.3g} V"
+        )
+    sq = s["sequential"]
+    print(f"sequential     {sq['objective_J']:.6g} J, {sq['objective_J_per_m']:.5g} J/m")
+    if "joint" in s:
+        j = s["joint"]
+        per_m = j.get("objective_J_per_m")
+        print(
+            f"joint          {j['status']}, {j['objective_J']:.6g} J"
+            + (f", {per_m:.5g} J/m" if per_m is not None else "")
+        )
+    if not s["success"]:
+        _err("a phase did not converge; the climb stopped there (nothing replaced)")
+        return EXIT_SOLVER_FAILED
+    print(
+        f"result         {s['mode']}: {s['objective_J_per_m']:.5g} J/m over {s['height_m']:.3g} m"
+    )
+    print(f"joins          {s['joins']['max_jump']:.1e} at worst; limits held {s['limits_held']}")
+    if not (s["joins_continuous"] and s["limits_held"] and s["every_phase_resimulated"]):
+        _err("the climb's joins, limits or re-simulations did not check out")
+        return EXIT_VERIFY_FAILED
+    return EXIT_OK
+
+
+def cmd_verify_climb(args: argparse.Namespace) -> int:
+    """``verify`` of a climb directory: every phase re-simulated, each within the tolerance."""
+    from .climb import verify_climb
+
+    report = verify_climb(args.results)
+    print(json.dumps(report, indent=2))
+    bad: list[str] = []
+    for name, r in report.items():
+        if r.get("failed_at") is not None or r.get("max_joint_drift", 0.0) > args.tolerance:
+            bad.append(name)
+    if bad:
+        _err(f"phases {', '.join(bad)} drift more than {args.tolerance:.3g} rad or failed")
+        return EXIT_VERIFY_FAILED
+    return EXIT_OK
+
+
+def add_climb_parser(sub: Any, epilog: str, fmt: Any) -> None:
+    """The ``climb`` subcommand."""
+    c = sub.add_parser(
+        "climb",
+        help="plan and solve a climb of several trot cycles (one multi-phase NLP)",
+        epilog=epilog,
+        formatter_class=fmt,
+    )
+    c.add_argument("file", help="climb file, e.g. problems/climb_wall.yaml")
+    c.add_argument("--out", default="results", help="results root (default: results)")
+    c.add_argument("--cycles", type=int, help="trot cycles (overrides the file)")
+    c.add_argument("--nodes", type=int, help="intervals of every phase (overrides the file)")
+    c.add_argument(
+        "--sequential", action="store_true", help="only the phase-by-phase solve, fixed durations"
+    )
+    c.add_argument("--force", action="store_true", help="replace an existing result")
+    c.add_argument("--no-plots", action="store_true", help="skip the figures")
+    c.add_argument("--quiet", action="store_true", help="no progress")
+    c.set_defaults(func=cmd_climb)
+
+
+__all__ = ["add_climb_parser", "cmd_climb", "cmd_verify_climb"]

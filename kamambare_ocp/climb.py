@@ -1,0 +1,391 @@
+"""A climb end to end: plan the trot, solve it phase by phase, then all phases in one NLP.
+
+:func:`run_climb` plans the phases (:mod:`kamambare_ocp.gait`), solves them one after the
+other with the planned durations (the *sequential* solve, the paper's 40 s / 60 s split),
+then solves the joint NLP with free durations (:mod:`kamambare_ocp.climb_nlp`) from that
+sequential solution.  The joint optimum is kept when it converged and costs no more than the
+sequential one; otherwise the sequential solve is the result (the fallback).  Each phase of
+the result is an ordinary stage result directory (``results.save_result``, so ``verify``
+works on it), written under ``<out>/<climb>/`` with ``climb_summary.json`` listing them in
+order; the sequential phases go to ``<out>/<climb>/sequential/`` when the joint optimum won.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .climb_nlp import JointClimbNLP, phase_solution, problems_with_durations
+from .climb_spec import ClimbSpec, load_climb
+from .errors import InputError
+from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
+from .measures import singularity_summary
+from .results import StageResult, save_result, solve_problem, summarize, verify_result
+from .spec import Problem
+from .stages import make_stage, replay
+from .transcription import Solution
+
+CLIMB_SUMMARY = "climb_summary.json"
+SEQUENTIAL = "sequential"
+#: largest jump of a joint angle (rad) or the platform pose (m, rad) between phases accepted
+JOIN_TOL = 1e-8
+
+Log = Callable[[str], None]
+
+
+# ------------------------------------------------------------------------------ phases
+def finish_phase(stage: Any, sol: Solution, construction: float, say: Log) -> StageResult:
+    """A phase's result from a solution of its own stage: columns, re-simulation (when the
+    solve succeeded), baseline and summary, as :func:`results.solve_problem` writes them."""
+    problem = stage.problem
+    columns = stage.columns(sol)
+    verification = None
+    if sol.success:
+        verification = replay(problem, stage.robot, columns)
+        verification = {k: v for k, v in verification.items() if not isinstance(v, np.ndarray)}
+    summary = summarize(
+        stage,
+        sol,
+        columns,
+        verification=verification,
+        baseline=stage.baseline(),
+        multistart=None,
+        construction_time=construction,
+    )
+    try:
+        summary["singularity"] = singularity_summary(summary, columns)
+    except Exception as exc:  # noqa: BLE001 - a report, never a reason to lose a solve
+        summary["singularity"] = {"error": f"{exc.__class__.__name__}: {exc}"}
+    drift = (verification or {}).get("max_joint_drift")
+    shown = "none" if drift is None else f"{drift:.3g} rad"
+    say(f"  {problem.name}: re-simulated, joint drift {shown}")
+    return StageResult(summary, columns, solution=sol)
+
+
+def solve_sequential(problems: list[Problem], say: Log) -> tuple[list[StageResult], float]:
+    """Solve the phases one after the other; stops at the first failure.  Returns the results
+    and the summed solve time (s)."""
+    out, t_solve = [], 0.0
+    for k, pr in enumerate(problems):
+        say(f"sequential {k + 1}/{len(problems)} {pr.name} ({pr.horizon.duration:.4g} s)")
+        res = solve_problem(pr, log=lambda m, n=pr.name: say(f"  {n}: {m}"))
+        s = res.summary
+        rounds = s.get("solver_rounds") or []
+        say(
+            f"  {pr.name}: {s['status']} in {len(rounds) or 1} round(s), "
+            f"{s['objective']:.6g} J, solve {s['solve_time_s']:.1f} s"
+        )
+        out.append(res)
+        t_solve += sum(r["solve_time"] for r in rounds) if rounds else s["solve_time_s"]
+        if not res.success:
+            break
+    return out, t_solve
+
+
+def solve_joint(
+    plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
+) -> dict[str, Any]:
+    """The joint NLP from the sequential solution; returns its solution, the NLP, its phase
+    results (on the optimal durations) and its timings."""
+    t0 = time.perf_counter()
+    stages = [make_stage(pr) for pr in problems]
+    nlp = JointClimbNLP(stages, [ph.bounds for ph in plan.phases], plan.total_time)
+    build = time.perf_counter() - t0
+    say(f"joint NLP of {len(stages)} phases built in {build:.1f} s ({nlp.grid.points} points, "
+        f"{nlp.layout.nw * nlp.grid.points} variables)")  # fmt: skip
+    guess = nlp.guess([r.solution for r in seq], [pr.horizon.duration for pr in problems])
+    sol = nlp.solve(guess)
+    say(f"joint solve: {sol.status}, {sol.iterations} iterations, {sol.objective:.6g} J, "
+        f"{sol.solve_time:.1f} s")  # fmt: skip
+    out: dict[str, Any] = {"solution": sol, "nlp": nlp, "build_time": build, "results": None}
+    if not sol.success:
+        return out
+    durations = nlp.durations(sol)
+    results = []
+    for k, pr in enumerate(problems_with_durations(problems, durations)):
+        t1 = time.perf_counter()
+        stage = make_stage(pr)
+        results.append(
+            finish_phase(stage, phase_solution(nlp, sol, k, stage), time.perf_counter() - t1, say)
+        )
+    out["results"] = results
+    return out
+
+
+# ------------------------------------------------------------------------------ joins
+def phase_configurations(res: StageResult) -> tuple[np.ndarray, np.ndarray]:
+    """The 16 joint angles and the platform pose ``[x, y, z, yaw]`` at the first and last
+    point of a phase result: ``(2, 20)`` rows start and end."""
+    pr, cols = res.problem, res.columns
+    q = np.zeros((2, 16))
+    pose = np.zeros((2, 4))
+    if pr.stage == "pushing_stage":
+        ps = pr.pushing_stage
+        assert ps is not None
+        for leg in LEGS:
+            for j in range(4):
+                name = f"leg{leg}_theta{j + 1}"
+                if leg in ps.clinging:
+                    q[:, 4 * (leg - 1) + j] = cols[name][[0, -1]]
+                else:
+                    q[:, 4 * (leg - 1) + j] = ps.locked[leg][j]
+        for r, c in enumerate(("platform_x", "platform_y", "platform_z", "platform_yaw")):
+            pose[:, r] = cols[c][[0, -1]]
+    else:
+        lg = pr.leg_on_air
+        assert lg is not None
+        swing = {s.leg for s in lg.swing}
+        for leg in LEGS:
+            for j in range(4):
+                name = f"leg{leg}_theta{j + 1}"
+                if leg in swing:
+                    q[:, 4 * (leg - 1) + j] = cols[name][[0, -1]]
+                else:
+                    q[:, 4 * (leg - 1) + j] = lg.clinging_angles[leg][j]
+        pose[:] = [*lg.platform.position, math.radians(lg.platform.yaw_deg)]
+    return np.hstack([q, pose])
+
+
+def measure_joins(results: list[StageResult]) -> dict[str, Any]:
+    """Jumps between consecutive phases of the solved motion: every joint angle (rad), the
+    platform pose (m, rad) and every joint rate at the grip changes (rad/s, should be 0)."""
+    joins = []
+    for a, b in zip(results[:-1], results[1:], strict=True):
+        ea, sb = phase_configurations(a)[1], phase_configurations(b)[0]
+        jump = np.abs(ea - sb)
+        rates = [
+            float(np.abs(r.columns[c][idx]).max())
+            for r, idx in ((a, -1), (b, 0))
+            for c in r.columns
+            if c.endswith("_rate")
+        ]
+        joins.append(
+            {
+                "from": a.summary["name"],
+                "to": b.summary["name"],
+                "max_joint_jump_rad": float(jump[:16].max()),
+                "max_platform_jump": float(jump[16:].max()),
+                "max_joint_rate_rad_s": max(rates),
+            }
+        )
+    worst = max((max(j["max_joint_jump_rad"], j["max_platform_jump"]) for j in joins), default=0.0)
+    rate = max((j["max_joint_rate_rad_s"] for j in joins), default=0.0)
+    return {
+        "joins": joins,
+        "max_jump": worst,
+        "max_rate_at_grip_change": rate,
+        "tolerance": JOIN_TOL,
+    }
+
+
+# ------------------------------------------------------------------------------ summary
+def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, float]) -> dict:
+    """One phase of ``climb_summary.json``."""
+    s = res.summary
+    pr = res.problem
+    motors = s["motors"]
+    v = s.get("verification") or {}
+    return {
+        "name": s["name"],
+        "kind": kind,
+        "cycle": cycle,
+        "stage": s["stage"],
+        "success": s["success"],
+        "status": s["status"],
+        "duration_s": pr.horizon.duration,
+        "duration_bounds_s": list(bounds),
+        "objective_J": s["objective"],
+        "energies_J": s["energies_J"],
+        "peak_current_A": max(m["max_abs_current"] for m in motors.values()),
+        "current_limit_A": pr.limits.current_max,
+        "peak_voltage_V": max(m["max_abs_voltage"] for m in motors.values()),
+        "voltage_limit_V": pr.limits.voltage_max,
+        "verification": v,
+        "resimulated": bool(v) and v.get("failed_at") is None,
+        "directory": s["name"],
+    }
+
+
+def _totals(entries: list[dict], height: float) -> dict[str, Any]:
+    energies: dict[str, float] = {}
+    for e in entries:
+        for k, val in e["energies_J"].items():
+            energies[k] = energies.get(k, 0.0) + float(val)
+    total = sum(e["objective_J"] for e in entries)
+    return {
+        "objective_J": total,
+        "objective_J_per_m": total / height,
+        "energies_J": energies,
+        "durations_s": [e["duration_s"] for e in entries],
+        "total_duration_s": sum(e["duration_s"] for e in entries),
+    }
+
+
+def _limits_held(entries: list[dict]) -> bool:
+    tol = 1e-6
+    return all(
+        e["peak_current_A"] <= e["current_limit_A"] + tol
+        and e["peak_voltage_V"] <= e["voltage_limit_V"] + tol
+        for e in entries
+    )
+
+
+# ------------------------------------------------------------------------------ run
+def run_climb(
+    path: str | Path,
+    out_dir: str | Path,
+    *,
+    cycles: int | None = None,
+    sequential: bool = False,
+    nodes: int | None = None,
+    force: bool = False,
+    log: Log | None = None,
+    render: Callable[..., Any] | None = None,
+    render_climb: Callable[[Path, dict, list[StageResult]], Any] | None = None,
+) -> dict[str, Any]:
+    """Plan, solve and save a climb (module docstring); returns ``climb_summary.json``.
+
+    Raises :class:`InputError` for a climb that cannot be planned (``cycle <c>: reason``).
+    """
+    say = log or (lambda _m: None)
+    spec = load_climb(path)
+    if cycles is not None:
+        spec = spec.with_cycles(cycles)
+    if nodes is not None:
+        spec = spec.model_copy(update={"nodes": nodes})
+    root = Path(out_dir) / spec.name
+    if (root / CLIMB_SUMMARY).exists() and not force:
+        raise InputError(str(root), "a climb result already exists; use --force to replace it")
+    t0 = time.perf_counter()
+    plan = plan_climb(spec)
+    t_plan = time.perf_counter() - t0
+    problems = sequential_phases(plan)
+    say(f"planned {spec.n_cycles} cycle(s), {len(problems)} phases, {plan.height:.3g} m in "
+        f"{plan.total_time:.4g} s, in {t_plan:.2f} s")  # fmt: skip
+    seq, t_seq = solve_sequential(problems, say)
+    seq_entries = [
+        phase_entry(r, ph.kind, ph.cycle, ph.bounds)
+        for r, ph in zip(seq, plan.phases, strict=False)
+    ]
+    summary: dict[str, Any] = {
+        "name": spec.name,
+        "description": spec.description,
+        "cycles": spec.n_cycles,
+        "height_m": plan.height,
+        "total_time_s": plan.total_time,
+        "average_speed_m_s": plan.height / plan.total_time,
+        "nodes_per_phase": spec.nodes,
+        "planning_time_s": t_plan,
+        "footholds": plan.footholds,
+        "sequential": {
+            **_totals(seq_entries, plan.height),
+            "solve_time_s": t_seq,
+            "phases": seq_entries,
+        },  # fmt: skip
+        "climb": spec.model_dump(mode="json"),
+    }
+    final, entries, mode = seq, seq_entries, "sequential"
+    if not all(r.success for r in seq) or len(seq) < len(problems):
+        summary.update(success=False, mode="sequential", stages=seq_entries)
+        _write_failed(root, summary, seq[-1])
+        return summary
+    if not sequential:
+        joint = solve_joint(plan, problems, seq, say)
+        sol = joint["solution"]
+        jres = joint["results"]
+        jinfo: dict[str, Any] = {
+            "status": sol.status,
+            "success": sol.success,
+            "iterations": sol.iterations,
+            "build_time_s": joint["build_time"],
+            "solve_time_s": sol.solve_time,
+            "objective_J": sol.objective,
+        }
+        if jres is not None:
+            j_entries = [
+                phase_entry(r, ph.kind, ph.cycle, ph.bounds)
+                for r, ph in zip(jres, plan.phases, strict=True)
+            ]
+            jinfo.update(_totals(j_entries, plan.height))
+            if sol.objective <= summary["sequential"]["objective_J"] * (1 + 1e-9):
+                final, entries, mode = jres, j_entries, "joint"
+        summary["joint"] = jinfo
+        if mode != "joint":
+            say("the joint solve is not used: the sequential solve is the result")
+    joins = measure_joins(final)
+    summary.update(
+        success=all(e["success"] for e in entries),
+        mode=mode,
+        stages=entries,
+        **_totals(entries, plan.height),
+        joins=joins,
+        joins_continuous=joins["max_jump"] <= JOIN_TOL,
+        limits_held=_limits_held(entries),
+        every_phase_resimulated=all(e["resimulated"] for e in entries),
+    )
+    _write(root, summary, final, seq if mode == "joint" else [], force, render, render_climb)
+    return summary
+
+
+def _write(
+    root: Path,
+    summary: dict,
+    final: list[StageResult],
+    seq: list[StageResult],
+    force: bool,
+    render: Callable[..., Any] | None,
+    render_climb: Callable[..., Any] | None,
+) -> None:
+    root.mkdir(parents=True, exist_ok=True)
+    for r in final:
+        save_result(r, root, force=True, render=render)
+    for r in seq:
+        save_result(r, root / SEQUENTIAL, force=True)
+    if render_climb is not None and summary.get("success"):
+        summary["figures"] = [str(p.name) for p in render_climb(root, summary, final)]
+    tmp = root / (CLIMB_SUMMARY + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    tmp.replace(root / CLIMB_SUMMARY)
+
+
+def _write_failed(root: Path, summary: dict, failed: StageResult) -> None:
+    """A failed climb: the failed phase to ``<phase>.failed`` and the summary to
+    ``climb_summary.failed.json``; a good earlier climb is never replaced."""
+    save_result(failed, root, force=True)
+    (root / "climb_summary.failed.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+# ------------------------------------------------------------------------------ verify
+def is_climb(directory: str | Path) -> bool:
+    return (Path(directory) / CLIMB_SUMMARY).is_file()
+
+
+def verify_climb(directory: str | Path) -> dict[str, Any]:
+    """Re-simulate every phase of a saved climb (:func:`results.verify_result`)."""
+    d = Path(directory)
+    summary = json.loads((d / CLIMB_SUMMARY).read_text())
+    out = {}
+    for st in summary["stages"]:
+        out[st["name"]] = verify_result(d / st["directory"])
+    return out
+
+
+__all__ = [
+    "CLIMB_SUMMARY",
+    "ClimbSpec",
+    "JOIN_TOL",
+    "finish_phase",
+    "is_climb",
+    "measure_joins",
+    "phase_configurations",
+    "run_climb",
+    "solve_joint",
+    "solve_sequential",
+    "verify_climb",
+]

@@ -1,0 +1,142 @@
+"""Climbs: the gait planner against the paper's hand-derived cycle, bad climb files, and a
+small joint multi-phase solve (status, joins, limits, no worse than its sequential guess)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from kamambare_ocp.cli import main
+from kamambare_ocp.climb import measure_joins, run_climb, verify_climb
+from kamambare_ocp.climb_spec import load_climb
+from kamambare_ocp.gait import check_joins, plan_climb
+from kamambare_ocp.paper_example import pushing_geometry, swing_footholds
+from kamambare_ocp.spec import load_problem
+from kamambare_ocp.stages.pushing_setup import derive_locked
+from kamambare_ocp.stance import PlanarPose
+
+ROOT = Path(__file__).resolve().parents[1]
+CLIMB = ROOT / "problems" / "climb_wall.yaml"
+
+
+@pytest.fixture(scope="module")
+def plan2():
+    return plan_climb(load_climb(CLIMB).with_cycles(2))
+
+
+def test_planner_reproduces_the_paper_cycle(plan2) -> None:
+    push, swing = plan2.phases[0].problem, plan2.phases[1].problem
+    ref = load_problem(ROOT / "problems" / "pushing_stage.yaml").pushing_stage
+    ps = push.pushing_stage
+    for leg in (1, 3):
+        assert ps.clinging[leg] == pytest.approx(ref.clinging[leg], abs=1e-9)
+        assert ps.foothold_yaw_deg[leg] == pytest.approx(ref.foothold_yaw_deg[leg], abs=1e-9)
+    for leg in (2, 4):
+        assert ps.locked[leg] == pytest.approx(ref.locked[leg], abs=1e-12)
+    assert ps.start == pytest.approx(ref.start) and ps.target == pytest.approx(ref.target)
+    assert ps.start_yaw_deg == pytest.approx(ref.start_yaw_deg, abs=1e-9)
+    assert ps.target_yaw_deg == pytest.approx(ref.target_yaw_deg, abs=1e-9)
+    # the swing footholds of problems/leg_on_air.yaml, the platform where the push ends
+    lg = swing.leg_on_air
+    ref_sw = {
+        s.leg: s for s in load_problem(ROOT / "problems" / "leg_on_air.yaml").leg_on_air.swing
+    }
+    for s in lg.swing:
+        assert s.start == pytest.approx(ref_sw[s.leg].start, abs=1e-9)
+        assert s.target == pytest.approx(ref_sw[s.leg].target, abs=1e-9)
+        # the swing starts from exactly the pose the leg was locked in (lifted), not on the surface
+        assert s.start_angles == ps.locked[s.leg]
+    assert lg.platform.position == pytest.approx(ps.target)
+    assert lg.platform.yaw_deg == ps.target_yaw_deg
+
+
+def test_planner_against_hand_derivation(plan2) -> None:
+    """Cycle 1 by hand: pushing_geometry, the chord rule and derive_locked; cycle 2 pushes on
+    2-4 from where the swing landed."""
+    rb = plan2.robot
+    g = pushing_geometry(rb)
+    pose1 = PlanarPose(np.array([0.392, 0.39, 0.231]), g.yaw_target)
+    locked = derive_locked(rb, [1, 3], pose1.position, g.yaw_target, 0.05)
+    push1, swing1, lift1, push2 = plan2.phases[:4]
+    assert [p.kind for p in plan2.phases] == ["push", "swing", "lift", "push", "swing"]
+    for leg in (2, 4):
+        a, b = swing_footholds(rb, leg, pose1)
+        assert push1.end_angles[leg] == pytest.approx(locked[leg], abs=1e-12)
+        assert push2.problem.pushing_stage.clinging[leg] == pytest.approx(b, abs=1e-12)
+        # the tip of the locked leg is lift above the swing's start foothold
+        sw = {s.leg: s for s in swing1.problem.leg_on_air.swing}[leg]
+        assert sw.start == pytest.approx(a, abs=1e-12)
+    assert sorted(push2.problem.pushing_stage.clinging) == [2, 4]
+    assert sorted(push2.problem.pushing_stage.locked) == [1, 3]
+    # the lift ends in the pose legs 1 and 3 ride in during push 2; theta4 is held in the air
+    for leg in (1, 3):
+        assert lift1.end_angles[leg] == pytest.approx(push2.start_angles[leg], abs=0)
+        assert lift1.end_angles[leg][3] == lift1.start_angles[leg][3]
+    assert check_joins(plan2.phases, 1e-9) < 1e-9
+    assert plan2.height == pytest.approx(0.78)
+
+
+def _write(tmp_path: Path, **changes) -> Path:
+    data = yaml.safe_load(CLIMB.read_text())
+    data.update(cycles=1)
+    for k, v in changes.items():
+        if isinstance(v, dict) and isinstance(data.get(k), dict):
+            data[k] = {**data[k], **v}
+        else:
+            data[k] = v
+    p = tmp_path / "climb.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+@pytest.mark.parametrize(
+    ("changes", "expect"),
+    [
+        ({"cycles": None, "height": -1.0}, "height"),
+        ({"stride": {"length": 0.9}}, "cycle 1"),
+        ({"timing": {"average_speed": 0.5}}, "timing.average_speed"),
+        ({"speed": 0.01}, "speed"),
+        ({"timing": {"push": {"duration": 0.5, "min": 0.1, "max": 90.0}}}, "cycle 1"),
+    ],
+)
+def test_bad_climb_files_exit_2(tmp_path: Path, capsys, changes, expect) -> None:
+    code = main(["climb", str(_write(tmp_path, **changes)), "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and expect in err and "Traceback" not in err
+    assert not (tmp_path / "climb_wall").exists()
+
+
+def test_joint_one_cycle_small(tmp_path: Path) -> None:
+    """One cycle at N = 5: every phase converges, the joins hold, the limits hold, every phase
+    is re-simulated, and the joint optimum is no worse than its sequential initial guess."""
+    s = run_climb(CLIMB, tmp_path, cycles=1, nodes=5)
+    assert s["success"] and s["mode"] == "joint"
+    assert all(e["status"] == "Solve_Succeeded" for e in s["stages"])
+    assert all(e["status"] == "Solve_Succeeded" for e in s["sequential"]["phases"])
+    assert s["joint"]["status"] == "Solve_Succeeded"
+    assert s["objective_J"] <= s["sequential"]["objective_J"]
+    assert s["joins"]["max_jump"] < 1e-8 and s["joins"]["max_rate_at_grip_change"] < 1e-8
+    assert s["limits_held"] and s["every_phase_resimulated"]
+    assert sum(s["durations_s"]) == pytest.approx(s["total_time_s"], rel=1e-9)
+    for e, b in zip(s["durations_s"], (p["duration_bounds_s"] for p in s["stages"]), strict=True):
+        assert b[0] - 1e-6 <= e <= b[1] + 1e-6
+    # the saved phases are ordinary stage results: verify works on each and on the climb
+    root = tmp_path / "climb_wall"
+    saved = json.loads((root / "climb_summary.json").read_text())
+    assert [st["name"] for st in saved["stages"]] == ["c1_push", "c1_swing"]
+    report = verify_climb(root)
+    assert set(report) == {"c1_push", "c1_swing"}
+    assert all(r["failed_at"] is None for r in report.values() if "failed_at" in r)
+    assert main(["verify", str(root), "--tolerance", "10"]) == 0
+    # each saved phase joins the next one as the summary says (independent of the solver)
+    from kamambare_ocp.results import StageResult
+
+    res = [StageResult.load(root / n) for n in ("c1_push", "c1_swing")]
+    assert measure_joins(res)["max_jump"] < 1e-8
+    assert math.isclose(res[0].summary["problem"]["horizon"]["duration"], s["durations_s"][0])
