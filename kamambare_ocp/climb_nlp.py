@@ -30,11 +30,11 @@ import numpy as np
 from .ocp.builder import Layout, OCPBuilder
 from .ocp.strategies import Plan, Solve, SolveContext, run_plan
 from .spec import Problem
-from .stages.common import quadrature_weights, solver_options
+from .stages.common import solver_options
 from .stages.pushing_model import declare_minimal_into
 from .stages.swing import SwingModel, declare_swing_into
 from .stages.swing_rows import SwingRows
-from .transcription import CollocationNLP, Guess, Solution, make_grid
+from .transcription import CollocationNLP, Guess, Solution, make_grid, quadrature_weights
 
 #: the joint objective is divided by this (J)
 COST_SCALE = 100.0
@@ -149,22 +149,6 @@ class JointClimbNLP:
     def durations(self, sol: Solution) -> list[float]:
         """The phases' durations (s) in a joint solution."""
         return [float(self.layout.get(sol, prefix(ph.k) + "duration")[0, 0]) for ph in self.phases]
-
-    def evaluate(self, guess: Guess) -> tuple[float, float]:
-        """The joint objective (J) and the largest violation of a constraint or bound (scaled
-        NLP) at ``guess`` (a check of the parallel-phase time scaling)."""
-        nlp = self.nlp
-        w = nlp.pack(guess)
-        f = ca.Function("f", [nlp._nlp["x"], nlp._nlp["p"]], [nlp._nlp["f"]])
-        J = float(f(w, nlp.p_value)) * COST_SCALE
-        g = np.array(nlp._g_fn(w, nlp.p_value)).ravel()
-        viol = max(
-            float(np.max(nlp.lbg - g, initial=0.0)),
-            float(np.max(g - nlp.ubg, initial=0.0)),
-            float(np.max(nlp.lbx - w, initial=0.0)),
-            float(np.max(w - nlp.ubx, initial=0.0)),
-        )
-        return J, viol
 
     def solve(self, guess: Guess, interrupted: Any = None) -> Solution:
         """One solve from ``guess`` (the strategies' plan: a single round)."""

@@ -18,7 +18,7 @@ from typing import Any
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError
-from .robot import _deep_merge, default_robot_dict, format_validation_error, robot_from_dict
+from .robot import deep_merge, default_robot_dict, format_validation_error, robot_from_dict
 from .spec import Limits, Solver, Transcription, _Spec, read_yaml
 
 
@@ -128,7 +128,7 @@ class ClimbSpec(_Spec):
         return max(1, math.ceil(self.height / self.stride.length - 1e-9))
 
     def resolved_robot(self) -> Any:
-        return robot_from_dict(_deep_merge(default_robot_dict(), self.robot), prefix="robot")
+        return robot_from_dict(deep_merge(default_robot_dict(), self.robot), prefix="robot")
 
     def with_cycles(self, cycles: int) -> ClimbSpec:
         """A copy that climbs ``cycles`` trot cycles."""

@@ -121,6 +121,9 @@ def test_joint_one_cycle_small(tmp_path: Path) -> None:
     assert all(e["status"] == "Solve_Succeeded" for e in s["sequential"]["phases"])
     assert s["joint"]["status"] == "Solve_Succeeded"
     assert s["objective_J"] <= s["sequential"]["objective_J"]
+    # the joint NLP's objective (phases on the normalised time, integrands times T_k) equals
+    # the phases' energies by their own stages' quadrature on their optimal durations
+    assert s["joint"]["objective_J"] == pytest.approx(s["objective_J"], rel=1e-9)
     assert s["joins"]["max_jump"] < 1e-8 and s["joins"]["max_rate_at_grip_change"] < 1e-8
     assert s["limits_held"] and s["every_phase_resimulated"]
     assert sum(s["durations_s"]) == pytest.approx(s["total_time_s"], rel=1e-9)
