@@ -33,7 +33,7 @@ from typing import Any, NoReturn
 
 from . import __version__, interrupts
 from .cli_animate import add_animation_parsers, animate_results
-from .cli_climb import add_climb_parser, cmd_verify_climb
+from .cli_climb import add_climb_parser, cmd_cycle_of_climb, cmd_verify_climb, is_climb_file
 from .errors import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
@@ -247,8 +247,12 @@ def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
 
 
 def cmd_cycle(args: argparse.Namespace) -> int:
-    """Solve the stages of a trot cycle in turn (everything validated first)."""
+    """Solve the stages of a trot cycle in turn (everything validated first; a climb file:
+    its first cycle, as ``climb``)."""
     from .cycle import run_cycle
+
+    if is_climb_file(args.cycle):
+        return cmd_cycle_of_climb(args)
 
     ov = _overrides(args)
     summary = run_cycle(
@@ -391,7 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=FMT,
     )
-    c.add_argument("cycle", help="cycle file, e.g. problems/trot_cycle.yaml")
+    c.add_argument(
+        "cycle", help="cycle file, e.g. problems/trot_cycle.yaml (a climb file: its first cycle)"
+    )
     _stage_options(c, " (every stage)")
     c.set_defaults(func=cmd_cycle)
     sw = sub.add_parser(

@@ -20,14 +20,14 @@ def cmd_climb(args: argparse.Namespace) -> int:
 
     log = (lambda m: None) if args.quiet else (lambda m: print(f"[climb] {m}", file=sys.stderr))
     render = render_climb = None
-    if not args.no_plots:
+    if not getattr(args, "no_plots", False):
         from .climb_plots import render_climb
         from .plots import render_result as render
     s = run_climb(
         args.file,
         args.out,
         cycles=args.cycles,
-        sequential=args.sequential,
+        sequential=getattr(args, "sequential", False),
         nodes=args.nodes,
         force=args.force,
         log=log,
@@ -60,6 +60,22 @@ def cmd_climb(args: argparse.Namespace) -> int:
         _err("the climb's joins, limits or re-simulations did not check out")
         return EXIT_VERIFY_FAILED
     return EXIT_OK
+
+
+def is_climb_file(path: str) -> bool:
+    """Whether ``path`` is a climb file (``cycles`` or ``height``, no ``stages`` list)."""
+    from .spec import read_yaml
+
+    data = read_yaml(path)
+    return (
+        isinstance(data, dict) and "stages" not in data and ("cycles" in data or "height" in data)
+    )
+
+
+def cmd_cycle_of_climb(args: argparse.Namespace) -> int:
+    """``kamambare-ocp cycle CLIMB.yaml``: the one-cycle case of ``climb``."""
+    args.file, args.cycles = args.cycle, 1
+    return cmd_climb(args)
 
 
 def cmd_verify_climb(args: argparse.Namespace) -> int:
@@ -99,4 +115,10 @@ def add_climb_parser(sub: Any, epilog: str, fmt: Any) -> None:
     c.set_defaults(func=cmd_climb)
 
 
-__all__ = ["add_climb_parser", "cmd_climb", "cmd_verify_climb"]
+__all__ = [
+    "add_climb_parser",
+    "cmd_climb",
+    "cmd_cycle_of_climb",
+    "cmd_verify_climb",
+    "is_climb_file",
+]
