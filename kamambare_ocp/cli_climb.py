@@ -79,17 +79,17 @@ def cmd_cycle_of_climb(args: argparse.Namespace) -> int:
 
 
 def cmd_verify_climb(args: argparse.Namespace) -> int:
-    """``verify`` of a climb directory: every phase re-simulated, each within the tolerance."""
+    """``verify`` of a climb directory: every phase verified as ``verify`` does a stage."""
     from .climb import verify_climb
+    from .results import jsonable
+    from .verification import Tolerances
 
-    report = verify_climb(args.results)
-    print(json.dumps(report, indent=2))
-    bad: list[str] = []
-    for name, r in report.items():
-        if r.get("failed_at") is not None or r.get("max_joint_drift", 0.0) > args.tolerance:
-            bad.append(name)
+    tol = Tolerances(position_m=args.tolerance, joint_rad=args.joint_tolerance)
+    report = verify_climb(args.results, tol)
+    print(json.dumps(jsonable(report), indent=2))
+    bad = [f"{name}: {'; '.join(r['failures'])}" for name, r in report.items() if r["failures"]]
     if bad:
-        _err(f"phases {', '.join(bad)} drift more than {args.tolerance:.3g} rad or failed")
+        _err("verification failed: " + " | ".join(bad))
         return EXIT_VERIFY_FAILED
     return EXIT_OK
 

@@ -366,13 +366,14 @@ def is_climb(directory: str | Path) -> bool:
     return (Path(directory) / CLIMB_SUMMARY).is_file()
 
 
-def verify_climb(directory: str | Path) -> dict[str, Any]:
-    """Re-simulate every phase of a saved climb (:func:`results.verify_result`)."""
+def verify_climb(directory: str | Path, tol: Any = None) -> dict[str, Any]:
+    """Verify every phase of a saved climb (:func:`results.verify_result`, tolerances
+    ``tol``); the reports by phase name."""
     d = Path(directory)
     summary = json.loads((d / CLIMB_SUMMARY).read_text())
     out = {}
     for st in summary["stages"]:
-        out[st["name"]] = verify_result(d / st["directory"])
+        out[st["name"]] = verify_result(d / st["directory"], tol)
     return out
 
 

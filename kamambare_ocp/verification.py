@@ -265,19 +265,31 @@ def _swing_poses(problem: Problem, robot: Robot, columns: dict[str, np.ndarray])
     names = [f"leg{s.leg}_{j}" for s in spec.swing for j in JOINT_NAMES]
     q, qd = _stack(columns, names), _stack(columns, names, "_rate")
     tips = swing_tips(robot, problem, q)
+    # the ends the problem asks for: its given angles (a lifted start, gait.py) or the footholds
+    phi = math.radians(spec.gripper_angle_deg)
+    given = {
+        which: np.column_stack(
+            [np.asarray(getattr(sw, f"{which}_angles") or np.nan * np.ones(4)) for sw in spec.swing]
+        ).T.reshape(-1, 1)
+        for which in ("start", "target")
+    }
+    ends = {w: swing_tips(robot, problem, np.nan_to_num(g)) for w, g in given.items()}
     start, end, col = 0.0, 0.0, 0.0
+    th4 = []
     for sw in spec.swing:
         p = tips[sw.leg]
-        start = max(start, float(np.linalg.norm(p[:, 0] - [*sw.start, 0.0])))
-        end = max(end, float(np.linalg.norm(p[:, -1] - [*sw.target, 0.0])))
+        p0 = ends["start"][sw.leg][:, 0] if sw.start_angles else np.array([*sw.start, 0.0])
+        p1 = ends["target"][sw.leg][:, 0] if sw.target_angles else np.array([*sw.target, 0.0])
+        start = max(start, float(np.linalg.norm(p[:, 0] - p0)))
+        end = max(end, float(np.linalg.norm(p[:, -1] - p1)))
         saved = np.array([columns.get(f"leg{sw.leg}_tip_{a}", np.nan) for a in "xyz"], float)
         col = max(col, _max_distance(saved - p, axis=0))
-    phi = math.radians(spec.gripper_angle_deg)
+        th4.append(sw.start_angles[3] if sw.start_angles else phi)
     q4 = q[3::4]
     return {
         "start_tip_error_m": start,
         "end_tip_error_m": end,
-        "gripper_angle_error_rad": float(np.abs(q4[:, [0, -1]] - phi).max()),
+        "gripper_angle_error_rad": float(np.abs(q4[:, [0, -1]] - np.array(th4)[:, None]).max()),
         "end_rate_rad_s": float(np.abs(qd[:, [0, -1]]).max()),
         "tip_columns_error_m": col,
     }
