@@ -113,8 +113,11 @@ def _common(spec: ClimbSpec, kind: str, duration: float) -> dict[str, Any]:
         "solver": spec.solver.model_dump(),
         "strategy": {"threads": spec.threads},
     }
-    if kind != "push":  # swings and lifts: smooth friction, every row (one NLP, see climb.py)
-        out["strategy"].update(friction="smooth", screening=False)
+    # smooth friction, every row: the joint NLP is one solve (friction modes and screening are
+    # one stage's active-set loops)
+    out["strategy"]["friction"] = "smooth"
+    if kind != "push":
+        out["strategy"]["screening"] = False
     return out
 
 
