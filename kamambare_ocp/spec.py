@@ -103,8 +103,9 @@ class Strategy(_Spec):
 
     friction: Literal["coulomb", "smooth"] | None = Field(
         default=None,
-        description="'coulomb': set-valued sign with friction modes (swing default); 'smooth': "
-        "the robot file's tanh(qd / sign_width) (pushing-stage default)",
+        description="'coulomb': set-valued sign with friction modes (default of the swing and "
+        "the minimal-coordinate pushing stage); 'smooth': the robot file's "
+        "tanh(qd / sign_width) (default of the full-coordinate pushing stage)",
     )
     continuation: tuple[Number, ...] | None = Field(
         default=None,
