@@ -18,7 +18,6 @@ from ..transcription import Grid, Guess
 from .common import quintic, smooth_bump
 
 if TYPE_CHECKING:
-    from .swing import SwingModel
     from .swing_rows import SwingRows
 
 #: peak rate of a guess move as a fraction of the no-load speed at V_max (docs/decisions.md)
@@ -26,9 +25,11 @@ GUESS_SPEED_FRACTION = 1.0
 
 
 class SwingGuess:
-    """Guesses and inverse models of a swing (model, candidate rows, grid, strategy)."""
+    """Guesses and inverse models of a swing: ``model`` a :class:`.swing.SwingModel` (typed
+    ``Any`` here so that the modules do not import each other), its candidate rows, the grid
+    and the guess strategy."""
 
-    def __init__(self, model: SwingModel, rows: SwingRows, grid: Grid, strategy: str) -> None:
+    def __init__(self, model: Any, rows: SwingRows, grid: Grid, strategy: str) -> None:
         self.model, self.rows, self.grid = model, rows, grid
         self.strategy = "rest" if strategy == "default" else strategy
         if self.strategy not in ("rest", "reference"):

@@ -27,7 +27,6 @@ from ..kinematics import LegKinematics
 if TYPE_CHECKING:
     from ..ocp.builder import OCPBuilder
     from ..transcription import Grid
-    from .swing import SwingModel
 
 ADJACENT = {1: (2, 4), 2: (1, 3), 3: (2, 4), 4: (1, 3)}
 COLLISION_POINTS = ("knee", "mid_tibia", "gripper_joint", "tip", "mid_femur")
@@ -64,10 +63,11 @@ def leg_points(kin: LegKinematics, q: Any, T_O_P: np.ndarray) -> dict[str, dict[
 
 
 class SwingRows:
-    """Every candidate path row and neighbour pair of a swing (expressions of the model's
-    symbols ``q, qd, V, s``), their evaluation, screening and declaration on a builder."""
+    """Every candidate path row and neighbour pair of a swing (expressions of the symbols
+    ``q, qd, V, s`` of ``model``, a :class:`.swing.SwingModel`), their evaluation, screening
+    and declaration on a builder."""
 
-    def __init__(self, model: SwingModel) -> None:
+    def __init__(self, model: Any) -> None:
         self.model = model
         st = model.setup
         T = st.pose.matrix()
