@@ -320,6 +320,17 @@ def animate(
     return target
 
 
+def _check_time(scene: Scene, at: float | None) -> None:
+    """Refuse a still-frame time outside the scene's clock (:class:`InputError` on ``--at``)."""
+    if at is not None and not (math.isfinite(at) and 0.0 <= at <= scene.duration):
+        raise InputError("--at", f"{at} s is outside the result's 0 .. {scene.duration:g} s")
+
+
+def check_still_time(directory: str | Path, at: float | None) -> None:
+    """Check ``at`` (s) against the duration of the result in ``directory`` before any work."""
+    _check_time(load_scene(directory), at)
+
+
 def still(
     directory: str | Path,
     out: str | Path,
@@ -331,6 +342,7 @@ def still(
     """One frame of the animation as a PNG: the frame nearest to time ``at`` (s on the scene's
     clock; default the middle of the motion)."""
     scene = load_scene(directory)
+    _check_time(scene, at)
     frames = frame_schedule(scene, default_timing(scene))
     t = np.array([scene.phases[f.phase].t0 + scene.phases[f.phase].time[f.k] for f in frames])
     ref = frames[int(np.argmin(np.abs(t - (0.5 * scene.duration if at is None else at))))]
@@ -349,6 +361,7 @@ __all__ = [
     "Renderer",
     "animate",
     "check_output",
+    "check_still_time",
     "render_frames",
     "still",
     "view_angles",

@@ -133,6 +133,22 @@ def _render() -> Any:
     return render_result
 
 
+def _stage_render(args: argparse.Namespace) -> Any:
+    """What ``save_result`` adds to a stage's directory before it is swapped into place: the
+    figures (unless ``--no-plots``) and, with ``--animate``, the animation and the viewer."""
+    figures = None if args.no_plots else _render()
+    if not getattr(args, "animate", False):
+        return figures
+
+    def render(result: Any, directory: Path) -> None:
+        if figures is not None:
+            figures(result, directory)
+        if result.success:
+            animate_results(directory, args.quiet, final=Path(args.out) / result.summary["name"])
+
+    return render
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     """Solve each stage problem in turn and write results.
 
@@ -176,7 +192,7 @@ def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) ->
 
     log = _logger(args)
     tolerance = None if args.no_verify else args.tolerance
-    render = None if args.no_plots else _render()
+    render = _stage_render(args)
     with name_lock(prepare_out(out), problem.name):
         if args.workers is not None or args.scheduler is not None:
             from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
@@ -190,8 +206,6 @@ def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) ->
             result, out, force=args.force, render=render, tolerance=tolerance, log=log
         )
     print("\n".join(_solve_lines(result.summary, path)))
-    if result.success and getattr(args, "animate", False):
-        animate_results(path, args.quiet)
     s = result.summary
     if not result.success:
         _err(f"the solver did not converge: {s['status']} (attempt written to {path})")
@@ -367,42 +381,29 @@ def _stage_options(s: argparse.ArgumentParser, what: str) -> None:
     s.add_argument("--quiet", action="store_true", help="no solver progress")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (also used for ``--help``)."""
-    p = _Parser(
-        prog="kamambare-ocp",
-        description="Energy-optimal trajectories of the Kamambare I climbing robot.",
-        epilog=EPILOG,
-        formatter_class=FMT,
-    )
-    p.add_argument("--version", action="version", version=f"kamambare-ocp {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    s = sub.add_parser(
-        "solve",
-        help="solve a stage problem (YAML) and write results",
-        epilog=EPILOG,
-        formatter_class=FMT,
-    )
+def _command(sub: Any, name: str, help: str) -> argparse.ArgumentParser:  # noqa: A002
+    """A sub-command with the common epilog (exit codes) and formatter."""
+    return sub.add_parser(name, help=help, epilog=EPILOG, formatter_class=FMT)
+
+
+def _add_solve_and_cycle(sub: Any) -> None:
+    s = _command(sub, "solve", "solve a stage problem (YAML) and write results")
     s.add_argument("problem", nargs="+", help="problem file(s), e.g. problems/leg_on_air.yaml")
     _stage_options(s, "")
     s.add_argument("--workers", type=_int_in(1, 256), help="multi-start on K local Dask workers")
     s.add_argument("--scheduler", help="multi-start on the Dask scheduler at ADDRESS")
     s.add_argument("--no-plots", action="store_true", help="skip the figures")
     s.set_defaults(func=cmd_solve)
-    c = sub.add_parser(
-        "cycle",
-        help="solve the stages of a trot cycle (Fig. 13)",
-        epilog=EPILOG,
-        formatter_class=FMT,
-    )
+    c = _command(sub, "cycle", "solve the stages of a trot cycle (Fig. 13)")
     c.add_argument(
         "cycle", help="cycle file, e.g. problems/trot_cycle.yaml (a climb file: its first cycle)"
     )
     _stage_options(c, " (every stage)")
     c.set_defaults(func=cmd_cycle)
-    sw = sub.add_parser(
-        "sweep", help="solve many points of a problem on Dask", epilog=EPILOG, formatter_class=FMT
-    )
+
+
+def _add_sweep(sub: Any) -> None:
+    sw = _command(sub, "sweep", "solve many points of a problem on Dask")
     sw.add_argument("file", help="sweep file, e.g. problems/sweep_gear_ratio.yaml")
     sw.add_argument("--out", default="results", help="results root (default: results)")
     sw.add_argument("--scheduler", help="Dask scheduler ADDRESS (default: a local cluster)")
@@ -419,11 +420,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-verify", action="store_true", help="no re-simulation of the points")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
-    v = sub.add_parser(
-        "verify",
-        help="check a saved result (re-simulation, poses, currents, energies, checksum)",
-        epilog=EPILOG,
-        formatter_class=FMT,
+
+
+def _add_checks(sub: Any) -> None:
+    v = _command(
+        sub, "verify", "check a saved result (re-simulation, poses, currents, energies, checksum)"
     )
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
     v.add_argument(
@@ -439,20 +440,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="joint drift allowed, rad (> 0, default 0.01)",
     )
     v.set_defaults(func=cmd_verify)
-    x = sub.add_parser(
-        "execute",
-        help="closed-loop execution of a saved result (per-joint tracking controllers)",
-        epilog=EPILOG,
-        formatter_class=FMT,
+    x = _command(
+        sub, "execute", "closed-loop execution of a saved result (per-joint tracking controllers)"
     )
     x.add_argument("results", help="a results directory, e.g. results/leg_on_air")
     x.add_argument("--controller", help="controller YAML (gains rule; default: built-in)")
     x.add_argument("--scenarios", help="robustness scenarios YAML (e.g. problems/robustness.yaml)")
     x.add_argument("--no-plots", action="store_true", help="skip the figures")
     x.set_defaults(func=cmd_execute)
-    w = sub.add_parser(
-        "workspace", help="leg and platform workspaces", epilog=EPILOG, formatter_class=FMT
-    )
+
+
+def _add_analyses(sub: Any) -> None:
+    w = _command(sub, "workspace", "leg and platform workspaces")
     w.add_argument("file", help="a problem file (or a robot description YAML)")
     w.add_argument("--out", default="results", help="results root (default: results)")
     w.add_argument(
@@ -464,12 +463,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--force", action="store_true", help="replace an existing workspace")
     w.set_defaults(func=cmd_workspace)
-    g = sub.add_parser(
-        "singularities", help="singularity measures", epilog=EPILOG, formatter_class=FMT
-    )
+    g = _command(sub, "singularities", "singularity measures")
     g.add_argument("source", help="a results directory or a configuration YAML")
     g.add_argument("--out", help="output directory (default: the results directory)")
     g.set_defaults(func=cmd_singularities)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (also used for ``--help``)."""
+    p = _Parser(
+        prog="kamambare-ocp",
+        description="Energy-optimal trajectories of the Kamambare I climbing robot.",
+        epilog=EPILOG,
+        formatter_class=FMT,
+    )
+    p.add_argument("--version", action="version", version=f"kamambare-ocp {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_solve_and_cycle(sub)
+    _add_sweep(sub)
+    _add_checks(sub)
+    _add_analyses(sub)
     add_animation_parsers(sub, EPILOG, FMT)
     add_climb_parser(sub, EPILOG, FMT)
     return p

@@ -13,19 +13,24 @@ from typing import Any
 from .errors import EXIT_OK
 
 
-def animate_results(directory: Path, quiet: bool) -> None:
-    """``--animate``: write ``animation.gif`` and ``animation.html`` into a results directory."""
+def animate_results(directory: Path, quiet: bool, final: Path | None = None) -> None:
+    """``--animate``: write ``animation.gif`` and ``animation.html`` into a results directory.
+
+    ``final``: where ``directory`` will be moved (a result written in a temporary directory
+    and swapped into place), for the paths printed.
+    """
     from .animate import animate
     from .viewer import write_viewer
 
     gif = animate(directory, progress=not quiet)
     html = write_viewer(directory)
-    print(f"animation      {gif}\nviewer         {html}")
+    where = final if final is not None else directory
+    print(f"animation      {where / gif.name}\nviewer         {where / html.name}")
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
     """Animate a stage, cycle or climb results directory (GIF/MP4, and the HTML viewer)."""
-    from .animate import animate, check_output, still
+    from .animate import animate, check_output, check_still_time, still
     from .errors import InputError
 
     if args.out is not None:
@@ -34,6 +39,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
         raise InputError("--html", f"{Path(args.html).name}: the viewer is an .html file")
     if args.still is not None and Path(args.still).suffix.lower() != ".png":
         raise InputError("--still", f"{Path(args.still).name}: a still frame is a .png file")
+    if args.still is not None:
+        check_still_time(args.results, args.at)
     out = animate(
         args.results,
         args.out,

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import atomic
 from .errors import InputError
 from .ocp import strategies
 from .ocp.strategies import MultiStart
@@ -229,25 +230,27 @@ def _render(
 
 
 def _write_point(points_dir: Path, outcome: PointOutcome) -> Path | None:
-    """Write a point's files under ``points_dir/<directory>`` atomically; ``None`` if none."""
+    """Write a point's files under ``points_dir/<directory>`` atomically, under the point's
+    lock (:func:`kamambare_ocp.atomic.name_lock`); ``None`` if the point has no directory.
+
+    The files go to a temporary directory that replaces the old one in one step
+    (:func:`kamambare_ocp.atomic.replace_dir`); what an interrupted writer left is removed first.
+    """
     if not outcome.directory:
         return None
-    final = points_dir / outcome.directory
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{outcome.directory}-", dir=points_dir))
-    try:
-        for name, data in outcome.files.items():
-            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-            (tmp / name).write_bytes(data)
-        if final.exists():
-            old = points_dir / f".old-{outcome.directory}-{os.getpid()}"
-            final.rename(old)
-            tmp.rename(final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(final)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+    name = outcome.directory
+    final = atomic.inside(points_dir, name, "sweep point")
+    with atomic.name_lock(points_dir, name):
+        atomic.clean_stale(points_dir, name, lambda _msg: None)
+        tmp = atomic.make_temp_dir(points_dir, name)
+        try:
+            for rel, data in outcome.files.items():
+                (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+                (tmp / rel).write_bytes(data)
+            atomic.replace_dir(tmp, final)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
     return final
 
 

@@ -151,6 +151,34 @@ def test_solve_animate_writes_gif_and_viewer(small: Path) -> None:
     assert "plotly" in html and "data-robot-rendered" in html
 
 
+def test_solve_animate_is_part_of_the_atomic_write(
+    small: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--animate`` draws in the temporary directory before the swap: an interrupt while it
+    draws leaves the previous result as it was (byte for byte) and no partial directory."""
+
+    from kamambare_ocp import animate as animate_module
+    from kamambare_ocp.errors import EXIT_INTERRUPTED
+
+    out = tmp_path / "out"
+    shutil.copytree(small, out / small.name)
+    before = {p.name: p.read_bytes() for p in (out / small.name).iterdir() if p.is_file()}
+
+    def interrupted(*_a: object, **_k: object) -> Path:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(animate_module, "animate", interrupted)
+    d = yaml.safe_load((ROOT / "problems" / "leg_on_air.yaml").read_text())
+    d["horizon"]["nodes"] = 6
+    d["solver"] = {"print_level": 0}
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(d))
+    argv = ["solve", str(tmp_path / "small.yaml"), "--out", str(out), "--quiet", "--no-plots"]
+    assert main([*argv, "--animate", "--no-verify", "--force"]) == EXIT_INTERRUPTED
+    after = {p.name: p.read_bytes() for p in (out / small.name).iterdir() if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".tmp")) == []
+
+
 def test_short_gif_renders_in_seconds(small: Path, tmp_path: Path) -> None:
     t0 = time.perf_counter()
     out = animate(small, tmp_path / "a.gif", fps=2.0, width=320)
@@ -216,6 +244,14 @@ def test_cycle_directory_plays_its_phases_in_order(tmp_path: Path) -> None:
         (["animate", str(RESULTS / "leg_on_air"), "--fps", "0"], "--fps"),
         (["animate", str(RESULTS / "leg_on_air"), "--html", "{tmp}/v.txt"], "--html"),
         (["animate", str(RESULTS / "leg_on_air"), "--still", "{tmp}/s.jpg"], "--still"),
+        (
+            ["animate", str(RESULTS / "leg_on_air"), "--still", "{tmp}/s.png", "--at", "nan"],
+            "--at",
+        ),
+        (
+            ["animate", str(RESULTS / "leg_on_air"), "--still", "{tmp}/s.png", "--at", "1e6"],
+            "--at",
+        ),
     ],
 )
 def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, args, needle) -> None:  # noqa: ANN001

@@ -292,7 +292,9 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     )
     assert code == EXIT_OK
     after = _complete_dirs(points)
-    assert len(after) == 4 and not [d for d in points.iterdir() if d.name.startswith(".")]
+    # nothing left by the killed writer: no .tmp-/.old- directories (a point's .lock file stays)
+    leftovers = [d for d in points.iterdir() if d.name.startswith(".") and d.suffix != ".lock"]
+    assert len(after) == 4 and not leftovers
     for name, stamp in before.items():
         assert after[name] == stamp  # the finished points were not written again
     table = SweepTable.read_csv(out / "killed" / "sweep.csv")
@@ -473,3 +475,44 @@ def test_next_point_grows_from_solved_neighbours() -> None:
     assert next_point([1, 2, 3], x, [0, 4], []) == (1, 0)  # nearest to a solved point
     assert next_point([2, 3], x, [0, 4], [1]) == (3, 4)  # 2 waits for its running neighbour
     assert next_point([2, 3, 4], x, [0], [1]) == (4, None)  # no seed nearer than a running one
+
+
+def test_point_write_replaces_in_one_step_and_cleans_leftovers(tmp_path: Path) -> None:
+    """A point directory is replaced whole, under its lock; what a killed writer left
+    (``.tmp-<point>~*``) is removed, and a write while another process holds the point's lock
+    is refused instead of interleaving."""
+    from kamambare_ocp import atomic
+    from kamambare_ocp.errors import InputError
+    from kamambare_ocp.sweep import PointOutcome, _write_point
+
+    points = tmp_path / "points"
+    points.mkdir()
+    (points / ".tmp-p1~dead").mkdir()  # an interrupted writer's temporary directory
+
+    def outcome(text: str) -> PointOutcome:
+        files = {"summary.json": text.encode(), "sub/a.csv": b"1"}
+        return PointOutcome(0, "k", "ok", True, None, "p1", files)
+
+    _write_point(points, outcome("old"))
+    final = _write_point(points, outcome("new"))
+    assert final == points / "p1" and (final / "summary.json").read_text() == "new"
+    assert (final / "sub" / "a.csv").read_bytes() == b"1"
+    assert not [p for p in points.iterdir() if p.name.startswith((".tmp", ".old"))]
+    script = (
+        "import sys, time, pathlib\n"
+        "from kamambare_ocp import atomic\n"
+        "with atomic.name_lock(pathlib.Path(sys.argv[1]), 'p1'):\n"
+        "    print('held', flush=True); time.sleep(30)\n"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", script, str(points)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(InputError, match="another kamambare-ocp process"):
+            _write_point(points, outcome("third"))
+    finally:
+        holder.kill()
+        holder.wait()
+    assert (points / "p1" / "summary.json").read_text() == "new"
+    assert atomic.inside(points, "p1") == points / "p1"
