@@ -3,7 +3,8 @@
 A cycle file lists stage problem files (paths relative to the cycle file).  Before anything is
 solved, consecutive stages are checked to join up: the platform pose at the end of a pushing
 stage is where the next swing holds it, the clinging footholds are the same, and the legs that
-rode locked are the ones that swing, and every stage's NLP is built and its limits checked, so
+rode locked are the ones that swing (each starts its swing from exactly the pose it was locked
+in: :func:`join_riding_legs`), and every stage's NLP is built and its limits checked, so
 that a bad later stage is refused (exit 2) before the first one is solved.  Each stage is then
 solved, verified and saved under ``<out>/<cycle name>/<stage name>/`` (as ``solve`` does) and
 ``cycle_summary.json`` adds the stages up (written atomically; replaced only with ``force``).
@@ -54,7 +55,43 @@ def load_cycle(path: str | Path) -> tuple[CycleSpec, list[Problem]]:
             raise InputError(f"stages.{k + 1}", f"stage name {n!r} is used twice in the cycle")
     for k in range(len(problems) - 1):
         check_join(problems[k], problems[k + 1], f"stages.{k + 1}")
+        problems[k + 1] = join_riding_legs(problems[k], problems[k + 1], f"stages.{k + 2}")
     return spec, problems
+
+
+def join_riding_legs(a: Problem, b: Problem, field: str) -> Problem:
+    """Stage ``b`` with every leg that rode locked through the push ``a`` starting its swing
+    from that locked pose (theta1..theta4, rad): the cycle is continuous in every joint angle,
+    and the swing lifts the leg from the surface only where the push set it down.
+
+    A swing leg that gives its own ``start_angles`` must give the locked pose (to
+    :data:`JOIN_TOL`); otherwise :class:`InputError` names ``field``.  Other stage pairs are
+    returned unchanged.
+    """
+    if not (a.stage == "pushing_stage" and b.stage == "leg_on_air"):
+        return b
+    from .stages.pushing_setup import setup_pushing
+
+    locked = setup_pushing(a).locked
+    lg = b.leg_on_air
+    assert lg is not None
+    legs, phi = [], math.radians(lg.gripper_angle_deg)
+    for k, sw in enumerate(lg.swing):
+        q = np.asarray(locked[sw.leg], float)
+        if abs(q[3] - phi) > JOIN_TOL:
+            raise InputError(
+                f"{field}: leg_on_air.gripper_angle_deg",
+                f"leg {sw.leg} rides with theta4 = {q[3]:.6g} rad, the swing holds "
+                f"{lg.gripper_angle_deg} deg (theta4 is held in the air)",
+            )
+        if sw.start_angles is not None and not np.allclose(sw.start_angles, q, atol=JOIN_TOL):
+            raise InputError(
+                f"{field}: leg_on_air.swing.{k + 1}.start_angles",
+                f"leg {sw.leg} rides locked at {np.round(q, 6).tolist()} rad but starts its "
+                f"swing at {list(sw.start_angles)}",
+            )
+        legs.append({**sw.model_dump(mode="python"), "start_angles": tuple(map(float, q))})
+    return b.with_overrides(leg_on_air={"swing": legs})
 
 
 def check_join(a: Problem, b: Problem, field: str) -> None:

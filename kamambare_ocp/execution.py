@@ -58,7 +58,7 @@ from .errors import InputError
 from .motor import JointDrive
 from .robot import Robot
 from .spec import Problem, read_yaml
-from .transcription import make_grid
+from .transcription import grid_from_times, make_grid
 
 #: smoothing width of the friction sign in the executed plant, rad/s (module docstring)
 STICK_WIDTH = 1e-6
@@ -296,10 +296,11 @@ class Reference:
     qd: np.ndarray
     i: np.ndarray
     V: np.ndarray
+    mesh: np.ndarray | None = None  # (N + 1,) boundaries as fractions of the duration
 
     @property
     def grid(self):  # noqa: ANN201 - transcription.Grid
-        return make_grid(self.method, self.degree, self.intervals, self.duration)
+        return make_grid(self.method, self.degree, self.intervals, self.duration, self.mesh)
 
 
 def _basis(nodes: np.ndarray, s: ca.SX) -> ca.SX:
@@ -371,7 +372,7 @@ def closed_loop_function(
 def _interval_parameters(ref: Reference, grid, k: int, tau_d: np.ndarray) -> np.ndarray:  # noqa: ANN001
     idx = grid.interval_points(k)
     cn = idx[_control_nodes(grid)]
-    h = grid.duration / grid.intervals
+    h = float(np.diff(grid.boundaries)[k])
     parts = [ref.q[:, idx], ref.qd[:, idx], ref.i[:, idx]]
     flat = [a.ravel(order="F") for a in parts]
     return np.concatenate([*flat, ref.V[:, cn].ravel(order="F"), [h], tau_d])
@@ -413,7 +414,7 @@ def run_closed_loop(
     )
     tau_d = np.zeros(nd) if tau_d is None else np.asarray(tau_d, float)
     X0 = np.r_[np.asarray(x0, float), np.zeros(2 * nd + 2)]
-    h = grid.duration / grid.intervals
+    t_node, h = grid.boundaries, np.diff(grid.boundaries)
     ts, Xs, outs, pts = (
         [0.0],
         [X0],
@@ -426,10 +427,10 @@ def run_closed_loop(
         try:
             r = np.array(F(x0=Xs[-1], p=pk)["xf"], float)
         except RuntimeError:
-            failed_at = k * h
+            failed_at = float(t_node[k])
             break
         for j, sj in enumerate(s_out):
-            ts.append((k + sj) * h)
+            ts.append(float(t_node[k] + sj * h[k]))
             Xs.append(r[:, j])
             outs.append(out(r[:, j], pk, sj))
             pts.append(bool(is_pt[j]))
@@ -464,10 +465,13 @@ class Execution:
 
 def _reference(problem: Problem, columns: dict[str, np.ndarray], motors: list[str]) -> Reference:
     tr = problem.transcription
-    g = make_grid(tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration)
     t = np.asarray(columns["time"], float)
-    if g.points != len(t) or not np.allclose(g.t, t, rtol=0, atol=1e-9):
-        raise InputError("trajectory.csv", "the time column is not the grid of the problem")
+    try:
+        g = grid_from_times(tr.method, tr.degree, t)
+    except ValueError as exc:
+        raise InputError("trajectory.csv", f"the time column is not a grid ({exc})") from None
+    if abs(g.duration - problem.horizon.duration) > 1e-9 * problem.horizon.duration:
+        raise InputError("trajectory.csv", "the time column does not span the problem's horizon")
 
     def rows(suffix: str) -> np.ndarray:
         try:
@@ -484,6 +488,7 @@ def _reference(problem: Problem, columns: dict[str, np.ndarray], motors: list[st
         rows("_rate"),
         rows("_current"),
         rows("_voltage"),
+        g.boundaries / g.duration,
     )
 
 

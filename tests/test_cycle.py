@@ -44,3 +44,36 @@ def test_cycle_file_errors(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     p.write_text(yaml.safe_dump({"name": "c", "stages": ["nope.yaml"]}))
     assert main(["cycle", str(p), "--quiet"]) == EXIT_BAD_INPUT
     assert "cannot read file" in capsys.readouterr().err
+
+
+def test_riding_legs_start_their_swing_from_the_locked_pose() -> None:
+    """The cycle is continuous in every joint angle: the legs that rode locked through the push
+    start the swing from exactly that pose (the pushing stage's derived ``locked`` angles)."""
+    from kamambare_ocp.stages.pushing_setup import setup_pushing
+
+    _, (push, swing) = load_cycle(ROOT / "trot_cycle.yaml")
+    locked = setup_pushing(push).locked
+    assert push.pushing_stage is not None and swing.leg_on_air is not None
+    for sw in swing.leg_on_air.swing:
+        assert sw.start_angles == tuple(locked[sw.leg])
+    # the stand-alone swing file is unchanged: it starts on its footholds
+    alone = load_problem(ROOT / "leg_on_air.yaml")
+    assert alone.leg_on_air is not None
+    assert all(sw.start_angles is None for sw in alone.leg_on_air.swing)
+
+
+def test_a_swing_that_starts_elsewhere_than_the_locked_pose_is_refused() -> None:
+    from kamambare_ocp.cycle import join_riding_legs
+
+    push = load_problem(ROOT / "pushing_stage.yaml")
+    leg = load_problem(ROOT / "leg_on_air.yaml")
+    assert leg.leg_on_air is not None
+    swing = [sw.model_dump(mode="python") for sw in leg.leg_on_air.swing]
+    swing[1]["start_angles"] = (0.4, 0.6, -0.6, 0.0)
+    bad = leg.with_overrides(leg_on_air={"swing": swing})
+    with pytest.raises(InputError, match="leg 4 rides locked") as exc:
+        join_riding_legs(push, bad, "stages.2")
+    assert exc.value.field == "stages.2: leg_on_air.swing.2.start_angles"
+    tilted = leg.with_overrides(leg_on_air={"gripper_angle_deg": 10.0})
+    with pytest.raises(InputError, match="theta4 is held"):
+        join_riding_legs(push, tilted, "stages.2")

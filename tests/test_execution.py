@@ -43,14 +43,14 @@ def _ideal_joint():  # noqa: ANN202
     )
 
 
-def _step_response(ctrl: Controller, link_inertia: float = 0.02):  # noqa: ANN202
+def _step_response(ctrl: Controller, link_inertia: float = 0.02, mesh=None):  # noqa: ANN001, ANN202
     robot = _ideal_joint()
     plant = single_joint_plant(robot, link_inertia)
     g = cascade_gains(plant.drive, plant.inertia, ctrl)
-    T, N = 10.0 / g.w_q, 20
+    T, N = 10.0 / g.w_q, 20 if mesh is None else len(mesh) - 1
     P = make_grid("trapezoidal", 1, N, T).points
     z = np.zeros((1, P))
-    ref = Reference("trapezoidal", 1, N, T, np.full((1, P), STEP), z, z, z)
+    ref = Reference("trapezoidal", 1, N, T, np.full((1, P), STEP), z, z, z, mesh)
     run = run_closed_loop(plant, ref, g, ctrl, 1e6, np.zeros(3), sub=10)
     return robot, plant, g, run
 
@@ -75,6 +75,19 @@ def test_cascade_matches_its_exact_linear_response() -> None:
     assert np.abs(q - _exact_cascade(robot, plant, g, run["t"])).max() < 1e-5 * STEP
     assert g.w_i == pytest.approx(0.1 * robot.motor.resistance / robot.motor.inductance)
     assert g.w_q == pytest.approx(0.1 * g.w_i)
+
+
+def test_cascade_on_a_nonuniform_mesh_matches_its_exact_response() -> None:
+    """A refined (nonuniform) reference grid is executed on its own interval lengths: the
+    samples sit at the grid's times and the response is the exact one there too."""
+    mesh = np.r_[0.0, np.cumsum(np.r_[0.01, 0.02, 0.04, np.full(8, 0.05), 0.13, 0.4])]
+    mesh /= mesh[-1]
+    robot, plant, g, run = _step_response(Controller(), mesh=mesh)
+    T = 10.0 / g.w_q
+    t_points = run["t"][run["is_point"]]
+    assert np.allclose(t_points, mesh * T, rtol=0, atol=1e-12 * T)
+    q = run["x"][0]
+    assert np.abs(q - _exact_cascade(robot, plant, g, run["t"])).max() < 1e-5 * STEP
 
 
 def test_cascade_matches_the_analytic_second_order_response() -> None:
@@ -191,3 +204,19 @@ def test_execute_a_cycle_directory(small_swing: Path, tmp_path: Path, capsys) ->
     stage = json.loads((root / "leg_on_air" / "execution.json").read_text())
     assert cyc["stages"][0]["landing_error_m"] == stage["landing_error_m"]
     assert cyc["energy"]["copper_J"] == pytest.approx(stage["energy"]["copper_J"])
+
+
+def test_execute_a_swing_solved_on_a_nonuniform_mesh(tmp_path: Path) -> None:
+    """A result on a refined (nonuniform) mesh is executed on its own grid, read from the
+    saved time column (not from horizon.nodes)."""
+    d = yaml.safe_load((ROOT / "problems" / "leg_on_air.yaml").read_text())
+    d["horizon"]["nodes"] = 6
+    d["transcription"]["mesh"] = [0.0, 0.05, 0.15, 0.3, 0.5, 0.75, 1.0]
+    d["solver"] = {"print_level": 0}
+    res = solve_problem(problem_from_dict(d), verify=False)
+    assert res.success
+    where = save_result(res, tmp_path)
+    assert main(["execute", str(where), "--no-plots"]) == EXIT_OK
+    rep = json.loads((where / "execution.json").read_text())
+    assert rep["failed_at"] is None and rep["simulated_until_s"] == pytest.approx(60.0)
+    assert rep["landing_error_m"] < 2e-3
