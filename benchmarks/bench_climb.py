@@ -4,11 +4,12 @@ For each number of cycles one row:
 
 * ``plan``: seconds of the gait planner (every phase derived and checked);
 * ``seq``: seconds in the sequential stage solves (sum of every round of every phase);
-* ``build``: seconds to build the joint multi-phase NLP (its phase stages included);
-* ``joint``: seconds in the joint solve; ``ratio``: joint / seq;
+* ``build``: seconds to build the joint multi-phase NLPs (their phase stages included; one
+  per step of the continuation in the friction sign's width, ``climb.joint.sign_widths``);
+* ``joint``: seconds in the joint solves (every step); ``ratio``: joint / seq;
 * ``cpu``: process CPU seconds of the whole row (the wall times suffer on a loaded machine);
-* ``iter``: Ipopt iterations of the joint solve; ``J/m seq``, ``J/m joint``: copper loss per
-  metre climbed; ``status``: the joint solve's.
+* ``iter``: Ipopt iterations of the joint solves, the steps' as ``a+b``; ``J/m seq``,
+  ``J/m joint``: copper loss per metre climbed; ``status``: the joint solve's.
 
 Usage::
 
@@ -47,9 +48,10 @@ def row(cycles: int, nodes: int) -> str:
     sol = joint["solution"]
     j_joint = sol.objective / plan.height
     cpu = time.process_time() - c0
+    its = "+".join(str(r["iterations"]) for r in joint["rounds"])
     return (
         f"{cycles:>6} {len(problems):>6} {t_plan:8.2f} {t_seq:8.1f} {joint['build_time']:8.1f} "
-        f"{sol.solve_time:8.1f} {sol.solve_time / t_seq:7.2f} {cpu:8.1f} {sol.iterations:>6} "
+        f"{joint['solve_time']:8.1f} {joint['solve_time'] / t_seq:7.2f} {cpu:8.1f} {its:>10} "
         f"{j_seq:10.4g} {j_joint:10.4g}  {sol.status}"
     )
 
@@ -62,7 +64,7 @@ def main() -> None:
     print(f"climb_wall, N = {args.nodes} per phase (Radau 3), times in s")
     print(
         f"{'cycles':>6} {'phases':>6} {'plan':>8} {'seq':>8} {'build':>8} {'joint':>8} "
-        f"{'ratio':>7} {'cpu':>8} {'iter':>6} {'J/m seq':>10} {'J/m joint':>10}  status"
+        f"{'ratio':>7} {'cpu':>8} {'iter':>10} {'J/m seq':>10} {'J/m joint':>10}  status"
     )
     for k in args.cycles:
         print(row(k, args.nodes), flush=True)

@@ -26,6 +26,7 @@ from .climb_spec import ClimbSpec, load_climb
 from .errors import InputError
 from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
 from .measures import singularity_summary
+from .ocp.strategies import warm
 from .results import StageResult, save_result, solve_problem, summarize, verify_result
 from .spec import Problem
 from .stages import make_stage, replay
@@ -88,22 +89,75 @@ def solve_sequential(problems: list[Problem], say: Log) -> tuple[list[StageResul
     return out, t_solve
 
 
-def solve_joint(
-    plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
-) -> dict[str, Any]:
-    """The joint NLP from the sequential solution; returns its solution, the NLP, its phase
-    results (on the optimal durations) and its timings."""
+def with_sign_width(problems: list[Problem], width: float, compile_nlp: bool) -> list[Problem]:
+    """The phases' problems with the friction sign smoothed over ``width`` (rad/s) and the
+    NLPs compiled or not (``compile_nlp``)."""
+    return [
+        pr.with_overrides(
+            robot={"friction": {"sign_width": width}}, solver={"compile": compile_nlp}
+        )
+        for pr in problems
+    ]
+
+
+def _joint_nlp(plan: ClimbPlan, problems: list[Problem]) -> tuple[JointClimbNLP, float]:
+    """The joint NLP of ``problems`` (its phase stages built too) and its build time (s)."""
     t0 = time.perf_counter()
     stages = [make_stage(pr) for pr in problems]
     nlp = JointClimbNLP(stages, [ph.bounds for ph in plan.phases], plan.total_time)
-    build = time.perf_counter() - t0
-    say(f"joint NLP of {len(stages)} phases built in {build:.1f} s ({nlp.grid.points} points, "
-        f"{nlp.layout.nw * nlp.grid.points} variables)")  # fmt: skip
-    guess = nlp.guess([r.solution for r in seq], [pr.horizon.duration for pr in problems])
-    sol = nlp.solve(guess)
-    say(f"joint solve: {sol.status}, {sol.iterations} iterations, {sol.objective:.6g} J, "
-        f"{sol.solve_time:.1f} s")  # fmt: skip
-    out: dict[str, Any] = {"solution": sol, "nlp": nlp, "build_time": build, "results": None}
+    return nlp, time.perf_counter() - t0
+
+
+def _round(width: float, nlp: JointClimbNLP, sol: Solution, build: float) -> dict[str, Any]:
+    return {
+        "sign_width": width,
+        "status": sol.status,
+        "success": sol.success,
+        "iterations": sol.iterations,
+        "build_time_s": build,
+        "solve_time_s": sol.solve_time,
+        "objective_J": sol.objective,
+        "durations_s": nlp.durations(sol) if sol.success else None,
+    }
+
+
+def solve_joint(
+    plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
+) -> dict[str, Any]:
+    """The joint NLP from the sequential solution, through the continuation in the friction
+    sign's width (``climb.joint``: each step warm-started from the one before; a failed step
+    falls back to the sequential guess); returns its solution, the NLP, its phase results
+    (on the optimal durations), its rounds and timings."""
+    js = plan.spec.joint
+    own = problems[0].resolved_robot().friction.sign_width
+    steps = [w for w in js.sign_widths if w > own] + [own]
+    rounds: list[dict[str, Any]] = []
+    prev: Solution | None = None
+    for w in steps:
+        prs = problems if w == own else with_sign_width(problems, w, js.compile_steps)
+        nlp, build = _joint_nlp(plan, prs)
+        say(f"joint NLP of {len(prs)} phases, friction sign width {w:g} rad/s, built in "
+            f"{build:.1f} s ({nlp.grid.points} points, {nlp.layout.nw * nlp.grid.points} "
+            "variables)")  # fmt: skip
+        seq_guess = nlp.guess([r.solution for r in seq], [pr.horizon.duration for pr in problems])
+        guess, opts = (seq_guess, None) if prev is None else warm(prev)
+        sol = nlp.solve(guess, opts)
+        rounds.append(_round(w, nlp, sol, build))
+        if not sol.success and prev is not None:  # a warm step failed: cold, from the guess
+            sol = nlp.solve(seq_guess)
+            rounds.append(_round(w, nlp, sol, 0.0))
+        say(f"joint solve (width {w:g}): {sol.status}, {sol.iterations} iterations, "
+            f"{sol.objective:.6g} J, {sol.solve_time:.1f} s")  # fmt: skip
+        prev = sol if sol.success else None
+    out: dict[str, Any] = {
+        "solution": sol,
+        "nlp": nlp,
+        "rounds": rounds,
+        "build_time": sum(r["build_time_s"] for r in rounds),
+        "solve_time": sum(r["solve_time_s"] for r in rounds),
+        "iterations": sum(r["iterations"] for r in rounds),
+        "results": None,
+    }
     if not sol.success:
         return out
     durations = nlp.durations(sol)
@@ -302,10 +356,11 @@ def run_climb(
         jinfo: dict[str, Any] = {
             "status": sol.status,
             "success": sol.success,
-            "iterations": sol.iterations,
+            "iterations": joint["iterations"],
             "build_time_s": joint["build_time"],
-            "solve_time_s": sol.solve_time,
+            "solve_time_s": joint["solve_time"],
             "objective_J": sol.objective,
+            "rounds": joint["rounds"],
         }
         if jres is not None:
             j_entries = [

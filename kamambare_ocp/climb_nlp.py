@@ -94,6 +94,7 @@ class JointClimbNLP:
             cost_scale=COST_SCALE,
             solver_options=opts,
             parallel=first.strategy.threads,
+            compile=first.solver.compile,
         )
         self.build_time = time.perf_counter() - t0
 
@@ -150,12 +151,15 @@ class JointClimbNLP:
         """The phases' durations (s) in a joint solution."""
         return [float(self.layout.get(sol, prefix(ph.k) + "duration")[0, 0]) for ph in self.phases]
 
-    def solve(self, guess: Guess, interrupted: Any = None) -> Solution:
-        """One solve from ``guess`` (the strategies' plan: a single round)."""
+    def solve(
+        self, guess: Guess, options: dict[str, Any] | None = None, interrupted: Any = None
+    ) -> Solution:
+        """One solve from ``guess`` with the Ipopt ``options`` on top of the NLP's (the
+        strategies' plan: a single round)."""
         ctx = SolveContext(self.nlp, self.layout)
         if interrupted is not None:
             ctx.interrupted = interrupted
-        return run_plan(ctx, Plan(Solve(), [], 1), guess)
+        return run_plan(ctx, Plan(Solve(options or {}), [], 1), guess)
 
 
 def phase_solution(joint: JointClimbNLP, sol: Solution, k: int, stage: Any) -> Solution:

@@ -95,6 +95,31 @@ class PhaseLimits(_Spec):
     swing: Limits = Limits(current_max=2.8, voltage_max=12.0)
 
 
+class JointSolve(_Spec):
+    """The joint solve's continuation in the smoothing width ``w`` of the friction sign
+    ``tanh(qd / w)``: it solves the joint NLP with each of ``sign_widths`` (rad/s) in turn,
+    each warm-started from the one before, then with the robot's own width (the result).  A
+    sharp sign over long holds (most points have ``|qd| < w``) makes the Lagrangian strongly
+    indefinite there; a wider sign first takes the durations and the motion near the optimum
+    (docs/decisions.md).  ``()``: one solve with the robot's width."""
+
+    sign_widths: tuple[float, ...] = Field(
+        default=(0.01,), description="rad/s, widths solved before the robot's own"
+    )
+    compile_steps: bool = Field(
+        default=False,
+        description="compile the NLPs of the continuation's steps too (off: interpreted, no "
+        "compile time for a model solved once)",
+    )
+
+    @field_validator("sign_widths")
+    @classmethod
+    def _positive(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not (w > 0 and math.isfinite(w)) for w in v):
+            raise ValueError(f"every width must be a positive number (rad/s), got {list(v)}")
+        return v
+
+
 class ClimbSpec(_Spec):
     """A whole climb file."""
 
@@ -111,6 +136,7 @@ class ClimbSpec(_Spec):
     transcription: Transcription = Transcription()
     singularity_margin: float | None = Field(default=None, ge=0)
     solver: Solver = Solver()
+    joint: JointSolve = JointSolve()
     threads: int = Field(default=1, ge=1, le=16)
 
     @model_validator(mode="after")
@@ -157,6 +183,7 @@ def load_climb(path: str | Path) -> ClimbSpec:
 __all__ = [
     "ClimbSpec",
     "ClimbStart",
+    "JointSolve",
     "PhaseLimits",
     "PhaseTiming",
     "Stride",

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from kamambare_ocp.cli import main
-from kamambare_ocp.climb import measure_joins, run_climb, verify_climb
+from kamambare_ocp.climb import measure_joins, run_climb
 from kamambare_ocp.climb_spec import load_climb
 from kamambare_ocp.gait import check_joins, plan_climb
 from kamambare_ocp.paper_example import pushing_geometry, swing_footholds
@@ -101,6 +101,7 @@ def _write(tmp_path: Path, **changes) -> Path:
         ({"stride": {"length": 0.9}}, "cycle 1"),
         ({"timing": {"average_speed": 0.5}}, "timing.average_speed"),
         ({"speed": 0.01}, "speed"),
+        ({"joint": {"sign_widths": [0.01, -1.0]}}, "joint.sign_widths"),
         ({"timing": {"push": {"duration": 0.5, "min": 0.1, "max": 90.0}}}, "cycle 1"),
     ],
 )
@@ -112,7 +113,7 @@ def test_bad_climb_files_exit_2(tmp_path: Path, capsys, changes, expect) -> None
     assert not (tmp_path / "climb_wall").exists()
 
 
-def test_joint_one_cycle_small(tmp_path: Path) -> None:
+def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     """One cycle at N = 5: every phase converges, the joins hold, the limits hold, every phase
     is re-simulated, and the joint optimum is no worse than its sequential initial guess."""
     s = run_climb(CLIMB, tmp_path, cycles=1, nodes=5)
@@ -120,6 +121,10 @@ def test_joint_one_cycle_small(tmp_path: Path) -> None:
     assert all(e["status"] == "Solve_Succeeded" for e in s["stages"])
     assert all(e["status"] == "Solve_Succeeded" for e in s["sequential"]["phases"])
     assert s["joint"]["status"] == "Solve_Succeeded"
+    # the continuation in the friction sign's width: the file's widths, then the robot's own
+    widths = [r["sign_width"] for r in s["joint"]["rounds"]]
+    assert widths == [0.01, 0.001] and all(r["success"] for r in s["joint"]["rounds"])
+    assert s["joint"]["iterations"] == sum(r["iterations"] for r in s["joint"]["rounds"])
     assert s["objective_J"] <= s["sequential"]["objective_J"]
     # the joint NLP's objective (phases on the normalised time, integrands times T_k) equals
     # the phases' energies by their own stages' quadrature on their optimal durations
@@ -129,15 +134,16 @@ def test_joint_one_cycle_small(tmp_path: Path) -> None:
     assert sum(s["durations_s"]) == pytest.approx(s["total_time_s"], rel=1e-9)
     for e, b in zip(s["durations_s"], (p["duration_bounds_s"] for p in s["stages"]), strict=True):
         assert b[0] - 1e-6 <= e <= b[1] + 1e-6
-    # the saved phases are ordinary stage results: verify works on each and on the climb
+    # the saved phases are ordinary stage results: verify works on the climb (every phase)
     root = tmp_path / "climb_wall"
     saved = json.loads((root / "climb_summary.json").read_text())
     assert [st["name"] for st in saved["stages"]] == ["c1_push", "c1_swing"]
-    report = verify_climb(root)
+    capsys.readouterr()
+    assert main(["verify", str(root)]) in (0, 4)  # N = 5: the drift may exceed the tolerance
+    report = json.loads(capsys.readouterr().out)
     assert set(report) == {"c1_push", "c1_swing"}
     swing = report["c1_swing"]["poses"]  # the lifted start is the start the problem asks for
     assert swing["start_tip_error_m"] < 1e-9 and swing["gripper_angle_error_rad"] < 1e-12
-    assert main(["verify", str(root)]) in (0, 4)  # N = 5: the drift may exceed the tolerance
     # each saved phase joins the next one as the summary says (independent of the solver)
     from kamambare_ocp.results import StageResult
 
