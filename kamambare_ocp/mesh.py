@@ -17,6 +17,19 @@ The rule
     well within the tolerance, ``max(e1, e2) * 2^p < merge * tol``, and neither was split.
     If the splits would exceed ``max_intervals`` the intervals with the largest estimates are
     split first, within the budget.
+
+Switch-aware meshes
+    With ``switches`` (fractions of the duration, :func:`switch_times` of per-point modes such
+    as the friction modes) an interval over the tolerance is cut at the switches inside it,
+    and no merge crosses a boundary that carries one.  Measured on the swing
+    (docs/performance.md): the active-set rounds move the switches to the new points, so the
+    cuts chase them and the estimate falls slower than with equal pieces; off by default.
+
+The measure
+    ``slow`` (:func:`interval_errors`): the ODE part over the state rows slower than the
+    mean interval of the largest mesh.  The stiff rows (motor currents, L/R = 0.1 ms) have an
+    estimate that a voltage step at a node keeps O(1) at any h: with them in the measure the
+    swing's estimate never converges; without them it falls by about h^p per round.
 """
 
 from __future__ import annotations
@@ -55,11 +68,12 @@ def estimate_order(method: str, degree: int) -> int:
 class MeshUpdate:
     """A new mesh and what changed: ``mesh`` (N' + 1,) boundary fractions; ``pieces`` (N,)
     the number of pieces of each old interval (1: kept, 0: merged with its right neighbour);
-    ``merged``: the number of merged pairs."""
+    ``merged``: the number of merged pairs; ``cuts``: boundaries placed at switch times."""
 
     mesh: np.ndarray
     pieces: np.ndarray
     merged: int
+    cuts: int = 0
 
     @property
     def intervals(self) -> int:
@@ -77,6 +91,7 @@ def refine_mesh(
     safety: float = 0.5,
     merge: float = 0.05,
     max_length: float = 1.0,
+    switches: np.ndarray | None = None,
 ) -> MeshUpdate:
     """The next mesh from per-interval error estimates.
 
@@ -101,6 +116,11 @@ def refine_mesh(
         ``merge * tol``.
     max_length
         No merged interval longer than this fraction of the duration.
+    switches
+        (S,) fractions of the duration where the solution switches (e.g. a friction mode,
+        :func:`switch_times`): an interval over the tolerance with switches inside is cut at
+        them instead of into equal pieces, and no two intervals merge across a boundary that
+        carries one.
 
     Returns
     -------
@@ -112,44 +132,123 @@ def refine_mesh(
     N = len(e)
     if len(b) != N + 1:
         raise ValueError(f"{N} errors for a mesh of {len(b) - 1} intervals")
-    want = np.ones(N, dtype=int)
-    bad = ~(e <= tol)  # NaN counts as too large
+    sw = np.zeros(0) if switches is None else np.asarray(switches, float).ravel()
+    cuts = _cuts_inside(b, sw)
+    want = _split_counts(e, tol, order, safety, max_split)
+    for i, c in enumerate(cuts):
+        if c.size and want[i] > 1:
+            want[i] = c.size + 1
+        else:
+            cuts[i] = np.zeros(0)
+    on_node = np.array([bool(np.any(np.isclose(sw, v, rtol=0, atol=1e-12))) for v in b])
+    tiny = (want == 1) & (e * 2.0**order < merge * tol)
+    pieces, merged = _merge_pairs(want, tiny, b, on_node, max_length)
+    granted = _ration(pieces, e, max_intervals)
+    for i in np.flatnonzero(granted != pieces):
+        cuts[i] = np.zeros(0)  # fewer pieces than cuts: equal pieces
+    out = _assemble(b, granted, cuts)
+    return MeshUpdate(out, granted, merged, int(sum(c.size for c in cuts)))
+
+
+def _split_counts(
+    e: np.ndarray, tol: float, order: int, safety: float, max_split: int
+) -> np.ndarray:
+    """(N,) pieces per interval by the estimate alone: 1 within ``tol``, else
+    ``ceil((e / (safety tol))^(1/p))`` clipped to 2 ... ``max_split`` (NaN: too large)."""
+    want = np.ones(len(e), dtype=int)
+    bad = ~(e <= tol)
     ratio = np.where(np.isfinite(e), e, np.inf) / (safety * tol)
     with np.errstate(divide="ignore"):
         k = np.ceil(np.power(np.maximum(ratio, 1.0), 1.0 / order))
     want[bad] = np.clip(k[bad], 2, max_split).astype(int)
-    # merges: disjoint pairs of unsplit neighbours, both tiny
+    return want
+
+
+def _cuts_inside(b: np.ndarray, sw: np.ndarray, margin: float = 0.05) -> list[np.ndarray]:
+    """Per interval, the switch fractions strictly inside it (at least ``margin`` of its
+    length from both ends and from each other)."""
+    out = []
+    for i in range(len(b) - 1):
+        lo, hi = b[i], b[i + 1]
+        d = margin * (hi - lo)
+        keep: list[float] = []
+        for v in np.sort(sw[(sw > lo + d) & (sw < hi - d)]):
+            if not keep or v - keep[-1] > d:
+                keep.append(float(v))
+        out.append(np.array(keep))
+    return out
+
+
+def _merge_pairs(
+    want: np.ndarray, tiny: np.ndarray, b: np.ndarray, on_node: np.ndarray, max_length: float
+) -> tuple[np.ndarray, int]:
+    """Disjoint pairs of tiny unsplit neighbours merged (``pieces = 0``: merged into the right
+    neighbour), never across a boundary in ``on_node`` nor longer than ``max_length``."""
     pieces = want.copy()
-    tiny = (want == 1) & (e * 2.0**order < merge * tol)
-    merged = 0
-    j = 0
+    merged, j, N = 0, 0, len(want)
     while j < N - 1:
-        if tiny[j] and tiny[j + 1] and b[j + 2] - b[j] <= max_length * (1 + 1e-9):
-            pieces[j] = 0  # merged into the right neighbour
+        if (
+            tiny[j]
+            and tiny[j + 1]
+            and not on_node[j + 1]
+            and b[j + 2] - b[j] <= max_length * (1 + 1e-9)
+        ):
+            pieces[j] = 0
             merged += 1
             j += 2
         else:
             j += 1
-    # ration the splits to the budget, largest error first
+    return pieces, merged
+
+
+def _ration(pieces: np.ndarray, e: np.ndarray, max_intervals: int) -> np.ndarray:
+    """The splits within the bound on the mesh size, largest estimate first."""
+    N = len(pieces)
     budget = max_intervals - int(np.count_nonzero(pieces))
     extra = np.where(pieces > 1, pieces - 1, 0)
-    if extra.sum() > budget:
-        granted = np.zeros(N, dtype=int)
-        left = max(budget, 0)
-        for i in np.argsort(-np.where(np.isfinite(e), e, np.inf), kind="stable"):
-            if extra[i] and left:
-                granted[i] = min(extra[i], left)
-                left -= granted[i]
-        pieces = np.where(pieces > 1, 1 + granted, pieces)
+    if extra.sum() <= budget:
+        return pieces
+    granted = np.zeros(N, dtype=int)
+    left = max(budget, 0)
+    for i in np.argsort(-np.where(np.isfinite(e), e, np.inf), kind="stable"):
+        if extra[i] and left:
+            granted[i] = min(extra[i], left)
+            left -= granted[i]
+    return np.where(pieces > 1, 1 + granted, pieces)
+
+
+def _assemble(b: np.ndarray, pieces: np.ndarray, cuts: list[np.ndarray]) -> np.ndarray:
+    """The new boundaries: every interval in ``pieces[i]`` pieces (at ``cuts[i]`` if given,
+    else equal; 0: merged with its right neighbour)."""
     new = [0.0]
-    for i in range(N):
+    for i in range(len(pieces)):
         if pieces[i] == 0:
             continue
         lo = b[i] if i == 0 or pieces[i - 1] != 0 else b[i - 1]
-        new.extend(lo + (b[i + 1] - lo) * np.arange(1, pieces[i] + 1) / pieces[i])
+        if cuts[i].size:
+            new.extend([*cuts[i], b[i + 1]])
+        else:
+            new.extend(lo + (b[i + 1] - lo) * np.arange(1, pieces[i] + 1) / pieces[i])
     out = np.array(new)
     out[-1] = 1.0
-    return MeshUpdate(out, pieces, merged)
+    return out
+
+
+def switch_times(grid: Grid, modes: np.ndarray) -> np.ndarray:
+    """Fractions of the duration where per-point modes (e.g. friction modes) switch.
+
+    ``modes`` (m, P): one integer mode per row and grid point.  A change between two points
+    of one interval is placed halfway between them; a change between a node and the next
+    point is at that node (the boundary: the points of each interval agree).  Returns the
+    sorted unique fractions (S,).
+    """
+    M = np.asarray(modes)
+    t = grid.t
+    node = np.zeros(grid.points, dtype=bool)
+    node[grid.node_indices] = True
+    p = np.flatnonzero(np.any(M[:, 1:] != M[:, :-1], axis=0)) + 1  # between p - 1 and p
+    at = np.where(node[p - 1], t[p - 1], 0.5 * (t[p - 1] + t[p]))
+    return np.unique(at / grid.duration)
 
 
 class Refinable(Protocol):
@@ -164,7 +263,9 @@ class Refinable(Protocol):
 
 @dataclass(frozen=True)
 class RefinementRound:
-    """One solve of the refinement: its mesh size, outcome and estimated error."""
+    """One solve of the refinement: its mesh size, outcome and estimated error; ``merged``
+    and ``cuts``: how its mesh came from the previous one (merged pairs, boundaries put at
+    switch times)."""
 
     intervals: int
     error: float
@@ -175,6 +276,7 @@ class RefinementRound:
     build_time_s: float
     solve_time_s: float
     merged: int = 0
+    cuts: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -183,22 +285,41 @@ class RefinementRound:
 @dataclass
 class RefinementResult:
     """The kept solve (the smallest estimate), its NLP, every round, and why the loop stopped
-    (``converged``: the estimate is within the tolerance on every interval)."""
+    (``converged``: the estimate is within the tolerance on every interval).  ``meshes`` and
+    ``estimates``: each round's (N + 1,) mesh and (N,) per-interval estimate (for analysis,
+    not in :meth:`as_dict`)."""
 
     solution: Solution
     nlp: Any
     rounds: list[RefinementRound] = field(default_factory=list)
     converged: bool = False
     reason: str = ""
+    meshes: list[np.ndarray] = field(default_factory=list)
+    estimates: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def iterations(self) -> int:
+        """Ipopt iterations of every round."""
+        return sum(r.iterations for r in self.rounds)
+
+    @property
+    def solve_time(self) -> float:
+        """Solve time of every round, s (builds excluded)."""
+        return sum(r.solve_time_s for r in self.rounds)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: the rounds, the outcome and the final mesh (fractions)."""
         return {
             "converged": self.converged,
             "reason": self.reason,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time,
             "rounds": [r.as_dict() for r in self.rounds],
             "final_mesh": [float(v) for v in self.solution.grid.mesh],
         }
+
+
+Measure = str | Callable[[CollocationErrors], np.ndarray]
 
 
 def refine_solve(
@@ -210,7 +331,8 @@ def refine_solve(
     max_rounds: int = 8,
     guess: Guess | None = None,
     first: tuple[Refinable, Solution] | None = None,
-    measure: str | Callable[[CollocationErrors], np.ndarray] = "all",
+    measure: Measure = "all",
+    switch_aware: bool = False,
     log: Callable[[str], None] | None = None,
     **rule: Any,
 ) -> RefinementResult:
@@ -221,112 +343,140 @@ def refine_solve(
     make_nlp
         Builds the NLP on a mesh ((N + 1,) boundary fractions); the result needs ``grid``,
         ``dae`` and ``solve(guess)`` (``guess`` None: its own initial guess).
-    mesh
-        The first mesh (e.g. ``np.linspace(0, 1, N + 1)``).
-    tol
-        Tolerance on every interval's collocation error estimate.
+    mesh, guess
+        The first mesh (e.g. :func:`uniform_mesh`) and guess (None: the NLP's own).
+    tol, measure
+        Tolerance on every interval's error of ``measure`` (:func:`interval_errors`).
     max_intervals, max_rounds
         Bounds on the mesh size and on the number of solves.
-    guess
-        Initial guess of the first solve (None: the NLP's own).
     first
         An NLP already solved on ``mesh`` and its solution: the first round (no rebuild).
-    measure
-        The per-interval error that must be within ``tol``: ``"all"`` (the estimate,
-        ``CollocationErrors.per_interval``), ``"ode"`` (its ODE part only,
-        ``ode_per_interval``: the local state error; an algebraic variable that jumps inside an
-        interval -- a friction-mode switch -- keeps the algebraic part O(1) at any h), or a
-        function of the :class:`~kamambare_ocp.transcription.CollocationErrors`.
+    switch_aware
+        Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
+        modes, if it has that method; :func:`switch_times`).
     rule
-        Passed to :func:`refine_mesh` (``max_split``, ``safety``, ``merge``, ``max_length``;
-        by default no merged interval is longer than the first mesh's longest: a quiet phase
-        is never coarser than it started, so a friction-mode switch that moves into it between
-        rounds does not land in a coarse interval).
+        Passed to :func:`refine_mesh` (default ``max_length``: the first mesh's longest
+        interval, so a quiet phase is never coarser than it started).
 
     Returns
     -------
     RefinementResult
-        The successful solve with the smallest estimate (the first solve if none succeeded)
-        with every round; the next round always starts from the latest solve.  Stops when the
-        estimate is within ``tol`` (converged), when the mesh does not change (the bound is
-        reached), after ``max_rounds`` solves, or when a re-solve fails.
+        The successful solve with the smallest estimate (the first if none succeeded), every
+        round; each round starts from the latest solve.  Stops when the estimate is within
+        ``tol`` (converged), the mesh cannot change, after ``max_rounds`` or a failed solve.
     """
     say = log or (lambda _msg: None)
     mesh = np.asarray(mesh, float)
     rule.setdefault("max_length", float(np.diff(mesh).max()))
     result: RefinementResult | None = None
-    merged = 0
-    best = np.inf
+    upd, best = MeshUpdate(mesh, np.ones(len(mesh) - 1, dtype=int), 0), np.inf
     for _ in range(max_rounds):
-        t0 = time.perf_counter()
-        if first is not None:
-            nlp, sol = first
-            first = None
-            t1 = t0 + float(getattr(nlp, "build_time", 0.0))
-            t2 = t1 + sol.solve_time
-        else:
-            nlp = make_nlp(mesh)
-            t1 = time.perf_counter()
-            sol = nlp.solve(guess)
-            t2 = time.perf_counter()
-        est = _measure(measure, collocation_errors(nlp.dae, sol))
-        err = float(est.max(initial=0.0))
-        rec = RefinementRound(
-            nlp.grid.intervals,
-            err,
-            sol.objective,
-            sol.iterations,
-            sol.success,
-            sol.status,
-            t1 - t0,
-            t2 - t1,
-            merged,
-        )
-        say(
-            f"mesh round {len(result.rounds) + 1 if result else 1}: N = {rec.intervals}, "
-            f"{sol.status}, {sol.iterations} iterations, error {err:.2e}, J {sol.objective:.6g}"
-        )
-        if result is None:
-            result = RefinementResult(sol, nlp)
+        nlp, sol, rec, est = _round(make_nlp, upd, guess, first, measure, max_intervals)
+        first = None
+        result = result or RefinementResult(sol, nlp)
         result.rounds.append(rec)
+        result.meshes.append(nlp.grid.mesh)
+        result.estimates.append(est)
+        say(
+            f"mesh round {len(result.rounds)}: N = {rec.intervals}, {sol.status}, "
+            f"{sol.iterations} iterations, error {rec.error:.2e}, J {sol.objective:.6g}"
+        )
         if not sol.success:
             result.reason = f"the solve on {rec.intervals} intervals failed ({sol.status})"
             return result
-        if err < best:  # the solution kept: the smallest estimate so far
-            result.solution, result.nlp, best = sol, nlp, err
-        if err <= tol:
-            result.converged, result.reason = True, f"estimate {err:.2e} <= {tol:g}"
+        if rec.error < best:  # the solution kept: the smallest estimate so far
+            result.solution, result.nlp, best = sol, nlp, rec.error
+        if rec.error <= tol:
+            result.converged, result.reason = True, f"estimate {rec.error:.2e} <= {tol:g}"
             return result
         g = nlp.grid
+        sw = _switches(nlp, sol) if switch_aware else None
         upd = refine_mesh(
-            g.mesh,
-            est,
-            tol,
-            estimate_order(g.method, g.degree),
-            max_intervals=max_intervals,
-            **rule,
-        )
+            g.mesh, est, tol, estimate_order(g.method, g.degree), max_intervals=max_intervals,
+            switches=sw, **rule,
+        )  # fmt: skip
         if upd.intervals == g.intervals and np.allclose(upd.mesh, g.mesh, rtol=0, atol=1e-15):
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
-        mesh, merged = upd.mesh, upd.merged
-        grid_next = _grid_like(g, mesh)
-        guess = interpolate_guess(sol, g, grid_next)
+        guess = interpolate_guess(sol, g, _grid_like(g, upd.mesh))
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
     return result
 
 
-def _measure(
-    measure: str | Callable[[CollocationErrors], np.ndarray], ce: CollocationErrors
+def _round(
+    make_nlp: Callable[[np.ndarray], Refinable],
+    upd: MeshUpdate,
+    guess: Guess | None,
+    first: tuple[Refinable, Solution] | None,
+    measure: Measure,
+    max_intervals: int,
+) -> tuple[Any, Solution, RefinementRound, np.ndarray]:
+    """One round: build on ``upd.mesh`` and solve from ``guess`` (or take ``first``); its
+    record and per-interval estimate."""
+    t0 = time.perf_counter()
+    if first is not None:
+        nlp, sol = first
+        build, solve = float(getattr(nlp, "build_time", 0.0)), sol.solve_time
+    else:
+        nlp = make_nlp(upd.mesh)
+        t1 = time.perf_counter()
+        sol = nlp.solve(guess)
+        build, solve = t1 - t0, time.perf_counter() - t1
+    ce = collocation_errors(nlp.dae, sol)
+    est = interval_errors(measure, ce, nlp.dae, nlp.grid.duration / max_intervals)
+    rec = RefinementRound(
+        nlp.grid.intervals,
+        float(est.max(initial=0.0)),
+        sol.objective,
+        sol.iterations,
+        sol.success,
+        sol.status,
+        build,
+        solve,
+        upd.merged,
+        upd.cuts,
+    )
+    return nlp, sol, rec, est
+
+
+def _switches(nlp: Any, sol: Solution) -> np.ndarray | None:
+    modes = getattr(nlp, "point_modes", None)
+    M = None if modes is None else modes(sol)
+    return None if M is None else switch_times(sol.grid, M)
+
+
+def interval_errors(
+    measure: Measure, ce: CollocationErrors, dae: DAE | None = None, stiff_time: float = 0.0
 ) -> np.ndarray:
+    """(N,) the per-interval error a measure bounds.
+
+    ``"all"``: the estimate (``CollocationErrors.per_interval``); ``"ode"``: its ODE part
+    (``ode_per_interval``: the local state error; an algebraic variable that jumps inside an
+    interval -- a friction-mode switch -- keeps the algebraic part O(1) at any h);
+    ``"slow"``: the ODE part over the state rows whose relaxation time ``E x_scale /
+    ode_scale`` (s) is at least ``stiff_time`` (:func:`refine_solve`: the duration over
+    ``max_intervals``).  A stiff row's estimate is its mean scaled residual, not an
+    integrated error (:func:`~kamambare_ocp.transcription.collocation_errors`): a step of the
+    control at a node (the motor voltage; L/R = 0.1 ms) keeps it O(1) at any h while the
+    state error the step causes dies out within the relaxation time.  A function of the
+    estimate: its value.
+    """
     if callable(measure):
         return np.asarray(measure(ce), float)
     if measure == "all":
         return ce.per_interval
     if measure == "ode":
         return ce.ode_per_interval
-    raise ValueError(f"measure must be 'all', 'ode' or a function, got {measure!r}")
+    if measure == "slow":
+        if dae is None:
+            raise ValueError("measure 'slow' needs the DAE")
+        E = np.asarray(dae.mass_diag, float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            relax = E * np.asarray(dae.x_scale, float) / np.asarray(dae.ode_scale, float)
+        slow = np.flatnonzero(relax >= stiff_time)
+        return ce.ode[slow].max(axis=0, initial=0.0)
+    raise ValueError(f"measure must be 'all', 'ode', 'slow' or a function, got {measure!r}")
 
 
 def _grid_like(g: Grid, mesh: np.ndarray) -> Grid:
@@ -344,7 +494,9 @@ __all__ = [
     "RefinementResult",
     "RefinementRound",
     "estimate_order",
+    "interval_errors",
     "refine_mesh",
     "refine_solve",
+    "switch_times",
     "uniform_mesh",
 ]

@@ -63,11 +63,13 @@ class Transcription(_Spec):
     max_intervals: int = Field(
         default=400, ge=2, le=5000, description="bound on the refined mesh's intervals"
     )
-    mesh_error: Literal["ode", "all"] = Field(
-        default="ode",
-        description="what mesh_tolerance bounds: 'ode', the ODE part of the collocation error "
-        "estimate (the local state error), or 'all', with the algebraic part (which stays O(1) "
-        "where a friction mode switches inside an interval)",
+    mesh_error: Literal["slow", "ode", "all"] = Field(
+        default="slow",
+        description="what mesh_tolerance bounds: 'slow', the ODE part of the collocation error "
+        "estimate over the state rows slower than duration / max_intervals (the local error "
+        "of the angles and rates; not the motor currents, L/R = 0.1 ms, whose estimate stays "
+        "O(1) at a voltage step at any h); 'ode', over every state row; 'all', with the "
+        "algebraic part (O(1) where a friction mode switches inside an interval)",
     )
 
     @field_validator("mesh")

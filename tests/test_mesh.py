@@ -166,3 +166,63 @@ def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) ->
     for k in ("max_joint_drift", "max_tip_drift", "landing_error"):
         assert again[k] == pytest.approx(res.summary["verification"][k], rel=1e-6, abs=1e-12)
     assert StageResult.load(tmp_path).summary["mesh_refinement"]["rounds"] == mr["rounds"]
+
+
+def test_switch_aware_boundaries_at_the_switch_times() -> None:
+    """A mode change between two points of one interval is a switch halfway between them; a
+    change right after a node is at that node.  The bad interval with a switch inside is cut
+    there (not into equal pieces), and two tiny neighbours do not merge across a node that
+    carries a switch."""
+    from kamambare_ocp.mesh import switch_times
+
+    g = make_grid("radau", 3, 4, 4.0)  # points 0 | 1 2 3 | 4 5 6 | 7 8 9 | 10 11 12
+    M = np.zeros((2, g.points), dtype=int)
+    M[0, 5:] = 1  # between points 4 and 5 (inside interval 1)
+    M[1, 10:] = -1  # between node 9 (t = 3) and point 10
+    sw = switch_times(g, M)
+    mid = 0.5 * (g.t[4] + g.t[5]) / 4.0
+    np.testing.assert_allclose(sw, [mid, 0.75])
+    e = np.array([1e-12, 10 * TOL, 1e-12, 1e-12])
+    upd = refine_mesh(g.mesh, e, TOL, 3, switches=sw)
+    np.testing.assert_allclose(upd.mesh, [0, 0.25, mid, 0.5, 0.75, 1.0])
+    assert upd.cuts == 1 and upd.merged == 0
+    plain = refine_mesh(g.mesh, e, TOL, 3)  # without: equal pieces, the tiny pair merges
+    np.testing.assert_allclose(plain.mesh, [0, 0.25, 1 / 3, 5 / 12, 0.5, 1.0])
+    assert plain.merged == 1
+
+
+def _small_swing_on(mesh: np.ndarray):  # noqa: ANN202
+    from pathlib import Path
+
+    from kamambare_ocp.spec import load_problem
+    from kamambare_ocp.stages import make_stage
+
+    root = Path(__file__).resolve().parents[1]
+    p = load_problem(root / "problems" / "leg_on_air.yaml").with_overrides(
+        horizon={"nodes": len(mesh) - 1},
+        transcription={"mesh": [float(v) for v in mesh]},
+        solver={"print_level": 0},
+    )
+    return make_stage(p)
+
+
+def test_swing_refinement_reaches_its_tolerance() -> None:
+    """From 10 equal intervals the estimate of the angles and rates (measure ``slow``) falls
+    below 1e-2 within 6 rounds on the swing (friction modes switching in its bursts); the
+    stiff current rows are what ``slow`` leaves out, and they are the rows whose estimate
+    stays O(1)."""
+    from kamambare_ocp.mesh import interval_errors
+
+    tol = 1e-2
+    res = refine_solve(_small_swing_on, uniform_mesh(10), tol, max_intervals=40, max_rounds=6,
+                       measure="slow")  # fmt: skip
+    errs = [r.error for r in res.rounds]
+    assert res.converged, (res.reason, errs)
+    assert errs[0] > 30 * tol and errs[-1] <= tol
+    ce = collocation_errors(res.nlp.dae, res.solution)
+    slow = interval_errors("slow", ce, res.nlp.dae, 60.0 / 40)
+    assert slow.max() == pytest.approx(errs[-1])
+    stiff = [i for i, n in enumerate(ce.x_names) if n.endswith("_current")]
+    assert ce.ode[stiff].max() > 3 * tol  # the left-out rows: O(1) at the voltage steps
+    assert res.iterations == sum(r.iterations for r in res.rounds)
+    assert res.as_dict()["rounds"][0]["intervals"] == 10

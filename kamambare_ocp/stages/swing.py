@@ -414,12 +414,24 @@ class SwingStage:
         ctx = SolveContext(self.nlp, self.layout, rebuild=self._build)
         if interrupted is not None:
             ctx.interrupted = interrupted
-        sol = run_plan(ctx, self.plan(), g)
+        plan = self.plan()
+        sol = run_plan(ctx, plan, g)
         self.nlp = ctx.nlp
-        sol = swing_grip_pass(self, sol, interrupted)  # the holding grippers' rows if needed
+        fm = [u for u in plan.updaters if isinstance(u, FrictionModes)]
+        self.modes = fm[0].modes if fm else None
+        again = swing_grip_pass(self, sol, interrupted)  # the holding grippers' rows if needed
+        if again is not sol:
+            self.modes, sol = None, again  # re-solved by another plan: its modes are unknown
         sol.stats["friction"] = self.friction
         sol.stats["friction_law_violation"] = self.friction_law_violation(sol)
         return sol
+
+    def point_modes(self, sol: Solution) -> np.ndarray | None:
+        """The friction modes (3 per leg, P) in {-1, 0, 1} the last solve ended with (Coulomb
+        friction; None otherwise), for a switch-aware mesh (:func:`kamambare_ocp.mesh.
+        switch_times`)."""
+        M = getattr(self, "modes", None)
+        return None if M is None or M.shape[1] != sol.grid.points else np.asarray(M)
 
     def friction_law_violation(self, sol: Solution) -> float:
         """Largest deviation from Coulomb's law at the points (0 with smooth friction)."""
