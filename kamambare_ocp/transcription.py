@@ -471,6 +471,411 @@ def _nz(M: ca.MX) -> ca.MX:
     return ca.reshape(M.nz[:], M.nnz(), 1) if M.nnz() else ca.MX(0, 1)
 
 
+@dataclass(frozen=True)
+class _RowFunctions:
+    """Scaled constraint rows ``r`` of one point and their derivatives in the point's scaled
+    variables ``w`` (nw,): ``eval -> r`` (n,), ``jac -> dr/dw`` (n, nw) and ``hess`` -> the upper
+    triangle of ``d2(lam . r)/dw2`` (nw, nw), with ``lam`` (n,) their last input.  The inputs
+    are ``(w, s, p)`` for node path rows and ``(w, p)`` for boundary conditions."""
+
+    eval: ca.Function
+    jac: ca.Function
+    hess: ca.Function
+    size: int
+
+    def functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        return self.eval, self.jac, self.hess
+
+    def replaced(self, fns: dict[str, ca.Function]) -> _RowFunctions:
+        """The same rows with the functions of the same names taken from ``fns``."""
+        return _RowFunctions(*(fns[f.name()] for f in self.functions()), self.size)
+
+
+@dataclass(frozen=True)
+class _PointFunctions:
+    """The SX functions of one grid point, on its scaled variables ``w = [x; z; u] / scale``.
+
+    ``eval(w, s, p) -> (F, G, H, L)``: the ODE right-hand side (nx,), the scaled algebraic
+    (n_alg,) and path (n_path,) rows and the cost integrand; ``jac`` the Jacobian of
+    ``[F; G; H]`` (n_out, nw); ``cost`` and ``grad`` the integrand and its dense gradient (nw,);
+    ``hess(w, s, p, lam, lam_l)`` the upper triangle of the Hessian of
+    ``lam . [F; G; H] + lam_l L``.  ``node``, ``initial``, ``terminal``: the node path rows and
+    the boundary conditions, None when the problem has none.
+    """
+
+    eval: ca.Function
+    jac: ca.Function
+    cost: ca.Function
+    grad: ca.Function
+    hess: ca.Function
+    n_alg: int
+    n_path: int
+    n_out: int
+    node: _RowFunctions | None
+    initial: _RowFunctions | None
+    terminal: _RowFunctions | None
+
+    def functions(self) -> dict[str, ca.Function]:
+        """Every function by name (the order is part of the compiled library's cache key)."""
+        out = {f.name(): f for f in (self.eval, self.jac, self.cost, self.grad, self.hess)}
+        for rows in (self.node, self.initial, self.terminal):
+            if rows:
+                out.update({f.name(): f for f in rows.functions()})
+        return out
+
+    def replaced(self, fns: dict[str, ca.Function]) -> _PointFunctions:
+        """The same functions taken by name from ``fns`` (e.g. their compiled versions)."""
+        point = (fns[f.name()] for f in (self.eval, self.jac, self.cost, self.grad, self.hess))
+        rows = (r.replaced(fns) if r else None for r in (self.node, self.initial, self.terminal))
+        return _PointFunctions(*point, self.n_alg, self.n_path, self.n_out, *rows)
+
+
+def _point_functions(dae: DAE, boundary: Boundary) -> _PointFunctions:
+    """The per-point functions of ``dae`` and ``boundary`` on scaled variables (one SX graph
+    each, differentiated symbolically here)."""
+    nx, nz = dae.nx, dae.nz
+    ws = ca.SX.sym("w", nx + nz + dae.nu)
+    s = ca.SX.sym("s")
+    ps = ca.SX.sym("p", dae.np)
+    pa = (ps,) if dae.np else ()
+    sx, sz, su = (np.asarray(v, float) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
+    xa, za, ua = ws[:nx] * ca.DM(sx), ws[nx : nx + nz] * ca.DM(sz), ws[nx + nz :] * ca.DM(su)
+    Fp = dae.ode(xa, za, ua, s, *pa)
+    Gp = dae.alg(xa, za, ua, s, *pa) / ca.DM(dae.alg_scale)
+    Hp = dae.path(xa, za, ua, s, *pa) / ca.DM(dae.path_scale)
+    Lp = dae.cost(xa, za, ua, s, *pa)
+    outp = ca.vertcat(Fp, Gp, Hp)
+    lam_o = ca.SX.sym("lam", outp.numel())
+    lam_l = ca.SX.sym("lam_l")
+    Hpt = ca.triu(ca.hessian(ca.dot(lam_o, outp) + lam_l * Lp, ws)[0])
+    node = None
+    if dae.node_path is not None:
+        Np = dae.node_path(xa, za, ua, s, *pa) / ca.DM(np.asarray(dae.node_path_scale, float))
+        node = _row_functions(Np, ("nd_eval", "nd_jac", "nd_hess"), "lam_n", [ws, s, ps], ws)
+
+    def boundary_rows(fn: ca.Function | None, scale: Any, name: str) -> _RowFunctions | None:
+        if fn is None:
+            return None
+        r = fn(xa, za, ua, *pa) / ca.DM(np.asarray(scale, float))
+        names = (name, name + "_jac", name + "_hess")
+        return _row_functions(r, names, "lam_" + name, [ws, ps], ws)
+
+    return _PointFunctions(
+        eval=ca.Function("pt_eval", [ws, s, ps], [Fp, Gp, Hp, Lp]),
+        jac=ca.Function("pt_jac", [ws, s, ps], [ca.jacobian(outp, ws)]),
+        cost=ca.Function("pt_cost", [ws, s, ps], [Lp]),
+        grad=ca.Function("pt_grad", [ws, s, ps], [ca.densify(ca.gradient(Lp, ws))]),
+        hess=ca.Function("pt_hess", [ws, s, ps, lam_o, lam_l], [Hpt]),
+        n_alg=Gp.numel(),
+        n_path=Hp.numel(),
+        n_out=outp.numel(),
+        node=node,
+        initial=boundary_rows(boundary.initial, boundary.initial_scale, "initial"),
+        terminal=boundary_rows(boundary.terminal, boundary.terminal_scale, "terminal"),
+    )
+
+
+def _row_functions(
+    r: ca.SX, names: tuple[str, str, str], lam_name: str, inputs: list[ca.SX], ws: ca.SX
+) -> _RowFunctions:
+    """The functions (named ``names``) of the rows ``r`` of one point, of ``inputs``, and the
+    Hessian's multipliers (a last input named ``lam_name``)."""
+    lam = ca.SX.sym(lam_name, r.numel())
+    return _RowFunctions(
+        ca.Function(names[0], inputs, [r]),
+        ca.Function(names[1], inputs, [ca.jacobian(r, ws)]),
+        ca.Function(names[2], [*inputs, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]),
+        r.numel(),
+    )
+
+
+@dataclass(frozen=True)
+class _Scheme:
+    """The collocation scheme on a grid, for a DAE's row scaling.
+
+    ``Dx``, ``Df`` (P, ncol) and ``w`` (P,): defects ``= E*(X @ Dx) - F @ Df`` and quadrature
+    (:func:`_scheme_matrices`), with their triplets ``dx``, ``df`` and weights ``wq``;
+    ``dscale`` (nx, ncol) the row scale of every defect column, ``max(E x_scale, h_k
+    ode_scale)`` with ``h_k`` the length of the column's interval; ``e_sx`` (nx,) ``E x_scale``.
+    """
+
+    Dx: ca.DM
+    Df: ca.DM
+    w: ca.DM
+    dx: tuple[np.ndarray, ...]
+    df: tuple[np.ndarray, ...]
+    wq: np.ndarray
+    dscale: np.ndarray
+    e_sx: np.ndarray
+
+    @property
+    def ncol(self) -> int:
+        """Number of defect columns (collocation equations per state row)."""
+        return self.Dx.shape[1]
+
+
+def _scheme(dae: DAE, grid: Grid) -> _Scheme:
+    """The scheme's matrices on ``grid`` and the defect row scales of ``dae``."""
+    Dx_dm, Df_dm, w_dm = _scheme_matrices(grid)
+    dx_t, df_t, wq = _scheme_triplets(grid)
+    ncol = Dx_dm.shape[1]
+    e_sx = np.asarray(dae.mass_diag, float) * np.asarray(dae.x_scale, float)
+    col_h = grid.lengths[np.arange(ncol) // (ncol // grid.intervals)]
+    ode_sc = np.asarray(dae.ode_scale, float)
+    dscale = np.maximum(e_sx[:, None], ode_sc[:, None] * col_h[None, :])
+    return _Scheme(Dx_dm, Df_dm, w_dm, dx_t, df_t, wq, dscale, e_sx)
+
+
+@dataclass(frozen=True)
+class _RowOffsets:
+    """Where each group of constraint rows starts in ``g``: the defects (``0``), the algebraic
+    rows ``alg``, the path rows ``path``, the node path rows ``node``, the initial and the
+    terminal conditions; ``size`` the number of rows."""
+
+    alg: int
+    path: int
+    node: int
+    initial: int
+    terminal: int
+    size: int
+
+
+def _variable_bounds(dae: DAE, boundary: Boundary, P: int) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled bounds ``(lbx, ubx)`` of the point-major decision vector (nw P,), the fixed
+    initial states as equal bounds at point 0."""
+    sx, sz, su = (np.asarray(v, float) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
+    xlb = np.repeat((dae.x_lb / sx)[:, None], P, axis=1)
+    xub = np.repeat((dae.x_ub / sx)[:, None], P, axis=1)
+    fixed = ~np.isnan(boundary.x0_fixed)
+    xlb[fixed, 0] = boundary.x0_fixed[fixed] / sx[fixed]
+    xub[fixed, 0] = boundary.x0_fixed[fixed] / sx[fixed]
+    zlb = np.repeat((dae.z_lb / sz)[:, None], P, axis=1)
+    zub = np.repeat((dae.z_ub / sz)[:, None], P, axis=1)
+    ulb = np.repeat((dae.u_lb / su)[:, None], P, axis=1)
+    uub = np.repeat((dae.u_ub / su)[:, None], P, axis=1)
+    return np.vstack([xlb, zlb, ulb]).ravel("F"), np.vstack([xub, zub, uub]).ravel("F")
+
+
+def _ipopt_options(solver_options: dict[str, Any] | None) -> dict[str, Any]:
+    """The default Ipopt options updated by ``solver_options``."""
+    out: dict[str, Any] = {
+        "tol": 1e-8,
+        "max_iter": 1000,
+        "print_level": 0,
+        "sb": "yes",
+        "mu_strategy": "adaptive",
+        "nlp_scaling_method": "gradient-based",
+        "linear_solver": "mumps",
+    }
+    out.update(solver_options or {})
+    return out
+
+
+class _Scatter:
+    """A sparse NLP matrix whose nonzeros are (sums of) nonzeros of mapped per-point derivative
+    blocks, scattered by a constant matrix (:class:`_Assembler`)."""
+
+    def __init__(self, nrow: int, ncol: int) -> None:
+        self.asm = _Assembler(nrow, ncol)
+        self.sources: list[ca.MX] = []
+        self.n_sources = 0
+
+    def source(self, block: ca.MX, n: int) -> int:
+        """Register the ``n`` nonzeros of ``block`` as sources; the index of the first."""
+        first = self.n_sources
+        self.sources.append(_nz(block))
+        self.n_sources += n
+        return first
+
+    def add(
+        self, block: ca.MX, sp: ca.Sparsity, row0: np.ndarray, col0: np.ndarray, copies: int
+    ) -> None:
+        """``block``: ``copies`` blocks of sparsity ``sp`` side by side; entry ``(r, c)`` of
+        copy ``k`` goes to ``(row0[k] + r, col0[k] + c)``.  Empty blocks are skipped."""
+        r_, c_ = _triplets(sp)
+        if not len(r_):
+            return
+        k = np.arange(copies)
+        first = self.source(block, len(r_) * copies)
+        self.asm.add(
+            np.asarray(row0)[:, None] + r_[None, :],
+            np.asarray(col0)[:, None] + c_[None, :],
+            first + k[:, None] * len(r_) + np.arange(len(r_))[None, :],
+            1.0,
+        )
+
+    def matrix(self, constant: bool) -> tuple[ca.MX, ca.Sparsity]:
+        """The matrix and its sparsity; ``constant``: with the constant nonzeros
+        (:meth:`_Assembler.add_const`)."""
+        sp, A, b = self.asm.build(self.n_sources)
+        nz = ca.mtimes(A, ca.vertcat(*self.sources))
+        return ca.MX(sp, nz + ca.DM(b) if constant else nz), sp
+
+
+class _NLPGraph:
+    """The MX graph of the NLP over the point-major decision vector ``W`` (nw P,) and the
+    parameters ``Pm`` (np,): constraints, objective and the derivatives Ipopt gets.
+
+    Every nonlinear term is a mapped evaluation of a per-point function
+    (:class:`_PointFunctions`) over the points (or the nodes); the derivatives scatter the
+    nonzeros of mapped per-point derivatives through constant sparse matrices (:class:`_Scatter`).
+    """
+
+    def __init__(
+        self, dae: DAE, grid: Grid, fns: _PointFunctions, cost_scale: float, parallel: int
+    ) -> None:
+        self.fns, self.sch = fns, _scheme(dae, grid)
+        self.cost_scale, self.parallel = cost_scale, parallel
+        self.nx, self.P = dae.nx, grid.points
+        self.nw = dae.nx + dae.nz + dae.nu
+        self.nodes = grid.node_indices
+        self.W = ca.MX.sym("w", self.nw * self.P)
+        self.Pm = ca.MX.sym("p", dae.np)
+        self.Wm = ca.reshape(self.W, self.nw, self.P)
+        self.S = ca.DM(grid.t / grid.duration).T
+
+    def mapped(self, f: ca.Function, n: int) -> ca.Function:
+        """``f`` mapped over ``n`` columns (threads when ``parallel > 1``)."""
+        if self.parallel > 1 and n > 1:
+            return f.map(n, "thread", self.parallel)
+        return f.map(n)
+
+    def at_points(self, f: ca.Function, *extra: Any) -> Any:
+        """``f(w_p, s_p, p, *extra)`` at every point, the columns side by side."""
+        return self.mapped(f, self.P)(self.Wm, self.S, self.Pm, *extra)
+
+    def at_nodes(self, f: ca.Function, *extra: Any) -> Any:
+        """``f(w_p, s_p, p, *extra)`` at the interval boundaries (N + 1 columns)."""
+        n = len(self.nodes)
+        return self.mapped(f, n)(self.Wm[:, self.nodes], self.S[:, self.nodes], self.Pm, *extra)
+
+    def constraints(self, dae: DAE) -> tuple[np.ndarray, np.ndarray]:
+        """Build the scaled constraints :attr:`g` (ng,), the defects :attr:`defect` (nx, ncol),
+        the objective :attr:`objective` and the row groups :attr:`rows`; returns the bounds
+        ``(lbg, ubg)`` of ``g``."""
+        f, sch, P = self.fns, self.sch, self.P
+        F, G, H, _ = self.at_points(f.eval)
+        lin = ca.DM(sch.e_sx[:, None] / sch.dscale)
+        self.defect = lin * (self.Wm[: self.nx, :] @ sch.Dx) - (F @ sch.Df) / ca.DM(sch.dscale)
+        self.objective = (self.at_points(f.cost) @ sch.w) / self.cost_scale
+        parts = [ca.vec(self.defect), ca.vec(G), ca.vec(H)]
+        n_eq = self.nx * sch.ncol + f.n_alg * P
+        lbg = [np.zeros(n_eq), np.tile(dae.path_lb / dae.path_scale, P)]
+        ubg = [np.zeros(n_eq), np.tile(dae.path_ub / dae.path_scale, P)]
+        if f.node:
+            sc = np.asarray(dae.node_path_scale, float)
+            parts.append(ca.vec(self.at_nodes(f.node.eval)))
+            lbg.append(np.tile(np.asarray(dae.node_path_lb) / sc, len(self.nodes)))
+            ubg.append(np.tile(np.asarray(dae.node_path_ub) / sc, len(self.nodes)))
+        for rows, p in ((f.initial, 0), (f.terminal, P - 1)):
+            if rows:
+                parts.append(rows.eval(self.Wm[:, p], self.Pm))
+                lbg.append(np.zeros(rows.size))
+                ubg.append(np.zeros(rows.size))
+        self.g = ca.vertcat(*parts)
+        node = n_eq + f.n_path * P
+        initial = node + (f.node.size * len(self.nodes) if f.node else 0)
+        terminal = initial + (f.initial.size if f.initial else 0)
+        self.rows = _RowOffsets(self.nx * sch.ncol, n_eq, node, initial, terminal, self.g.numel())
+        return np.concatenate(lbg), np.concatenate(ubg)
+
+    def constraint_jacobian(self) -> ca.Function:
+        """``jac_g(x, p) -> (g, jac_g_x)``; sets :attr:`jac_sparsity`."""
+        f, P, nw, rows = self.fns, self.P, self.nw, self.rows
+        Jo = self.at_points(f.jac)
+        rb, cb = _triplets(f.jac.sparsity_out(0))
+        jac = _Scatter(rows.size, nw * P)
+        self._defect_jacobian(jac.asm, rb, cb)
+        # algebraic equations and path constraints: one block per point
+        e, pts = np.arange(len(rb)), np.arange(P)
+        blocks = ((self.nx, self.nx + f.n_alg, rows.alg), (self.nx + f.n_alg, f.n_out, rows.path))
+        for lo, hi, off in blocks:
+            m = (rb >= lo) & (rb < hi)
+            if m.any():
+                jac.asm.add(
+                    off + pts[:, None] * (hi - lo) + (rb[m] - lo)[None, :],
+                    pts[:, None] * nw + cb[m][None, :],
+                    pts[:, None] * len(rb) + e[m][None, :],
+                    1.0,
+                )
+        jac.source(Jo, len(rb) * P)
+        if f.node:
+            k = np.arange(len(self.nodes))
+            row0, col0 = rows.node + k * f.node.size, self.nodes * nw
+            jac.add(self.at_nodes(f.node.jac), f.node.jac.sparsity_out(0), row0, col0, len(k))
+        for b, off, p in ((f.initial, rows.initial, 0), (f.terminal, rows.terminal, P - 1)):
+            if b:
+                block = b.jac(self.Wm[:, p], self.Pm)
+                jac.add(block, b.jac.sparsity_out(0), [off], [p * nw], 1)
+        J, self.jac_sparsity = jac.matrix(constant=True)
+        return ca.Function("jac_g", [self.W, self.Pm], [self.g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    def _defect_jacobian(self, asm: _Assembler, rb: np.ndarray, cb: np.ndarray) -> None:
+        """The defects' rows of the Jacobian: ``-Df[p, c] / dscale * dF_p/dw_p`` (from the
+        nonzeros ``(rb, cb)`` of the mapped point Jacobian, the first sources) plus the constant
+        ``E x_scale Dx / dscale``."""
+        nx, nw, sch = self.nx, self.nw, self.sch
+        nbJ = len(rb)
+        fF = rb < nx
+        pp, cc, vals = sch.df
+        rF, cF, eF = rb[fF], cb[fF], np.arange(nbJ)[fF]
+        asm.add(
+            cc[:, None] * nx + rF[None, :],
+            pp[:, None] * nw + cF[None, :],
+            pp[:, None] * nbJ + eF[None, :],
+            -vals[:, None] / sch.dscale[rF[None, :], cc[:, None]],
+        )
+        pp, cc, vals = sch.dx
+        a = np.arange(nx)
+        asm.add_const(
+            cc[:, None] * nx + a[None, :],
+            pp[:, None] * nw + a[None, :],
+            vals[:, None] * (sch.e_sx[None, :] / sch.dscale[a[None, :], cc[:, None]]),
+        )
+
+    def objective_gradient(self) -> ca.Function:
+        """``grad_f(x, p) -> (f, grad_f_x)``: the quadrature of the per-point gradients."""
+        gL = self.at_points(self.fns.grad)
+        wq = ca.repmat(ca.DM(self.sch.wq).T / self.cost_scale, self.nw, 1)
+        grad = ca.vec(gL * wq)
+        return ca.Function(
+            "grad_f", [self.W, self.Pm], [self.objective, grad], ["x", "p"], ["f", "grad_f_x"]
+        )
+
+    def lagrangian_hessian(self) -> ca.Function:
+        """``hess_lag(x, p, lam_f, lam_g)``: the upper triangle of the Hessian of the
+        Lagrangian; sets :attr:`hess_sparsity`.  The defects' multipliers reach the points
+        through ``Df`` (the constant part of the defects has no curvature)."""
+        f, P, nw, rows, sch = self.fns, self.P, self.nw, self.rows, self.sch
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", rows.size)
+        lamD = ca.reshape(lam_g[: rows.alg], self.nx, sch.ncol) / ca.DM(sch.dscale)
+        mu_G = ca.reshape(lam_g[rows.alg : rows.path], f.n_alg, P)
+        mu_H = ca.reshape(lam_g[rows.path : rows.node], f.n_path, P)
+        mu = ca.vertcat(-(lamD @ sch.Df.T), mu_G, mu_H)
+        mu_L = lam_f * ca.DM(sch.wq).T / self.cost_scale
+        hess = _Scatter(nw * P, nw * P)
+        pts = np.arange(P) * nw
+        hess.add(self.at_points(f.hess, mu, mu_L), f.hess.sparsity_out(0), pts, pts, P)
+        if f.node:
+            lamN = ca.reshape(lam_g[rows.node : rows.initial], f.node.size, len(self.nodes))
+            first = self.nodes * nw
+            block = self.at_nodes(f.node.hess, lamN)
+            hess.add(block, f.node.hess.sparsity_out(0), first, first, len(self.nodes))
+        for b, off, p in ((f.initial, rows.initial, 0), (f.terminal, rows.terminal, P - 1)):
+            if b:
+                block = b.hess(self.Wm[:, p], self.Pm, lam_g[off : off + b.size])
+                hess.add(block, b.hess.sparsity_out(0), [p * nw], [p * nw], 1)
+        H, self.hess_sparsity = hess.matrix(constant=False)
+        return ca.Function(
+            "hess_lag",
+            [self.W, self.Pm, lam_f, lam_g],
+            [H],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
+
+
 class CollocationNLP:
     """The NLP of a DAE on a grid.
 
@@ -498,11 +903,11 @@ class CollocationNLP:
     The decision vector is point-major: point ``p`` holds the scaled ``[x_p; z_p; u_p]``.
     Every nonlinear function depends on one point only, so the constraint Jacobian and the
     Hessian of the Lagrangian are assembled *here* from per-point derivatives: one SX
-    Jacobian and one SX Hessian of the point functions (a few thousand instructions), mapped
-    over the points, and a constant sparse matrix that scatters (and, for the defects,
-    combines with the quadrature matrix) their nonzeros into the NLP's.  Ipopt gets these as
-    ``jac_g``, ``hess_lag`` and ``grad_f``; CasADi never differentiates the whole NLP graph,
-    which is what made the construction slow.
+    Jacobian and one SX Hessian of the point functions (:func:`_point_functions`, a few
+    thousand instructions), mapped over the points, and a constant sparse matrix that scatters
+    (and, for the defects, combines with the quadrature matrix) their nonzeros into the NLP's
+    (:class:`_NLPGraph`).  Ipopt gets these as ``jac_g``, ``hess_lag`` and ``grad_f``; CasADi
+    never differentiates the whole NLP graph, which is what made the construction slow.
 
     Parameters ``p`` of the DAE (``dae.p_names``) are parameters of the NLP: their values
     (:attr:`p_value`, :meth:`set_parameter`) change between solves without a rebuild, as do the
@@ -527,299 +932,30 @@ class CollocationNLP:
         CollocationNLP.constructions += 1
         self.dae, self.boundary, self.grid = dae, boundary, grid
         self.cost_scale = cost_scale
-        P = grid.points
-        nx, nz, nu = dae.nx, dae.nz, dae.nu
-        nw = nx + nz + nu
-        self._nw = nw
-        sx, sz, su = (np.asarray(v, float) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
-        s_all = np.r_[sx, sz, su]
-        self._w_scale = s_all
-        Dx_dm, Df_dm, w_dm = _scheme_matrices(grid)
-        dx_t, df_t, wq = _scheme_triplets(grid)
-        ncol = Dx_dm.shape[1]
-        E = np.asarray(dae.mass_diag, float)
-        # (nx, ncol) row scale of every defect column: max(E x_scale, h_k ode_scale), h_k the
-        # length of the column's interval
-        col_h = grid.lengths[np.arange(ncol) // (ncol // grid.intervals)]
-        ode_sc = np.asarray(dae.ode_scale, float)
-        dscale = np.maximum((E * sx)[:, None], ode_sc[:, None] * col_h[None, :])
-        S = grid.t / grid.duration
-
-        # ---------------------------------------------------------------- point functions
-        ws = ca.SX.sym("w", nw)
-        s = ca.SX.sym("s")
-        n_par = dae.np
-        ps = ca.SX.sym("p", n_par)
-        self.p_value = np.array(dae.p_default, float).reshape(n_par)
-        pa = (ps,) if n_par else ()
-        xa, za, ua = ws[:nx] * ca.DM(sx), ws[nx : nx + nz] * ca.DM(sz), ws[nx + nz :] * ca.DM(su)
-        Fp = dae.ode(xa, za, ua, s, *pa)
-        Gp = dae.alg(xa, za, ua, s, *pa) / ca.DM(dae.alg_scale)
-        Hp = dae.path(xa, za, ua, s, *pa) / ca.DM(dae.path_scale)
-        Lp = dae.cost(xa, za, ua, s, *pa)
-        ng_alg, nh = Gp.numel(), Hp.numel()
-        outp = ca.vertcat(Fp, Gp, Hp)
-        nout = outp.numel()
-        lam_o = ca.SX.sym("lam", nout)
-        lam_l = ca.SX.sym("lam_l")
-        pt_eval = ca.Function("pt_eval", [ws, s, ps], [Fp, Gp, Hp, Lp])
-        pt_jac = ca.Function("pt_jac", [ws, s, ps], [ca.jacobian(outp, ws)])
-        pt_cost = ca.Function("pt_cost", [ws, s, ps], [Lp])
-        pt_grad = ca.Function("pt_grad", [ws, s, ps], [ca.densify(ca.gradient(Lp, ws))])
-        Hpt = ca.triu(ca.hessian(ca.dot(lam_o, outp) + lam_l * Lp, ws)[0])
-        pt_hess = ca.Function("pt_hess", [ws, s, ps, lam_o, lam_l], [Hpt])
-
-        def mapped(f: ca.Function, n: int) -> ca.Function:
-            if parallel > 1 and n > 1:
-                return f.map(n, "thread", parallel)
-            return f.map(n)
-
-        nodes = grid.node_indices
-        nn_pts = len(nodes)
-        has_node = dae.node_path is not None
-        if has_node:
-            Np = dae.node_path(xa, za, ua, s, *pa) / ca.DM(np.asarray(dae.node_path_scale, float))
-            n_node = Np.numel()
-            lam_n = ca.SX.sym("lam_n", n_node)
-            nd_eval = ca.Function("nd_eval", [ws, s, ps], [Np])
-            nd_jac = ca.Function("nd_jac", [ws, s, ps], [ca.jacobian(Np, ws)])
-            nd_hess = ca.Function(
-                "nd_hess", [ws, s, ps, lam_n], [ca.triu(ca.hessian(ca.dot(lam_n, Np), ws)[0])]
-            )
-        else:
-            n_node = 0
-
-        def boundary_fns(fn: ca.Function | None, scale: np.ndarray | None, name: str):
-            if fn is None:
-                return None
-            r = fn(xa, za, ua, *pa) / ca.DM(np.asarray(scale, float))
-            lam = ca.SX.sym("lam_" + name, r.numel())
-            return (
-                ca.Function(name, [ws, ps], [r]),
-                ca.Function(name + "_jac", [ws, ps], [ca.jacobian(r, ws)]),
-                ca.Function(
-                    name + "_hess", [ws, ps, lam], [ca.triu(ca.hessian(ca.dot(lam, r), ws)[0])]
-                ),
-                r.numel(),
-            )
-
-        b_init = boundary_fns(boundary.initial, boundary.initial_scale, "initial")
-        b_term = boundary_fns(boundary.terminal, boundary.terminal_scale, "terminal")
-        n_init = b_init[3] if b_init else 0
-        n_term = b_term[3] if b_term else 0
-
-        # ---------------------------------------------------------------- compiled (cached)
-        fns = {"pt_eval": pt_eval, "pt_jac": pt_jac, "pt_cost": pt_cost, "pt_grad": pt_grad}
-        fns["pt_hess"] = pt_hess
-        if has_node:
-            fns.update(nd_eval=nd_eval, nd_jac=nd_jac, nd_hess=nd_hess)
-        for b in (b_init, b_term):
-            if b:
-                fns.update({f.name(): f for f in b[:3]})
-        fns, self.compiled = _compiled(fns, compile)
+        self._nw = dae.nx + dae.nz + dae.nu
+        self._w_scale = np.r_[dae.x_scale, dae.z_scale, dae.u_scale].astype(float)
+        self.p_value = np.array(dae.p_default, float).reshape(dae.np)
+        point_fns = _point_functions(dae, boundary)
+        fns, self.compiled = _compiled(point_fns.functions(), compile)
+        point_fns = point_fns.replaced(fns)
         if self.compiled:
             parallel = 1  # the thread map is slower than one thread on compiled functions
-        pt_eval, pt_jac, pt_cost, pt_grad = (
-            fns[k] for k in ("pt_eval", "pt_jac", "pt_cost", "pt_grad")
-        )
-        pt_hess = fns["pt_hess"]
-        if has_node:
-            nd_eval, nd_jac, nd_hess = fns["nd_eval"], fns["nd_jac"], fns["nd_hess"]
-        b_init = (*(fns[f.name()] for f in b_init[:3]), n_init) if b_init else None
-        b_term = (*(fns[f.name()] for f in b_term[:3]), n_term) if b_term else None
-
-        # ---------------------------------------------------------------- NLP in MX
-        W = ca.MX.sym("w", nw * P)
-        Pm = ca.MX.sym("p", n_par)
-        Wm = ca.reshape(W, nw, P)
-        S_dm = ca.DM(S).T
-        F, G, H, _ = mapped(pt_eval, P)(Wm, S_dm, Pm)
-        Xs = Wm[:nx, :]
-        lin = ca.DM((E * sx)[:, None] / dscale)
-        defect = lin * (Xs @ Dx_dm) - (F @ Df_dm) / ca.DM(dscale)
-        J = (mapped(pt_cost, P)(Wm, S_dm, Pm) @ w_dm) / cost_scale
-        g_parts = [ca.vec(defect), ca.vec(G), ca.vec(H)]
-        n_def = nx * ncol
-        lbg = [np.zeros(n_def), np.zeros(ng_alg * P)]
-        ubg = [np.zeros(n_def), np.zeros(ng_alg * P)]
-        lbg.append(np.tile(dae.path_lb / dae.path_scale, P))
-        ubg.append(np.tile(dae.path_ub / dae.path_scale, P))
-        if has_node:
-            sc = np.asarray(dae.node_path_scale, float)
-            Hn = mapped(nd_eval, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm)
-            g_parts.append(ca.vec(Hn))
-            lbg.append(np.tile(np.asarray(dae.node_path_lb) / sc, nn_pts))
-            ubg.append(np.tile(np.asarray(dae.node_path_ub) / sc, nn_pts))
-        if b_init:
-            g_parts.append(b_init[0](Wm[:, 0], Pm))
-            lbg.append(np.zeros(n_init))
-            ubg.append(np.zeros(n_init))
-        if b_term:
-            g_parts.append(b_term[0](Wm[:, P - 1], Pm))
-            lbg.append(np.zeros(n_term))
-            ubg.append(np.zeros(n_term))
-        g_all = ca.vertcat(*g_parts)
-        ng = g_all.numel()
-        self.lbg = np.concatenate(lbg)
-        self.ubg = np.concatenate(ubg)
-        self._ng_eq = n_def + ng_alg * P
-        off_G = n_def
-        off_H = off_G + ng_alg * P
-        off_N = off_H + nh * P
-        off_I = off_N + n_node * nn_pts
-        off_T = off_I + n_init
-
-        # ---------------------------------------------------------------- constraint Jacobian
-        Jo = mapped(pt_jac, P)(Wm, S_dm, Pm)
-        gL = mapped(pt_grad, P)(Wm, S_dm, Pm)
-        rb, cb = _triplets(pt_jac.sparsity_out(0))
-        nbJ = len(rb)
-        e = np.arange(nbJ)
-        asm = _Assembler(ng, nw * P)
-        pts = np.arange(P)
-        # defects: -Df[p, c] / dscale * dF_p/dw_p, plus the constant E sx Dx / dscale
-        fF = rb < nx
-        pp, cc, vals = df_t
-        rF, cF, eF = rb[fF], cb[fF], e[fF]
-        asm.add(
-            cc[:, None] * nx + rF[None, :],
-            pp[:, None] * nw + cF[None, :],
-            pp[:, None] * nbJ + eF[None, :],
-            -vals[:, None] / dscale[rF[None, :], cc[:, None]],
-        )
-        pp, cc, vals = dx_t
-        a = np.arange(nx)
-        asm.add_const(
-            cc[:, None] * nx + a[None, :],
-            pp[:, None] * nw + a[None, :],
-            vals[:, None] * ((E * sx)[None, :] / dscale[a[None, :], cc[:, None]]),
-        )
-        # algebraic equations and path constraints: one block per point
-        for lo, hi, off in ((nx, nx + ng_alg, off_G), (nx + ng_alg, nout, off_H)):
-            m = (rb >= lo) & (rb < hi)
-            if m.any():
-                asm.add(
-                    off + pts[:, None] * (hi - lo) + (rb[m] - lo)[None, :],
-                    pts[:, None] * nw + cb[m][None, :],
-                    pts[:, None] * nbJ + e[m][None, :],
-                    1.0,
-                )
-        sources = [_nz(Jo)]
-        n_src = nbJ * P
-        if has_node:
-            Jn = mapped(nd_jac, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm)
-            rn, cn = _triplets(nd_jac.sparsity_out(0))
-            k = np.arange(nn_pts)
-            asm.add(
-                off_N + k[:, None] * n_node + rn[None, :],
-                nodes[:, None] * nw + cn[None, :],
-                n_src + k[:, None] * len(rn) + np.arange(len(rn))[None, :],
-                1.0,
-            )
-            sources.append(_nz(Jn))
-            n_src += len(rn) * nn_pts
-        for bfn, off, p in ((b_init, off_I, 0), (b_term, off_T, P - 1)):
-            if bfn:
-                Jb = bfn[1](Wm[:, p], Pm)
-                r_, c_ = _triplets(bfn[1].sparsity_out(0))
-                asm.add(off + r_, p * nw + c_, n_src + np.arange(len(r_)), 1.0)
-                sources.append(_nz(Jb))
-                n_src += len(r_)
-        jsp, A, b = asm.build(n_src)
-        jac = ca.MX(jsp, ca.mtimes(A, ca.vertcat(*sources)) + ca.DM(b))
-        self.jac_sparsity = jsp
-
-        # ---------------------------------------------------------------- objective gradient
-        grad = ca.vec(gL * ca.repmat(ca.DM(wq).T / cost_scale, nw, 1))
-
-        # ---------------------------------------------------------------- Hessian of the Lagrangian
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", ng)
-        lamD = ca.reshape(lam_g[:n_def], nx, ncol) / ca.DM(dscale)
-        mu_F = -(lamD @ Df_dm.T)
-        mu_G = ca.reshape(lam_g[off_G:off_H], ng_alg, P)
-        mu_H = ca.reshape(lam_g[off_H:off_N], nh, P)
-        mu = ca.vertcat(mu_F, mu_G, mu_H)
-        mu_L = lam_f * ca.DM(wq).T / cost_scale
-        Hb = mapped(pt_hess, P)(Wm, S_dm, Pm, mu, mu_L)
-        hr, hc = _triplets(pt_hess.sparsity_out(0))
-        nbH = len(hr)
-        hasm = _Assembler(nw * P, nw * P)
-        hasm.add(
-            pts[:, None] * nw + hr[None, :],
-            pts[:, None] * nw + hc[None, :],
-            pts[:, None] * nbH + np.arange(nbH)[None, :],
-            1.0,
-        )
-        hsources = [_nz(Hb)]
-        n_hsrc = nbH * P
-        if has_node:
-            lamN = ca.reshape(lam_g[off_N:off_I], n_node, nn_pts)
-            Hn_b = mapped(nd_hess, nn_pts)(Wm[:, nodes], S_dm[:, nodes], Pm, lamN)
-            r_, c_ = _triplets(nd_hess.sparsity_out(0))
-            k = np.arange(nn_pts)
-            hasm.add(
-                nodes[:, None] * nw + r_[None, :],
-                nodes[:, None] * nw + c_[None, :],
-                n_hsrc + k[:, None] * len(r_) + np.arange(len(r_))[None, :],
-                1.0,
-            )
-            hsources.append(_nz(Hn_b))
-            n_hsrc += len(r_) * nn_pts
-        for bfn, off, n_b, p in ((b_init, off_I, n_init, 0), (b_term, off_T, n_term, P - 1)):
-            if bfn:
-                Hbb = bfn[2](Wm[:, p], Pm, lam_g[off : off + n_b])
-                r_, c_ = _triplets(bfn[2].sparsity_out(0))
-                if len(r_):
-                    hasm.add(p * nw + r_, p * nw + c_, n_hsrc + np.arange(len(r_)), 1.0)
-                    hsources.append(_nz(Hbb))
-                    n_hsrc += len(r_)
-        hsp, AH, bH = hasm.build(n_hsrc)
-        hess = ca.MX(hsp, ca.mtimes(AH, ca.vertcat(*hsources)))
-        self.hess_sparsity = hsp
-
-        # ---------------------------------------------------------------- bounds
-        xlb = np.repeat((dae.x_lb / sx)[:, None], P, axis=1)
-        xub = np.repeat((dae.x_ub / sx)[:, None], P, axis=1)
-        fixed = ~np.isnan(boundary.x0_fixed)
-        xlb[fixed, 0] = boundary.x0_fixed[fixed] / sx[fixed]
-        xub[fixed, 0] = boundary.x0_fixed[fixed] / sx[fixed]
-        zlb = np.repeat((dae.z_lb / sz)[:, None], P, axis=1)
-        zub = np.repeat((dae.z_ub / sz)[:, None], P, axis=1)
-        ulb = np.repeat((dae.u_lb / su)[:, None], P, axis=1)
-        uub = np.repeat((dae.u_ub / su)[:, None], P, axis=1)
-        self.lbx = np.vstack([xlb, zlb, ulb]).ravel("F")
-        self.ubx = np.vstack([xub, zub, uub]).ravel("F")
-
-        # ---------------------------------------------------------------- functions and solver
+        graph = _NLPGraph(dae, grid, point_fns, cost_scale, parallel)
+        self.lbg, self.ubg = graph.constraints(dae)
         self._fns = {
-            "f": (W, J),
-            "jac_g": ca.Function("jac_g", [W, Pm], [g_all, jac], ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function(
-                "hess_lag",
-                [W, Pm, lam_f, lam_g],
-                [hess],
-                ["x", "p", "lam_f", "lam_g"],
-                ["triu_hess_gamma_x_x"],
-            ),
-            "grad_f": ca.Function("grad_f", [W, Pm], [J, grad], ["x", "p"], ["f", "grad_f_x"]),
+            "f": (graph.W, graph.objective),
+            "jac_g": graph.constraint_jacobian(),
+            "hess_lag": graph.lagrangian_hessian(),
+            "grad_f": graph.objective_gradient(),
         }
-        self._nlp = {"x": W, "p": Pm, "f": J, "g": g_all}
-        self._base_options: dict[str, Any] = {
-            "tol": 1e-8,
-            "max_iter": 1000,
-            "print_level": 0,
-            "sb": "yes",
-            "mu_strategy": "adaptive",
-            "nlp_scaling_method": "gradient-based",
-            "linear_solver": "mumps",
-        }
-        if solver_options:
-            self._base_options.update(solver_options)
+        self.jac_sparsity, self.hess_sparsity = graph.jac_sparsity, graph.hess_sparsity
+        self.lbx, self.ubx = _variable_bounds(dae, boundary, grid.points)
+        self._nlp = {"x": graph.W, "p": graph.Pm, "f": graph.objective, "g": graph.g}
+        self._base_options = _ipopt_options(solver_options)
         self._solvers: dict[str, ca.Function] = {}
         self.solver = self._solver(None)
-        self._defect_fn = ca.Function("defect", [W, Pm], [ca.vec(defect)])
-        self._g_fn = ca.Function("g", [W, Pm], [g_all])
+        self._defect_fn = ca.Function("defect", [graph.W, graph.Pm], [ca.vec(graph.defect)])
+        self._g_fn = ca.Function("g", [graph.W, graph.Pm], [graph.g])
         self.build_time = time.perf_counter() - t0
 
     # ----------------------------------------------------------------------------- parameters
@@ -1022,6 +1158,53 @@ class CollocationErrors:
     ``ode[i, k]``: the integrated, scaled ODE residual of state row ``i`` on interval ``k``;
     ``alg[j, k]``: the largest scaled algebraic residual of row ``j`` on interval ``k``.
     Both are dimensionless.
+
+    The continuous trajectory
+        On interval ``k`` (length ``h``) the solution is the scheme's own trajectory:
+
+        * ``x_k(t)``, the scheme's state polynomial: Radau, the degree-d Lagrange polynomial
+          through the interval's start point and its d collocation points; Hermite-Simpson, the
+          cubic Hermite polynomial through ``(x, f/E)`` at both ends (it passes through the
+          midpoint where the defects hold); trapezoidal, the quadratic with ``x(t_k) = x_k`` and
+          ``x'`` linear between ``f_k/E`` and ``f_k+1/E`` (it ends at ``x_k+1``).  Rows with
+          ``E = 0`` (Hermite-Simpson, trapezoidal) use the Lagrange polynomial through the points.
+        * ``z_k(t), u_k(t)``, the polynomial through the points where the scheme evaluates the
+          dynamics of that interval: Radau, its d collocation points only (degree d - 1).  The
+          start point is *not* one: its ``z, u`` are the previous interval's last collocation
+          point, and at ``t = 0`` they enter no collocation equation at all (only boundary
+          conditions), so a polynomial through it measures that kink, not the error.
+          Hermite-Simpson: the quadratic through start, midpoint and end; trapezoidal: linear.
+
+    The residuals and the measure
+        ``r(t) = E x_k'(t) - f(x_k, z_k, u_k, t/t_f)`` (zero at the collocation points) and
+        ``a(t) = g(x_k, z_k, u_k, t/t_f)``.  For state row ``i`` and algebraic row ``j``::
+
+            ode[i, k] = (int_k |r_i(t)| dt + E_i gap_i) / max(E_i x_scale_i, h ode_scale_i)
+            alg[j, k] = max over interval k of |a_j(t)| / alg_scale_j
+
+        dimensionless, in the row scaling of the NLP's defects and algebraic constraints.
+        ``gap`` is the largest ``|x_k(t_p) - x_p|`` over the interval's stored points: zero for
+        Radau (its polynomial interpolates them), the state defect at the midpoint
+        (Hermite-Simpson) or the end (trapezoidal) otherwise -- at the solver's tolerance after
+        a converged solve, but a stored state the trajectory misses is not left unseen.
+        ``x_k`` solves ``E x' = f(x, z_k, u_k) + r`` exactly, so the ODE driven by ``z_k, u_k``
+        from ``x_k(t_k)`` stays within ``int |r| dt / E`` of ``x_k`` on the interval (to leading
+        order in h): where ``E x_scale >= h ode_scale`` (positions and rates), ``ode`` is that
+        absolute local state error in units of ``x_scale`` -- Betts' relative local error with
+        the designer's scales instead of ``1 + max|x|``.  On fast rows (``E x_scale <
+        h ode_scale``, e.g. motor currents with ``L/R << h``) the row relaxes within the
+        interval, the error is ~ ``|r| / (df/dx)`` instead, and ``ode`` is the interval mean of
+        ``|r| / ode_scale``.  An algebraic residual is not integrated: it maps pointwise to an
+        error in ``z``.
+
+    Orders
+        For a smooth solution, ``E x_k'`` is a polynomial of degree q - 1 that equals ``f``
+        along the trajectory at q points and ``z_k, u_k`` interpolate at q points, so ``r`` and
+        ``a`` are interpolation errors, O(h^q) pointwise, with q = d (Radau of degree d), 3
+        (Hermite-Simpson), 2 (trapezoidal); hence ``ode = O(h^(q+1))`` (Radau-3: h^4) and
+        ``alg = O(h^q)`` (Radau-3: h^3).  These are the errors of the trajectory *between* the
+        points (what a simulation with the interpolated controls sees), lower than the
+        superconvergent node orders (2d - 1, 4, 2).
     """
 
     grid: Grid
@@ -1080,52 +1263,8 @@ class CollocationErrors:
 def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationErrors:
     """Per-interval estimates of the discretisation error of a collocation solution.
 
-    The continuous trajectory
-        On interval ``k`` (length ``h``) the solution is the scheme's own trajectory:
-
-        * ``x_k(t)``, the scheme's state polynomial: Radau, the degree-d Lagrange polynomial
-          through the interval's start point and its d collocation points; Hermite-Simpson, the
-          cubic Hermite polynomial through ``(x, f/E)`` at both ends (it passes through the
-          midpoint where the defects hold); trapezoidal, the quadratic with ``x(t_k) = x_k`` and
-          ``x'`` linear between ``f_k/E`` and ``f_k+1/E`` (it ends at ``x_k+1``).  Rows with
-          ``E = 0`` (Hermite-Simpson, trapezoidal) use the Lagrange polynomial through the points.
-        * ``z_k(t), u_k(t)``, the polynomial through the points where the scheme evaluates the
-          dynamics of that interval: Radau, its d collocation points only (degree d - 1).  The
-          start point is *not* one: its ``z, u`` are the previous interval's last collocation
-          point, and at ``t = 0`` they enter no collocation equation at all (only boundary
-          conditions), so a polynomial through it measures that kink, not the error.
-          Hermite-Simpson: the quadratic through start, midpoint and end; trapezoidal: linear.
-
-    The residuals and the measure
-        ``r(t) = E x_k'(t) - f(x_k, z_k, u_k, t/t_f)`` (zero at the collocation points) and
-        ``a(t) = g(x_k, z_k, u_k, t/t_f)``.  For state row ``i`` and algebraic row ``j``::
-
-            ode[i, k] = (int_k |r_i(t)| dt + E_i gap_i) / max(E_i x_scale_i, h ode_scale_i)
-            alg[j, k] = max over interval k of |a_j(t)| / alg_scale_j
-
-        dimensionless, in the row scaling of the NLP's defects and algebraic constraints.
-        ``gap`` is the largest ``|x_k(t_p) - x_p|`` over the interval's stored points: zero for
-        Radau (its polynomial interpolates them), the state defect at the midpoint
-        (Hermite-Simpson) or the end (trapezoidal) otherwise -- at the solver's tolerance after
-        a converged solve, but a stored state the trajectory misses is not left unseen.
-        ``x_k`` solves ``E x' = f(x, z_k, u_k) + r`` exactly, so the ODE driven by ``z_k, u_k``
-        from ``x_k(t_k)`` stays within ``int |r| dt / E`` of ``x_k`` on the interval (to leading
-        order in h): where ``E x_scale >= h ode_scale`` (positions and rates), ``ode`` is that
-        absolute local state error in units of ``x_scale`` -- Betts' relative local error with
-        the designer's scales instead of ``1 + max|x|``.  On fast rows (``E x_scale <
-        h ode_scale``, e.g. motor currents with ``L/R << h``) the row relaxes within the
-        interval, the error is ~ ``|r| / (df/dx)`` instead, and ``ode`` is the interval mean of
-        ``|r| / ode_scale``.  An algebraic residual is not integrated: it maps pointwise to an
-        error in ``z``.
-
-    Orders
-        For a smooth solution, ``E x_k'`` is a polynomial of degree q - 1 that equals ``f``
-        along the trajectory at q points and ``z_k, u_k`` interpolate at q points, so ``r`` and
-        ``a`` are interpolation errors, O(h^q) pointwise, with q = d (Radau of degree d), 3
-        (Hermite-Simpson), 2 (trapezoidal); hence ``ode = O(h^(q+1))`` (Radau-3: h^4) and
-        ``alg = O(h^q)`` (Radau-3: h^3).  These are the errors of the trajectory *between* the
-        points (what a simulation with the interpolated controls sees), lower than the
-        superconvergent node orders (2d - 1, 4, 2).
+    The trajectory, the residuals, the measure and its orders are those of
+    :class:`CollocationErrors`.
 
     Evaluation
         ``checks`` Gauss-Legendre points on each sub-interval between consecutive zeros of
@@ -1135,25 +1274,39 @@ def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationE
         One mapped evaluation of ``f`` and ``g`` over all of them.
     """
     g = sol.grid
-    xi, wi = np.polynomial.legendre.leggauss(checks)
-    br = g.tau  # 0 and the zeros of r: Radau's collocation points; 0, 1/2, 1; 0, 1
-    a, b = br[:-1, None], br[1:, None]
-    s_chk = (a + (b - a) * (xi[None, :] + 1) / 2).ravel()
-    w_chk = ((b - a) * wi[None, :] / 2).ravel()  # sums to 1
+    s_chk, w_chk = _check_points(g, checks)
     r, res_alg = collocation_residuals(dae, sol, s_chk)
     h = g.lengths[None, :]  # (1, N)
     E_xs = (np.asarray(dae.mass_diag, float) * dae.x_scale)[:, None]
     dscale = np.maximum(E_xs, np.asarray(dae.ode_scale, float)[:, None] * h)  # (nx, N)
     ode = h * (np.abs(r) @ w_chk) / dscale
-    # stored states the trajectory does not pass through (HS: midpoint, trapezoidal: end)
-    N, m = g.intervals, g.per_interval
-    x_pts = _trajectory(dae, sol, g.tau)[0].reshape(dae.nx, N, m + 1)
-    idx = np.arange(N)[:, None] * m + np.arange(m + 1)[None, :]
-    gap = np.abs(x_pts - np.asarray(sol.x, float)[:, idx]).max(axis=2)
-    ode += np.asarray(dae.mass_diag, float)[:, None] * gap / dscale
+    ode += np.asarray(dae.mass_diag, float)[:, None] * _stored_state_gaps(dae, sol) / dscale
     ascale = np.asarray(dae.alg_scale, float)[:, None, None]
     alg = (np.abs(res_alg) / ascale).max(axis=2, initial=0.0)
     return CollocationErrors(g, tuple(dae.x_names), ode, alg)
+
+
+def _check_points(grid: Grid, checks: int) -> tuple[np.ndarray, np.ndarray]:
+    """The interval fractions where :func:`collocation_errors` evaluates the residuals and
+    their quadrature weights (summing to 1): ``checks`` Gauss-Legendre points on each
+    sub-interval between consecutive zeros of the ODE residual."""
+    xi, wi = np.polynomial.legendre.leggauss(checks)
+    br = grid.tau  # 0 and the zeros of r: Radau's collocation points; 0, 1/2, 1; 0, 1
+    a, b = br[:-1, None], br[1:, None]
+    s_chk = (a + (b - a) * (xi[None, :] + 1) / 2).ravel()
+    w_chk = ((b - a) * wi[None, :] / 2).ravel()
+    return s_chk, w_chk
+
+
+def _stored_state_gaps(dae: DAE, sol: Solution) -> np.ndarray:
+    """(nx, N) the largest distance of each interval's stored states from the scheme's state
+    trajectory (nonzero only where it does not pass through them: Hermite-Simpson's midpoint,
+    the trapezoidal end point)."""
+    g = sol.grid
+    N, m = g.intervals, g.per_interval
+    x_pts = _trajectory(dae, sol, g.tau)[0].reshape(dae.nx, N, m + 1)
+    idx = np.arange(N)[:, None] * m + np.arange(m + 1)[None, :]
+    return np.abs(x_pts - np.asarray(sol.x, float)[:, idx]).max(axis=2)
 
 
 def _trajectory(
