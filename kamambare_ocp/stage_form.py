@@ -22,12 +22,80 @@ two solvers solve the same problem; benchmarks/bench_fatrop.py compares them.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from .transcription import CollocationNLP, Guess, Solution, lagrange_basis_derivative
+from .transcription import (
+    DAE,
+    Boundary,
+    CollocationNLP,
+    Guess,
+    Solution,
+    lagrange_basis_derivative,
+    quadrature_weights,
+)
+
+
+@dataclass(frozen=True)
+class _StageFunctions:
+    """The point functions of the stage form, on one point's scaled variables ``w`` (nw,):
+    ``point(w, s, p) -> (F, G, H, L)`` (ODE right-hand side, scaled algebraic and path rows,
+    cost integrand), ``node(w, s, p)`` the scaled node path rows and ``boundary["initial"]``,
+    ``boundary["terminal"]`` ``(w, p)`` the scaled boundary conditions (absent: None / no key).
+    """
+
+    point: ca.Function
+    node: ca.Function | None
+    boundary: dict[str, ca.Function]
+
+
+def _stage_functions(dae: DAE, bd: Boundary) -> _StageFunctions:
+    """The SX point functions of ``dae`` and ``bd`` (scaled as in the collocation NLP)."""
+    nx, nz = dae.nx, dae.nz
+    ws, s, ps = ca.SX.sym("w", nx + nz + dae.nu), ca.SX.sym("s"), ca.SX.sym("p", dae.np)
+    pa = (ps,) if dae.np else ()
+    sx, sz, su = (np.asarray(v, float) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
+    xa, za, ua = ws[:nx] * ca.DM(sx), ws[nx : nx + nz] * ca.DM(sz), ws[nx + nz :] * ca.DM(su)
+    outs = [
+        dae.ode(xa, za, ua, s, *pa),
+        dae.alg(xa, za, ua, s, *pa) / ca.DM(dae.alg_scale),
+        dae.path(xa, za, ua, s, *pa) / ca.DM(dae.path_scale),
+        dae.cost(xa, za, ua, s, *pa),
+    ]
+    node = None
+    if dae.node_path is not None:
+        sc = ca.DM(np.asarray(dae.node_path_scale, float))
+        node = ca.Function("nd", [ws, s, ps], [dae.node_path(xa, za, ua, s, *pa) / sc])
+    boundary = {}
+    for key, fn, scale in (
+        ("initial", bd.initial, bd.initial_scale),
+        ("terminal", bd.terminal, bd.terminal_scale),
+    ):
+        if fn is not None:
+            r = fn(xa, za, ua, *pa) / ca.DM(np.asarray(scale, float))
+            boundary[key] = ca.Function(key, [ws, ps], [r])
+    return _StageFunctions(ca.Function("pt", [ws, s, ps], outs), node, boundary)
+
+
+def _stage_variables(
+    N: int, m: int, nx: int, nz: int, nu: int
+) -> tuple[list[ca.MX], list[ca.MX], list[ca.MX]]:
+    """The stage states ``X`` (N + 1, each (nx,)), the stage controls ``U`` (N) and every
+    point's scaled variables ``w`` (P, each (nw,)) as slices of them: point 0 is ``x_0`` and
+    the head of ``u_0``, point ``k m + j`` (j = 1..m) block ``j`` of ``u_k``."""
+    nw, n0 = nx + nz + nu, nz + nu
+    X = [ca.MX.sym(f"x{k}", nx) for k in range(N + 1)]
+    U = [ca.MX.sym(f"u{k}", m * nw + (n0 if k == 0 else 0)) for k in range(N)]
+    w: list[Any] = [None] * (N * m + 1)
+    w[0] = ca.vertcat(X[0], U[0][:n0])
+    for k in range(N):
+        off = n0 if k == 0 else 0
+        for j in range(1, m + 1):
+            w[k * m + j] = U[k][off + (j - 1) * nw : off + j * nw]
+    return X, U, w
 
 
 class StageFormNLP:
@@ -36,107 +104,32 @@ class StageFormNLP:
 
     def __init__(self, nlp: CollocationNLP, solver: str = "fatrop", options: dict | None = None):
         t0 = time.perf_counter()
-        dae, bd, grid = nlp.dae, nlp.boundary, nlp.grid
+        dae, grid = nlp.dae, nlp.grid
         if grid.method != "radau":
             raise ValueError("the stage form is written for Radau grids")
         self.nlp = nlp
         N, m, P = grid.intervals, grid.per_interval, grid.points
-        nx, nz, nu = dae.nx, dae.nz, dae.nu
-        nw = nx + nz + nu
-        self.N, self.m, self.nw, self.nx = N, m, nw, nx
-        sx, sz, su = (np.asarray(v, float) for v in (dae.x_scale, dae.z_scale, dae.u_scale))
-        h = grid.duration / N
-        E = np.asarray(dae.mass_diag, float)
-        dscale = np.maximum(E * sx, h * np.asarray(dae.ode_scale, float))
-        D = lagrange_basis_derivative(grid.tau, grid.tau[1:])  # (m, m + 1)
-        n_par = dae.np
-        # ------------------------------------------------------------ point functions (SX)
-        ws, s, ps = ca.SX.sym("w", nw), ca.SX.sym("s"), ca.SX.sym("p", n_par)
-        pa = (ps,) if n_par else ()
-        xa, za, ua = ws[:nx] * ca.DM(sx), ws[nx : nx + nz] * ca.DM(sz), ws[nx + nz :] * ca.DM(su)
-        outs = [
-            dae.ode(xa, za, ua, s, *pa),
-            dae.alg(xa, za, ua, s, *pa) / ca.DM(dae.alg_scale),
-            dae.path(xa, za, ua, s, *pa) / ca.DM(dae.path_scale),
-            dae.cost(xa, za, ua, s, *pa),
-        ]
-        pt = ca.Function("pt", [ws, s, ps], outs)
-        node = None
-        if dae.node_path is not None:
-            sc = ca.DM(np.asarray(dae.node_path_scale, float))
-            node = ca.Function("nd", [ws, s, ps], [dae.node_path(xa, za, ua, s, *pa) / sc])
-        bfun = {}
-        for key, fn, scale in (
-            ("initial", bd.initial, bd.initial_scale),
-            ("terminal", bd.terminal, bd.terminal_scale),
-        ):
-            if fn is not None:
-                r = fn(xa, za, ua, *pa) / ca.DM(np.asarray(scale, float))
-                bfun[key] = ca.Function(key, [ws, ps], [r])
-        # ------------------------------------------------------------ stage variables (MX)
-        Pm = ca.MX.sym("p", n_par)
-        X = [ca.MX.sym(f"x{k}", nx) for k in range(N + 1)]
-        n0 = nz + nu
-        U = [ca.MX.sym(f"u{k}", m * nw + (n0 if k == 0 else 0)) for k in range(N)]
-        w: list[Any] = [None] * P
-        w[0] = ca.vertcat(X[0], U[0][:n0])
-        for k in range(N):
-            off = n0 if k == 0 else 0
-            for j in range(1, m + 1):
-                w[k * m + j] = U[k][off + (j - 1) * nw : off + j * nw]
-        S = grid.t / grid.duration
-        Wm = ca.horzcat(*w)
-        F, G, H, L = pt.map(P)(Wm, ca.DM(S).T, Pm)
-        wq = nlp_quadrature(nlp)
-        J = ca.mtimes(L, ca.DM(wq)) / nlp.cost_scale
-        lin = ca.DM(E * sx / dscale)
+        self.N, self.m, self.nx = N, m, dae.nx
+        self.nw = dae.nx + dae.nz + dae.nu
+        self._fns = _stage_functions(dae, nlp.boundary)
+        self._Pm = ca.MX.sym("p", dae.np)
+        X, U, self._w = _stage_variables(N, m, dae.nx, dae.nz, dae.nu)
+        self._S = grid.t / grid.duration
+        F, G, H, L = self._fns.point.map(P)(ca.horzcat(*self._w), ca.DM(self._S).T, self._Pm)
+        J = ca.mtimes(L, ca.DM(nlp_quadrature(nlp))) / nlp.cost_scale
         g: list[Any] = []
         lbg: list[np.ndarray] = []
         ubg: list[np.ndarray] = []
         ng: list[int] = []
-        hlb = np.asarray(dae.path_lb / dae.path_scale, float)
-        hub = np.asarray(dae.path_ub / dae.path_scale, float)
-        nG = G.shape[0]
         for k in range(N):
-            pts = list(range(k * m + 1, k * m + m + 1))
-            rows: list[Any] = []
-            lo: list[np.ndarray] = []
-            hi: list[np.ndarray] = []
             # gap: x_{k+1} = the state of the interval's last point
-            g.append(X[k + 1] - w[pts[-1]][:nx])
-            lbg.append(np.zeros(nx))
-            ubg.append(np.zeros(nx))
-            xs = [X[k]] + [w[p][:nx] for p in pts]
-            for i in range(m):
-                dx = sum(float(D[i, j]) * xs[j] for j in range(m + 1))
-                rows.append(lin * dx - h * F[:, pts[i]] / ca.DM(dscale))
-                lo.append(np.zeros(nx))
-                hi.append(np.zeros(nx))
-            own = ([0] if k == 0 else []) + pts
-            for p in own:
-                rows += [G[:, p], H[:, p]]
-                lo += [np.zeros(nG), hlb]
-                hi += [np.zeros(nG), hub]
-            if node is not None:
-                sc = np.asarray(dae.node_path_scale, float)
-                for p in ([0] if k == 0 else []) + [pts[-1]]:
-                    rows.append(node(w[p], S[p], Pm))
-                    lo.append(np.asarray(dae.node_path_lb, float) / sc)
-                    hi.append(np.asarray(dae.node_path_ub, float) / sc)
-            if k == 0 and "initial" in bfun:
-                r = bfun["initial"](w[0], Pm)
-                rows.append(r)
-                lo.append(np.zeros(r.shape[0]))
-                hi.append(np.zeros(r.shape[0]))
-            if k == N - 1 and "terminal" in bfun:
-                r = bfun["terminal"](w[P - 1], Pm)
-                rows.append(r)
-                lo.append(np.zeros(r.shape[0]))
-                hi.append(np.zeros(r.shape[0]))
-            gk = ca.vertcat(*rows)
+            g.append(X[k + 1] - self._w[k * m + m][: dae.nx])
+            lbg.append(np.zeros(dae.nx))
+            ubg.append(np.zeros(dae.nx))
+            gk, lo, hi = self._stage_constraints(k, X[k], F, G, H)
             g.append(gk)
-            lbg.append(np.concatenate(lo))
-            ubg.append(np.concatenate(hi))
+            lbg.append(lo)
+            ubg.append(hi)
             ng.append(gk.shape[0])
         ng.append(0)
         V = []
@@ -146,24 +139,57 @@ class StageFormNLP:
         self._V = ca.vertcat(*V)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._perm = self._permutation()
-        nlp_dict = {"x": self._V, "p": Pm, "f": J, "g": ca.vertcat(*g)}
+        nlp_dict = {"x": self._V, "p": self._Pm, "f": J, "g": ca.vertcat(*g)}
         self.solver_name = solver
-        opts: dict[str, Any] = {"print_time": False}
-        if solver == "fatrop":
-            opts.update(
-                structure_detection="manual",
-                nx=[nx] * (N + 1),
-                nu=[U[k].shape[0] for k in range(N)] + [0],
-                ng=ng,
-                N=N,
-                fatrop={"print_level": 0, "tol": 1e-8, "max_iter": 1000},
-            )
-        else:
-            opts["ipopt"] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 1000}
-        if options:
-            opts.update(options)
+        nu = [U[k].shape[0] for k in range(N)] + [0]
+        opts = _solver_options(solver, dae.nx, nu, ng, options)
         self.solver = ca.nlpsol("stage_form", solver, nlp_dict, opts)
         self.build_time = time.perf_counter() - t0
+
+    def _stage_constraints(
+        self, k: int, x_k: ca.MX, F: ca.MX, G: ca.MX, H: ca.MX
+    ) -> tuple[ca.MX, np.ndarray, np.ndarray]:
+        """Stage ``k``'s constraints and their bounds: the interval's collocation defects
+        (from its start state ``x_k`` and the point values ``F``, ``G``, ``H`` (n, P)), the
+        algebraic and path rows of its points (stage 0 also those of point 0), the node path
+        rows and the boundary conditions."""
+        dae, grid, m, nx, w = self.nlp.dae, self.nlp.grid, self.m, self.nx, self._w
+        pts = list(range(k * m + 1, k * m + m + 1))
+        h = grid.duration / self.N
+        E = np.asarray(dae.mass_diag, float)
+        sx = np.asarray(dae.x_scale, float)
+        dscale = np.maximum(E * sx, h * np.asarray(dae.ode_scale, float))
+        D = lagrange_basis_derivative(grid.tau, grid.tau[1:])  # (m, m + 1)
+        lin = ca.DM(E * sx / dscale)
+        rows: list[Any] = []
+        lo: list[np.ndarray] = []
+        hi: list[np.ndarray] = []
+        xs = [x_k] + [w[p][:nx] for p in pts]
+        for i in range(m):
+            dx = sum(float(D[i, j]) * xs[j] for j in range(m + 1))
+            rows.append(lin * dx - h * F[:, pts[i]] / ca.DM(dscale))
+            lo.append(np.zeros(nx))
+            hi.append(np.zeros(nx))
+        hlb = np.asarray(dae.path_lb / dae.path_scale, float)
+        hub = np.asarray(dae.path_ub / dae.path_scale, float)
+        for p in ([0] if k == 0 else []) + pts:
+            rows += [G[:, p], H[:, p]]
+            lo += [np.zeros(G.shape[0]), hlb]
+            hi += [np.zeros(G.shape[0]), hub]
+        if self._fns.node is not None:
+            sc = np.asarray(dae.node_path_scale, float)
+            for p in ([0] if k == 0 else []) + [pts[-1]]:
+                rows.append(self._fns.node(w[p], self._S[p], self._Pm))
+                lo.append(np.asarray(dae.node_path_lb, float) / sc)
+                hi.append(np.asarray(dae.node_path_ub, float) / sc)
+        ends = {"initial": (0, 0), "terminal": (self.N - 1, grid.points - 1)}
+        for key, (stage, p) in ends.items():
+            if k == stage and key in self._fns.boundary:
+                r = self._fns.boundary[key](w[p], self._Pm)
+                rows.append(r)
+                lo.append(np.zeros(r.shape[0]))
+                hi.append(np.zeros(r.shape[0]))
+        return ca.vertcat(*rows), np.concatenate(lo), np.concatenate(hi)
 
     def _permutation(self) -> np.ndarray:
         """Indices into the point-major vector (nw P,) of the stage-form vector's entries."""
@@ -217,10 +243,31 @@ class StageFormNLP:
         )
 
 
+def _solver_options(
+    solver: str, nx: int, nu: list[int], ng: list[int], options: dict | None
+) -> dict[str, Any]:
+    """``nlpsol`` options: fatrop with the stage structure (``nu``, ``ng``: controls and stage
+    constraints per stage, N + 1 each) or Ipopt, updated by ``options``."""
+    opts: dict[str, Any] = {"print_time": False}
+    N = len(nu) - 1
+    if solver == "fatrop":
+        opts.update(
+            structure_detection="manual",
+            nx=[nx] * (N + 1),
+            nu=nu,
+            ng=ng,
+            N=N,
+            fatrop={"print_level": 0, "tol": 1e-8, "max_iter": 1000},
+        )
+    else:
+        opts["ipopt"] = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 1000}
+    if options:
+        opts.update(options)
+    return opts
+
+
 def nlp_quadrature(nlp: CollocationNLP) -> np.ndarray:
     """The collocation NLP's quadrature weights (P,), s."""
-    from .transcription import quadrature_weights
-
     return quadrature_weights(nlp.grid)
 
 
