@@ -17,6 +17,11 @@ Usage::
     python benchmarks/bench_pushing.py --coordinates minimal full --nodes 25 50
     python benchmarks/bench_pushing.py --friction smooth coulomb --compile on off --repeat 2
 
+``--problem``: the problem file (default: this checkout's problems/pushing_stage.yaml; give
+the old checkout's file to compare old code on its own problem; a file's ``transcription.mesh``
+is used at its own N, other N are uniform); ``--replay``: also re-simulate
+the optimum's voltages with the stage's replay (the code's own, as ``verify`` does) and print
+the platform's landing error and largest drift (mm) and the replay's time;
 ``--friction``: the friction law (``strategy.friction``; default: the problem file's);
 ``--compile``: the per-point functions compiled (``solver.compile``; default: the problem
 file's, i.e. on where the code has the option); ``--repeat``: solves per case (the iterations
@@ -52,6 +57,8 @@ def run_case(
     coordinates: str,
     friction: str | None = None,
     compile_: str | None = None,
+    problem_file: Path | None = None,
+    replay: bool = False,
 ) -> dict:
     """Build and solve one case; returns the measured numbers."""
     method, degree = SCHEMES[scheme]
@@ -62,7 +69,10 @@ def run_case(
     }
     if drive == "smooth":
         ov["robot"] = SMOOTH
-    problem = load_problem(ROOT / "problems" / "pushing_stage.yaml").with_overrides(**ov)
+    problem = load_problem(problem_file or ROOT / "problems" / "pushing_stage.yaml")
+    if nodes != problem.horizon.nodes and getattr(problem.transcription, "mesh", None):
+        ov["transcription"]["mesh"] = None  # the file's mesh is for its own N: uniform
+    problem = problem.with_overrides(**ov)
     t0 = time.perf_counter()
     solver: dict = {"max_wall_time": max_wall}
     if compile_ is not None:
@@ -75,6 +85,14 @@ def run_case(
     t1 = time.perf_counter()
     sol = ocp.solve()
     rounds = sol.stats.get("rounds", [])
+    land = drift = sim = float("nan")
+    if replay and sol.success:
+        from kamambare_ocp.stages.pushing_simulation import simulate_pushing
+
+        t2 = time.perf_counter()
+        rep = simulate_pushing(problem, ocp.robot, ocp.columns(sol), defects=False, stability=False)
+        sim = time.perf_counter() - t2
+        land, drift = 1e3 * rep["landing_error"], 1e3 * rep["max_platform_drift"]
     return {
         "N": nodes,
         "scheme": scheme,
@@ -88,6 +106,9 @@ def run_case(
         "J": sol.objective,
         "viol": sol.max_constraint_violation,
         "status": sol.status,
+        "land": land,
+        "drift": drift,
+        "sim": sim,
     }
 
 
@@ -101,12 +122,15 @@ def main() -> None:
     ap.add_argument("--friction", nargs="+", default=[None], choices=["smooth", "coulomb"])
     ap.add_argument("--compile", nargs="+", default=[None], choices=["on", "off"])
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--problem", type=Path, default=None)
+    ap.add_argument("--replay", action="store_true")
     ap.add_argument("--max-iter", type=int, default=1000)
     ap.add_argument("--max-wall", type=float, default=900.0)
     args = ap.parse_args()
     head = (
         f"{'N':>5} {'scheme':<8} {'coords':<8} {'friction':<8} {'cc':<3} {'build s':>8} "
-        f"{'solve s':>9} {'iter':>5} {'rounds':<26} {'J':>11} {'viol':>9}  status"
+        f"{'solve s':>9} {'iter':>5} {'rounds':<26} {'J':>11} {'viol':>9} {'land mm':>8} "
+        f"{'drift mm':>8} {'sim s':>6}  status"
     )
     print(head)
     print("-" * len(head))
@@ -117,13 +141,23 @@ def main() -> None:
                     for n in args.nodes:
                         for _ in range(args.repeat):
                             r = run_case(
-                                n, scheme, args.drive, args.max_iter, args.max_wall, coords, fr, cc
+                                n,
+                                scheme,
+                                args.drive,
+                                args.max_iter,
+                                args.max_wall,
+                                coords,
+                                fr,
+                                cc,
+                                args.problem,
+                                args.replay,
                             )
                             print(
                                 f"{r['N']:>5} {r['scheme']:<8} {r['coords']:<8} "
                                 f"{r['friction']:<8} {'y' if r['compiled'] else 'n':<3} "
                                 f"{r['build']:>8.2f} {r['solve']:>9.2f} {r['iter']:>5} "
-                                f"{r['rounds']:<26} {r['J']:>11.6g} {r['viol']:>9.1e}  "
+                                f"{r['rounds']:<26} {r['J']:>11.6g} {r['viol']:>9.1e} "
+                                f"{r['land']:>8.3f} {r['drift']:>8.3f} {r['sim']:>6.1f}  "
                                 f"{r['status']}",
                                 flush=True,
                             )

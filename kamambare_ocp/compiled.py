@@ -41,13 +41,14 @@ LOG = logging.getLogger(__name__)
 #: Optimisation flags by function size (benchmarks/bench_compiled.py, docs/performance.md):
 #: ``-O1`` evaluates 8-15x faster than CasADi's virtual machine, ``-O0`` 4-7x, but gcc's register
 #: allocation makes ``-O1`` superlinear in the function size (pushing stage: its 31k-instruction
-#: Jacobian 8.6 s, its 94k-instruction Hessian ~40-100 s; ``-O0`` 2-3 s).  Functions of at most
+#: Jacobian 8.6 s, its 92k-instruction Hessian ~50-130 s, once: cached; ``-O0`` 2-3 s; with one NLP
+#: per pushing solve the Hessian's -O1 pays back, docs/performance.md).  Functions of at most
 #: :data:`O1_MAX_INSTRUCTIONS` SX instructions get :data:`FAST_FLAGS`, larger ones
 #: :data:`LARGE_FLAGS`.  ``-ffp-contract=off``: no fused multiply-adds, so the compiled results
 #: equal the interpreted ones bit for bit on every architecture.
 FAST_FLAGS: tuple[str, ...] = ("-O1", "-ffp-contract=off")
 LARGE_FLAGS: tuple[str, ...] = ("-O0", "-ffp-contract=off")
-O1_MAX_INSTRUCTIONS = 40_000
+O1_MAX_INSTRUCTIONS = 100_000
 
 #: Environment variables: the switch, the cache directory, flags for every function.
 ENV_SWITCH = "KAMAMBARE_OCP_COMPILE"

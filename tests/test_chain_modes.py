@@ -132,3 +132,53 @@ def test_exact_friction_in_minimal_coordinates(exact):
     rounds = sol.stats["rounds"]
     assert rounds[0]["strategy"] == "frictionless_seed"
     assert sol.iterations == sum(r["iterations"] for r in rounds)
+
+
+def test_chain_mode_bounds_with_friction_use():
+    """``use`` < 1: stuck and held joints keep |sigma| <= use, moving ones sigma = +-1."""
+    ix = _index()
+    P, nw = 5, 22
+    lb, ub = np.full((nw, P), -5.0), np.full((nw, P), 5.0)
+    M = np.zeros((8, P), int)
+    M[:, 1] = [1, 1, -1, -1, 0, 1, -1, 1]  # moving chain, joint 4 stuck
+    lo, hi = (
+        v.reshape((nw, P), order="F")
+        for v in chain_mode_bounds(lb.ravel("F"), ub.ravel("F"), (nw, P), ix, M, None, use=0.5)
+    )
+    assert lo[10 + 4, 1] == -0.5 and hi[10 + 4, 1] == 0.5  # stuck: half the cone
+    assert lo[10 + 0, 1] == 1 and hi[10 + 0, 1] == 1  # moving: kinetic friction
+    assert lo[10 + 2, 1] == -1 and hi[10 + 2, 1] == -1
+    for p in (0, 2, 3, 4):  # held: every sign within half the cone
+        assert np.all(lo[10:18, p] == -0.5) and np.all(hi[10:18, p] == 0.5)
+
+
+def test_friction_use_in_minimal_coordinates(problem, exact):
+    """``margins.friction_use: 0.5`` (N = 10): solved, Coulomb's law at every point, every
+    joint that stands within half the stiction cone, and more copper than with the full cone."""
+    ocp = PushingStage(problem.with_overrides(margins={"friction_use": 0.5}))
+    sol = ocp.solve()
+    assert sol.success, sol.status
+    assert sol.stats["friction_law_violation"] < 1e-7
+    qd, sig = ocp.layout.get(sol, "rate"), ocp.layout.get(sol, "friction_sign")
+    stuck = np.abs(qd) < 1e-7
+    assert np.abs(sig[stuck]).max() <= 0.5 + 1e-8
+    assert sol.objective > exact[1].objective * (1 + 1e-3)
+
+
+def test_replay_of_the_exact_law_has_stiction(exact):
+    """The replay of an exact-law optimum smooths the sign over SIM_SIGN_WIDTH (stiction, the
+    law the OCP solved) and runs to the end; a smooth-law problem keeps the robot file's width
+    (the two replays of the same columns differ).  The effect on the paper case (the held chain
+    creeping 0.3 mm with the file's width) is measured by benchmarks/bench_pushing.py --replay."""
+    from kamambare_ocp.stages.pushing import friction_law
+    from kamambare_ocp.stages.pushing_simulation import simulate_pushing
+
+    ocp, sol = exact
+    p, rb, cols = ocp.problem, ocp.robot, ocp.columns(sol)
+    smooth = p.with_overrides(strategy={"friction": "smooth"})
+    assert friction_law(p, rb) == "coulomb" and friction_law(smooth, rb) == "smooth"
+    kw = {"defects": False, "stability": False}
+    stiff = simulate_pushing(p, rb, cols, **kw)
+    creep = simulate_pushing(smooth, rb, cols, **kw)
+    assert stiff["failed_at"] is None and stiff["simulated_until"] == cols["time"][-1]
+    assert abs(stiff["max_platform_drift"] - creep["max_platform_drift"]) > 1e-7

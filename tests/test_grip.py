@@ -178,10 +178,9 @@ def test_swing_with_margins_solves_within_them() -> None:
 
 def test_friction_use_needs_coulomb_friction() -> None:
     p = load_problem(PUSH).with_overrides(horizon={"nodes": 4}, margins={"friction_use": 0.5})
-    for strategy in ({"friction": "smooth"}, {}):  # smooth; the minimal coordinates' modes
-        with pytest.raises(InputError) as exc:
-            make_stage(p.with_overrides(strategy=strategy))
-        assert exc.value.field == "margins.friction_use"
+    with pytest.raises(InputError) as exc:  # smooth friction has no stiction to limit
+        make_stage(p.with_overrides(strategy={"friction": "smooth"}))
+    assert exc.value.field == "margins.friction_use"
 
 
 # ------------------------------------------------------------------------------ swing

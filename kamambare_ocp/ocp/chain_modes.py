@@ -5,15 +5,17 @@ The chain's joint rates are ``qd = G(xi) xi_rate`` (8 joints, 2 coordinates).  P
 per motor, fix a smooth NLP that obeys Coulomb's law and the gear-mesh loss's ``|i|`` exactly:
 
 * **moving joint** ``M_k = +-1``: friction sign ``sigma_k = M_k``, rate bounded ``M_k qd_k >= 0``;
-* **stuck joint in a moving chain** ``M_k = 0``: ``qd_k = 0``, ``-1 <= sigma_k <= 1``;
+* **stuck joint in a moving chain** ``M_k = 0``: ``qd_k = 0``, ``-u <= sigma_k <= u``;
 * **held chain**: where the stuck joints' rows of ``G`` have rank 2 the chain cannot move at all:
   its two coordinate rates are fixed to 0 (not the joints' rates, which would be redundant) and
-  every ``sigma_k`` ranges in [-1, 1];
+  every ``sigma_k`` ranges in [-u, u];
 * **tied joints**: joints whose rate *is* ``+-`` one coordinate rate (in the pushing stage the
   four pitch joints, ``+-theta2'``) share one mode, carried by that coordinate's rate bound;
 * **current sign** ``C_r``: ``|i_r| = C_r i_r`` with the bound ``C_r i_r >= 0``.
 
-The first point is held (rest); the last is held by the terminal condition (no bounds added).
+``u`` (``use``, ``margins.friction_use``, (0, 1]) is the share of the stiction cone a stuck joint
+may rely on; a moving joint keeps the full kinetic friction ``sigma = +-1``.  The first point is
+held (rest); the last is held by the terminal condition (no bounds added).
 Between warm-started solves :meth:`ChainFrictionModes.update` changes the pattern by the bound
 multipliers (a stuck joint whose friction is saturated in the direction its rate is pushed
 starts moving; a held point whose friction is saturated in the direction the coordinate rates
@@ -95,9 +97,11 @@ def chain_mode_bounds(
     ix: ChainIndex,
     M: np.ndarray,
     C: np.ndarray | None,
+    use: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Variable bounds ``(lbx, ubx)`` (nw P,) of the modes ``M`` (8, P) and current signs
-    ``C`` (m, P) from the bounds without modes (points stacked, Fortran order of ``shape``)."""
+    ``C`` (m, P) from the bounds without modes (points stacked, Fortran order of ``shape``);
+    a stuck joint's sign within ``+-use``."""
     lo = lbx.reshape(shape, order="F").copy()
     hi = ubx.reshape(shape, order="F").copy()
     held = held_points(M, ix)
@@ -110,8 +114,8 @@ def chain_mode_bounds(
     for k in range(len(ix.qd)):
         m = np.where(mv, M[k], 0)
         sg = ix.sigma[k]
-        lo[sg] = np.where(m > 0, 1.0, -1.0)
-        hi[sg] = np.where(m < 0, -1.0, 1.0)
+        lo[sg] = np.where(m > 0, 1.0, np.where(m < 0, -1.0, -use))
+        hi[sg] = np.where(m < 0, -1.0, np.where(m > 0, 1.0, use))
         if k in ix.tied:
             continue
         q = ix.qd[k]
@@ -145,26 +149,38 @@ class ChainState:
 
 
 def _release_held(
-    M: np.ndarray, st: ChainState, ix: ChainIndex, G: np.ndarray, W: np.ndarray, p: int
+    M: np.ndarray,
+    st: ChainState,
+    ix: ChainIndex,
+    G: np.ndarray,
+    W: np.ndarray,
+    p: int,
+    use: float = 1.0,
 ) -> bool:
     """Release held point ``p`` into the moving pattern of the direction its coordinate rates
-    are pushed, if the friction is saturated in that direction.  ``G`` (P, 8, 2), ``W`` (8, P)
-    the friction weights (N m per unit sign)."""
+    are pushed, if the friction is saturated (to ``use``) in that direction.  ``G`` (P, 8, 2),
+    ``W`` (8, P) the friction weights (N m per unit sign)."""
     d = st.lam[ix.xid, p]
     if np.abs(d).max() <= MODE_TOL:
         return False
     r = G[p] @ d
     tot = float((W[:, p] * np.abs(r)).sum())
-    if tot <= 0 or float((W[:, p] * st.sigma[:, p] * r).sum()) < HELD_SAT * tot:
+    if tot <= 0 or float((W[:, p] * st.sigma[:, p] * r).sum()) < HELD_SAT * use * tot:
         return False
     M[:, p] = np.where(r >= 0, 1, -1)
     return True
 
 
 def update_chain_modes(
-    M: np.ndarray, st: ChainState, ix: ChainIndex, G: np.ndarray, W: np.ndarray
+    M: np.ndarray,
+    st: ChainState,
+    ix: ChainIndex,
+    G: np.ndarray,
+    W: np.ndarray,
+    use: float = 1.0,
 ) -> np.ndarray:
-    """One active-set step on the chain's friction modes (module docstring); the new modes."""
+    """One active-set step on the chain's friction modes (module docstring; stuck joints
+    saturate at ``+-use``); the new modes."""
     lam = st.lam
     held = held_points(M, ix)
     M2 = M.copy()
@@ -175,8 +191,8 @@ def update_chain_modes(
         sg = st.sigma[k]
         M2[k, mv & (M[k] == 1) & at0 & ((ls_ < -MODE_TOL) | (lq < -MODE_TOL))] = 0
         M2[k, mv & (M[k] == -1) & at0 & ((ls_ > MODE_TOL) | (lq > MODE_TOL))] = 0
-        M2[k, mv & (M[k] == 0) & (sg > 1 - SAT_TOL) & (lq > MODE_TOL)] = 1
-        M2[k, mv & (M[k] == 0) & (sg < -1 + SAT_TOL) & (lq < -MODE_TOL)] = -1
+        M2[k, mv & (M[k] == 0) & (sg > use - SAT_TOL) & (lq > MODE_TOL)] = 1
+        M2[k, mv & (M[k] == 0) & (sg < -use + SAT_TOL) & (lq < -MODE_TOL)] = -1
     for c in sorted({c for c, _ in ix.tied.values()}):
         group = [(k, s) for k, (cc, s) in ix.tied.items() if cc == c]
         j, s = group[0]
@@ -187,14 +203,14 @@ def update_chain_modes(
         new = mc.copy()
         new[mv & (mc != 0) & at0 & ((lx * mc < -MODE_TOL) | (push < -MODE_TOL))] = 0
         d = np.sign(lx).astype(int)
-        sat = np.all([st.sigma[k] * sk * d > 1 - SAT_TOL for k, sk in group], axis=0)
+        sat = np.all([st.sigma[k] * sk * d > use - SAT_TOL for k, sk in group], axis=0)
         go = mv & (mc == 0) & (np.abs(lx) > MODE_TOL) & sat
         new[go] = d[go]
         for k, sk in group:
             M2[k] = np.where(mv, sk * new, M2[k])
     for p in np.nonzero(held)[0][1:]:
         if p < M.shape[1] - 1:
-            _release_held(M2, st, ix, G, W, int(p))
+            _release_held(M2, st, ix, G, W, int(p), use)
     M2[:, 0] = 0
     return canonical(M2, ix)
 
@@ -218,7 +234,8 @@ class ChainFrictionModes:
     current-sign blocks (the last two None: no current-sign modes); ``tied``: joint -> (coordinate
     row, sign); ``velocity_map(xi) -> G`` (P, 8, 2) from the coordinates (2, P) of a solution;
     ``weights(sol) -> W`` (8, P): Coulomb friction per unit sign (N m, the gear-mesh loss
-    included) at a solution.
+    included) at a solution; ``use``: the share of the stiction cone a stuck joint may rely on
+    (``margins.friction_use``).
     """
 
     blocks: tuple[str, str, str, str | None, str | None]
@@ -227,6 +244,7 @@ class ChainFrictionModes:
     weights: Callable[[Any], np.ndarray]
     coordinates: str = "coordinates"
     widen: int = 2
+    use: float = 1.0
     max_switches: int = 3
     rate_tol: float = 1e-9
     name: str = "friction_modes"
@@ -272,7 +290,7 @@ class ChainFrictionModes:
         self.current_signs = None if C is None else np.asarray(C, int)
         shape = (ctx.layout.nw, ctx.nlp.grid.points)
         ctx.nlp.lbx, ctx.nlp.ubx = chain_mode_bounds(
-            ctx.base_lbx, ctx.base_ubx, shape, ix, self.modes, self.current_signs
+            ctx.base_lbx, ctx.base_ubx, shape, ix, self.modes, self.current_signs, self.use
         )
 
     def start(self, ctx: Any, guess: Any) -> None:
@@ -311,7 +329,7 @@ class ChainFrictionModes:
         ix = self.index(lay)
         st = self.state(lay, sol, sol.lam_x.reshape(shape, order="F"))
         G = self.velocity_map(lay.get(sol, self.coordinates))
-        M2 = update_chain_modes(self.modes, st, ix, G, self.weights(sol))
+        M2 = update_chain_modes(self.modes, st, ix, G, self.weights(sol), self.use)
         frozen = self.switches >= self.max_switches
         M2 = canonical(np.where(frozen, self.modes, M2), ix)
         n = int((M2 != self.modes).sum())
@@ -369,7 +387,7 @@ class ChainFrictionModes:
         ix = self.index(lay)
         st = self.state(lay, sol, sol.lam_x.reshape(shape, order="F"))
         G = self.velocity_map(lay.get(sol, self.coordinates))
-        M2 = update_chain_modes(self.modes, st, ix, G, self.weights(sol))
+        M2 = update_chain_modes(self.modes, st, ix, G, self.weights(sol), self.use)
         n = int((M2 != self.modes).sum())
         self.switches += M2 != self.modes
         self.apply(ctx, M2, self._signs(lay, sol))

@@ -59,6 +59,16 @@ CONTINUATION = (0.0, 0.5)
 SOLVE_OPTIONS: dict[str, Any] = {"acceptable_constr_viol_tol": 1e-7}
 
 
+def friction_law(problem: Problem, robot: Any) -> str:
+    """The friction law a pushing-stage problem is solved with: ``strategy.friction``, else the
+    exact Coulomb law in minimal coordinates and the smoothed one in full coordinates; a drive
+    without Coulomb friction and gear-mesh loss has no friction law to treat (``smooth``)."""
+    lossy = robot.friction.coulomb > 0 or robot.motor.gear_efficiency < 1
+    spec = problem.pushing_stage
+    default = "coulomb" if spec is None or spec.coordinates == "minimal" else "smooth"
+    return (problem.strategy.friction or default) if lossy else "smooth"
+
+
 @register_stage("pushing_stage")
 class PushingStage:
     """The pushing stage of a :class:`Problem` with ``stage: pushing_stage``."""
@@ -70,12 +80,7 @@ class PushingStage:
         self.robot = self.setup.robot
         sp, st = problem.strategy, self.setup
         self.coordinates = st.spec.coordinates
-        # exact Coulomb friction in minimal coordinates; the full form keeps the smoothed law;
-        # a drive without Coulomb friction and gear-mesh loss has no friction law to treat
-        rb = self.robot
-        lossy = rb.friction.coulomb > 0 or rb.motor.gear_efficiency < 1
-        default = "coulomb" if self.coordinates == "minimal" else "smooth"
-        self.friction = (sp.friction or default) if lossy else "smooth"
+        self.friction = friction_law(problem, self.robot)
         coupler = None
         if self.coordinates == "minimal":
             leg = choose_crank_leg(st.chain, [st.q_start, st.q_target])
@@ -94,12 +99,6 @@ class PushingStage:
                 "stiction to limit; docs/decisions.md)",
             )
         coul = self.friction == "coulomb"
-        if problem.margins.friction_use < 1 and coul and coupler is not None:
-            raise InputError(
-                "margins.friction_use",
-                "not supported by the minimal coordinates' friction modes yet (use "
-                "pushing_stage.coordinates: full)",
-            )
         fs = 1.0 if self.continuation or (coul and coupler is not None) else None
         if coupler is not None:
             self.dae, self.boundary, self.layout = declare_minimal(
@@ -224,8 +223,8 @@ class PushingStage:
             return W
 
         blocks = ("coordinate_rate", "rate", "friction_sign", "current", "current_sign")
-        sp = self.problem.strategy
-        return ChainFrictionModes(blocks, tied, velocity_map, weights, widen=sp.widen)
+        sp, use = self.problem.strategy, self.problem.margins.friction_use
+        return ChainFrictionModes(blocks, tied, velocity_map, weights, widen=sp.widen, use=use)
 
     def solve(self, guess: Guess | None = None, interrupted: Any = None) -> Solution:
         """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`)."""
@@ -432,6 +431,7 @@ def pushing_energies(
 __all__ = [
     "PushingStage",
     "coulomb_sign",
+    "friction_law",
     "PushingSetup",
     "derive_foothold_yaw",
     "derive_locked",

@@ -66,7 +66,8 @@ from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
 from ..spec import Problem
 from ..transcription import grid_from_times
-from .pushing import PushingSetup, setup_pushing
+from .leg_swing import SIM_SIGN_WIDTH
+from .pushing import PushingSetup, friction_law, setup_pushing
 
 BAUMGARTE = 5.0  # 1/s, simulation only
 CLOSURES = ("regular", "weld")
@@ -328,7 +329,11 @@ def simulate_pushing(
     ``<motor>_voltage`` and ``platform_x/y/z``.  ``until`` (s) stops the simulation over the
     horizon early (the one-step defects and the stability analysis still cover every point).
     ``voltages``, ``closure``: module docstring; ``defects``, ``stability``: compute the one-step
-    defects and the linearised stability (otherwise their keys are ``None``).
+    defects and the linearised stability (otherwise their keys are ``None``).  A solution of the
+    exact Coulomb law (:func:`.pushing.friction_law`) is simulated with the sign smoothed over
+    :data:`~.leg_swing.SIM_SIGN_WIDTH` instead of the robot file's width: Coulomb's law with
+    stiction, as the OCP's (with the file's 1e-3 rad/s the chain held by stiction creeps, 0.3 mm
+    of the paper case's 1.17 mm landing error on the uniform mesh).
 
     Returns (arrays: ``time``, ``q_sim`` (8, n), ``defect_time``, ``defect_joint``,
     ``defect_platform``, ``growth_rate``, ``amplification``):
@@ -352,6 +357,9 @@ def simulate_pushing(
       saved path (near 0 where the legs are parallel), ``constraint_jacobian_min_sv`` of the
       constraints used; ``closure``, ``voltages``, ``baumgarte``.
     """
+    if friction_law(problem, robot) == "coulomb":  # stiction, as the OCP's exact law
+        fr = robot.friction.model_copy(update={"sign_width": SIM_SIGN_WIDTH})
+        robot = robot.model_copy(update={"friction": fr})
     st = setup_pushing(problem, robot)
     full = problem.electrical_model == "full"
     cc = simulation_chain(st)
