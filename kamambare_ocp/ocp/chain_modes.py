@@ -406,13 +406,16 @@ class FrictionlessSeed:
        pattern updated by step 2's multipliers (:meth:`ChainFrictionModes.update`) and the
        currents' signs of step 2 as the current-sign pattern.
 
-    If step 1 or 2 fails, step 3 runs from the guess's pattern.
+    Steps 1 and 2 are seeds (a pattern and a warm start, not results): they stop at Ipopt's
+    ``tol`` = ``seed_tol`` (None, the default: the NLP's own); step 3 and the active-set rounds
+    keep the NLP's tolerance.  If step 1 or 2 fails, step 3 runs from the guess's pattern.
     """
 
     parameter: str
     smoothing: str
     modes: ChainFrictionModes
     rate_tol: float = 1e-3
+    seed_tol: float | None = None
 
     def run(self, ctx: Any, guess: Any) -> Any:
         from ..transcription import Guess
@@ -420,16 +423,17 @@ class FrictionlessSeed:
         nlp = ctx.nlp
         lbx, ubx = nlp.lbx, nlp.ubx
         u = self.modes
+        opts = None if self.seed_tol is None else {"tol": self.seed_tol}
         try:
             nlp.set_parameter(self.parameter, 0.0)
             nlp.lbx, nlp.ubx = ctx.base_lbx.copy(), ctx.base_ubx.copy()
-            s0 = ctx.solve(guess, None, "frictionless_seed", fraction=0.0)
+            s0 = ctx.solve(guess, opts, "frictionless_seed", fraction=0.0)
             nlp.set_parameter(self.parameter, 1.0)
             s1 = None
             if s0.success:
                 u.seed(ctx, s0, self.rate_tol, currents=False)
                 nlp.set_parameter(self.smoothing, 1.0)
-                s1 = ctx.solve(Guess(s0.x, s0.z, s0.u), None, "smooth_current_seed")
+                s1 = ctx.solve(Guess(s0.x, s0.z, s0.u), opts, "smooth_current_seed")
         finally:
             nlp.set_parameter(self.parameter, 1.0)
             nlp.set_parameter(self.smoothing, 0.0)

@@ -333,7 +333,8 @@ def simulate_pushing(
     exact Coulomb law (:func:`.pushing.friction_law`) is simulated with the sign smoothed over
     :data:`~.leg_swing.SIM_SIGN_WIDTH` instead of the robot file's width: Coulomb's law with
     stiction, as the OCP's (with the file's 1e-3 rad/s the chain held by stiction creeps, 0.3 mm
-    of the paper case's 1.17 mm landing error on the uniform mesh).
+    of the paper case's 1.17 mm landing error on the uniform mesh); the linearised stability keeps
+    the file's width (a stuck joint would be a stiff damper whose ``expm`` overflows).
 
     Returns (arrays: ``time``, ``q_sim`` (8, n), ``defect_time``, ``defect_joint``,
     ``defect_platform``, ``growth_rate``, ``amplification``):
@@ -357,6 +358,7 @@ def simulate_pushing(
       saved path (near 0 where the legs are parallel), ``constraint_jacobian_min_sv`` of the
       constraints used; ``closure``, ``voltages``, ``baumgarte``.
     """
+    robot_file = robot  # the linearised stability keeps the file's width (below)
     if friction_law(problem, robot) == "coulomb":  # stiction, as the OCP's exact law
         fr = robot.friction.model_copy(update={"sign_width": SIM_SIGN_WIDTH})
         robot = robot.model_copy(update={"friction": fr})
@@ -481,7 +483,12 @@ def simulate_pushing(
     out.update(dict.fromkeys(("growth_rate", "amplification"), None))
     if stability:
         Xc = np.array([project_state(gf, Gf, X_saved[:, k]) for k in range(P)]).T
-        lg = linearised_growth(f, Gf, t, Xc, V)
+        # a stuck joint linearised with stiction is a 1e5 N m s/rad damper: expm of it over a
+        # stretch overflows; the chain's open-loop stability is that of the file's smooth law
+        f_lin = f
+        if robot_file is not robot:
+            f_lin = closed_chain_ode(setup_pushing(problem, robot_file), full, alpha, closure)
+        lg = linearised_growth(f_lin, Gf, t, Xc, V)
         gr, amp = lg["growth_rate"], lg["amplification"]
         pos = gr > 0
         dt = np.diff(t)
