@@ -29,6 +29,7 @@ parameter ``friction_scale`` scales the Coulomb friction and the gear-mesh loss 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -288,6 +289,28 @@ def declare_minimal(
     return b.build()
 
 
+@dataclass(frozen=True)
+class _MinimalVariables:
+    """The symbols of the minimal-coordinate pushing stage's blocks: coordinates ``xi`` (2),
+    their rate ``xid`` and acceleration ``xidd``, the lifted joint motion ``q``, ``qd``,
+    ``qdd`` (8), the currents ``i`` and voltages ``V`` (6), the pseudo-inverse split's
+    ``alpha`` (2) or None, the exact Coulomb law's friction signs ``sig`` (8) and ``|i|``
+    expression ``iabs`` (6) or None, and the friction scale ``fs`` (parameter or 1)."""
+
+    xi: Any
+    xid: Any
+    xidd: Any
+    q: Any
+    qd: Any
+    qdd: Any
+    i: Any
+    alpha: Any
+    sig: Any
+    iabs: Any
+    V: Any
+    fs: Any
+
+
 def declare_minimal_into(
     b: OCPBuilder,
     model: PushingModel,
@@ -303,12 +326,29 @@ def declare_minimal_into(
     returns the Lagrange integrand (W).  ``prefix``, ``duration``, ``nominal_duration``: as
     :func:`kamambare_ocp.stages.swing.declare_swing_into` (a phase of a multi-phase NLP);
     ``grip``: as :func:`declare_minimal`."""
-    st, cp, m = model.setup, model.coupler, model.setup.robot.motor
-    assert cp is not None
-    cc, drv, lim = st.chain, st.drive, st.problem.limits
+    st = model.setup
     T = (lambda e: e) if duration is None else (lambda e: duration * e)
     ts = 1.0 if duration is None else nominal_duration
-    P = prefix
+    v = _declare_minimal_variables(b, model, bounds, friction_scale, prefix, ts, coulomb)
+    _declare_minimal_rows(b, model, v, prefix, T, grip)
+    drv, qd = st.drive, v.qd
+    return T(objective_integrand(st.problem.objective, drv, v.V, v.i, model.driven(qd)))
+
+
+def _declare_minimal_variables(
+    b: OCPBuilder,
+    model: PushingModel,
+    bounds: dict,
+    friction_scale: float | None,
+    P: str,
+    ts: float,
+    coulomb: bool,
+) -> _MinimalVariables:
+    """Declare the blocks of the minimal-coordinate stage (names prefixed by ``P``; rate
+    scales of the states times ``ts``, the phase's nominal duration)."""
+    st, cp, m = model.setup, model.coupler, model.setup.robot.motor
+    assert cp is not None
+    lim = st.problem.limits
     rs, acs = QD_SCALE, QDD_SCALE
     qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
     jl = np.array(st.robot.joint_limits.as_list() * 2)
@@ -355,12 +395,26 @@ def declare_minimal_into(
         iabs = sm * smooth_abs(i) + (1 - sm) * cs * i
     V = b.control(P + "voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
     fs = b.parameter(P + "friction_scale", friction_scale) if friction_scale is not None else 1.0
-    q_m, qd_m, qdd_m = cp.motion(xi, xid, xidd)
+    return _MinimalVariables(xi, xid, xidd, q, qd, qdd, i, al, sig, iabs, V, fs)
+
+
+def _declare_minimal_rows(
+    b: OCPBuilder, model: PushingModel, v: _MinimalVariables, P: str, T: Any, grip: bool
+) -> None:
+    """Declare the rows of the minimal-coordinate stage on its variables ``v``: the ODEs
+    (right-hand sides scaled by ``T``), the dynamics and the maps of the lifted joint motion,
+    the configuration rows and the boundary conditions."""
+    st, cp, m = model.setup, model.coupler, model.setup.robot.motor
+    assert cp is not None
+    cc, drv = st.chain, st.drive
+    rs, acs = QD_SCALE, QDD_SCALE
+    xi, xid, q, qd, qdd, i, V = v.xi, v.xid, v.q, v.qd, v.qdd, v.i, v.V
+    q_m, qd_m, qdd_m = cp.motion(xi, xid, v.xidd)
     G = cp.velocity_map(xi)
-    tau_j = model.joint_torques(i, qd, qdd, sig, fs, iabs)
+    tau_j = model.joint_torques(i, qd, qdd, v.sig, v.fs, v.iabs)
     emf = drv.back_emf(model.driven(qd))
     b.ode(P + "coordinates", T(xid))
-    b.ode(P + "coordinate_rate", T(xidd))
+    b.ode(P + "coordinate_rate", T(v.xidd))
     if model.full:
         b.ode(P + "current", T(V - m.resistance * i - emf))
     if grip:  # the wrench as variables, the full dynamics (declare_grip_rows)
@@ -374,9 +428,9 @@ def declare_minimal_into(
         b.residual(P + "armature", V - m.resistance * i - emf)
     if model.pinv:
         S = ca.DM(selection_matrix(st.driven))
-        b.residual(P + "min_norm_split", model.driven(tau_j) - S @ G @ al)
+        b.residual(P + "min_norm_split", model.driven(tau_j) - S @ G @ v.alpha)
     b.path(P + "chart_margin", cp.margin(xi), CHART_MARGIN, np.inf, 0.05)
-    model.pose_rows(b, q, prefix)
+    model.pose_rows(b, q, P)
     xi0, xi1 = cp.coordinates(st.q_start), cp.coordinates(st.q_target)
     b.fix_initial(P + "coordinates", xi0)
     b.fix_initial(P + "coordinate_rate", 0.0)
@@ -384,7 +438,6 @@ def declare_minimal_into(
         b.initial(P + "steady_current", V - m.resistance * i)
     b.terminal(P + "coordinates", xi - ca.DM(xi1))
     b.terminal(P + "coordinate_rate", xid / rs)
-    return T(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
 
 
 def declare_full(
@@ -397,41 +450,11 @@ def declare_full(
     """The full-coordinate NLP (module docstring) on a builder; ``grip``: with the grippers'
     envelope rows (:func:`declare_grip_rows`)."""
     st, m = model.setup, model.setup.robot.motor
-    cc, drv, lim = st.chain, st.drive, st.problem.limits
-    qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
-    jl = np.array(st.robot.joint_limits.as_list() * 2)
-    names, mot = st.joint_names, st.motor_names
-    I, Vm = lim.current_max, lim.voltage_max
+    cc, drv = st.chain, st.drive
     b = OCPBuilder()
-    q = b.state("angle", names, lb=jl[:, 0], ub=jl[:, 1], rate_scale=QD_SCALE)
-    qd = b.state(
-        "rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
-        rate_scale=QDD_SCALE,
-    )  # fmt: skip
-    if model.full:
-        i = b.state(
-            "current", [f"{n}_current" for n in mot], lb=-I, ub=I, rate_scale=m.resistance,
-            mass=m.inductance,
-        )  # fmt: skip
-    qdd = b.algebraic("acc", [f"{n}_acc" for n in names], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE)
-    lam = b.algebraic(
-        "wrench",
-        [f"lambda_{k}" for k in range(6)],
-        lb=-LAMBDA_MAX,
-        ub=LAMBDA_MAX,
-        scale=LAMBDA_SCALE,
+    q, qd, qdd, lam, gam, i, w, sig, V, fs = _declare_full_variables(
+        b, model, bounds, friction_scale, coulomb
     )
-    gam = b.algebraic("velocity_correction", [f"gamma_{k}" for k in range(6)], scale=1e-3)
-    if not model.full:
-        i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
-    w = b.algebraic("w", [f"w_{k}" for k in range(8)], scale=10.0) if model.pinv else None
-    sig = (
-        b.algebraic("friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
-        if coulomb
-        else None
-    )
-    V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
-    fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
     J = cc.constraint_jacobian(q)
     tau_j = model.joint_torques(i, qd, qdd, sig, fs)
     emf = drv.back_emf(model.driven(qd))
@@ -462,6 +485,51 @@ def declare_full(
     b.terminal("angle", ca.DM(Nf.T) @ (q - ca.DM(st.q_target)))
     b.terminal("rate", ca.DM(Nf.T) @ qd / QD_SCALE)
     return b.build()
+
+
+def _declare_full_variables(
+    b: OCPBuilder, model: PushingModel, bounds: dict, friction_scale: float | None, coulomb: bool
+) -> tuple[Any, ...]:
+    """Declare the blocks of the full-coordinate stage; returns their symbols ``q``, ``qd``,
+    ``qdd`` (8), the weld wrench ``lambda`` (6), the velocity correction ``gamma`` (6), the
+    currents (6), the pseudo-inverse split's ``w`` (8) or None, the friction signs (8) or
+    None, the voltages (6) and the friction scale (parameter or 1)."""
+    st, m = model.setup, model.setup.robot.motor
+    lim = st.problem.limits
+    qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
+    jl = np.array(st.robot.joint_limits.as_list() * 2)
+    names, mot = st.joint_names, st.motor_names
+    I, Vm = lim.current_max, lim.voltage_max
+    q = b.state("angle", names, lb=jl[:, 0], ub=jl[:, 1], rate_scale=QD_SCALE)
+    qd = b.state(
+        "rate", [f"{n}_rate" for n in names], lb=-qd_max, ub=qd_max, scale=QD_SCALE,
+        rate_scale=QDD_SCALE,
+    )  # fmt: skip
+    if model.full:
+        i = b.state(
+            "current", [f"{n}_current" for n in mot], lb=-I, ub=I, rate_scale=m.resistance,
+            mass=m.inductance,
+        )  # fmt: skip
+    qdd = b.algebraic("acc", [f"{n}_acc" for n in names], lb=-qdd_max, ub=qdd_max, scale=QDD_SCALE)
+    lam = b.algebraic(
+        "wrench",
+        [f"lambda_{k}" for k in range(6)],
+        lb=-LAMBDA_MAX,
+        ub=LAMBDA_MAX,
+        scale=LAMBDA_SCALE,
+    )
+    gam = b.algebraic("velocity_correction", [f"gamma_{k}" for k in range(6)], scale=1e-3)
+    if not model.full:
+        i = b.algebraic("current", [f"{n}_current" for n in mot], lb=-I, ub=I)
+    w = b.algebraic("w", [f"w_{k}" for k in range(8)], scale=10.0) if model.pinv else None
+    sig = (
+        b.algebraic("friction_sign", [f"{n}_friction_sign" for n in names], lb=-1, ub=1)
+        if coulomb
+        else None
+    )
+    V = b.control("voltage", [f"{n}_voltage" for n in mot], lb=-Vm, ub=Vm, scale=V_SCALE)
+    fs = b.parameter("friction_scale", friction_scale) if friction_scale is not None else 1.0
+    return q, qd, qdd, lam, gam, i, w, sig, V, fs
 
 
 __all__ = [
