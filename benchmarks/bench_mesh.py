@@ -10,7 +10,7 @@ Rows:
 Columns: intervals, total solve time (s, every round), Ipopt iterations (every round), the
 copper loss (J) and its difference from the reference (the uniform solve on 4 x 100 = 400
 intervals, in %), the largest collocation error estimate (both parts and ODE part only), and
-the replay: the saved voltages re-simulated by CVODES (``leg_swing.simulate_swing``), the
+the replay: the saved voltages re-simulated by CVODES (``replay.swing.simulate_swing``), the
 gripper's landing error at t_f (m, the largest over the swinging legs) and the largest tip
 drift over the swing (m).
 
@@ -33,9 +33,9 @@ import numpy as np
 
 from kamambare_ocp.kinematics import LegKinematics
 from kamambare_ocp.mesh import refine_solve, uniform_mesh
+from kamambare_ocp.replay.swing import simulate_swing
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
-from kamambare_ocp.stages.leg_swing import simulate_swing
 from kamambare_ocp.stance import PlanarPose
 from kamambare_ocp.transcription import collocation_errors
 

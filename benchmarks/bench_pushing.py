@@ -87,7 +87,7 @@ def run_case(
     rounds = sol.stats.get("rounds", [])
     land = drift = sim = float("nan")
     if replay and sol.success:
-        from kamambare_ocp.stages.pushing_simulation import simulate_pushing
+        from kamambare_ocp.replay.pushing import simulate_pushing
 
         t2 = time.perf_counter()
         rep = simulate_pushing(problem, ocp.robot, ocp.columns(sol), defects=False, stability=False)

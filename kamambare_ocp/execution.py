@@ -230,17 +230,17 @@ def swing_plant(problem: Problem, robot: Robot) -> Plant:
 
 def pushing_plant(problem: Problem, robot: Robot, q_path: np.ndarray) -> tuple[Plant, Any]:
     """The closed chain of the pushing stage (KKT forward dynamics, Baumgarte
-    :data:`~kamambare_ocp.stages.pushing_simulation.BAUMGARTE`), passive hips with friction only;
+    :data:`~kamambare_ocp.replay.pushing.BAUMGARTE`), passive hips with friction only;
     ``x = [q (8), qd (8), i (nd)]``.  ``q_path`` (8, P): the saved path, to choose the closure
     description (regular where it holds).  Returns the plant and the setup."""
-    from .stages.pushing_setup import setup_pushing
-    from .stages.pushing_simulation import (
+    from .replay.pushing import (
         BAUMGARTE,
         SHEET_TOL,
         constraint_functions,
         project_state,
         simulation_chain,
     )
+    from .stages.pushing_setup import setup_pushing
 
     st = setup_pushing(problem, robot)
     cc = simulation_chain(st)
@@ -537,7 +537,7 @@ def stage_plant(
         [columns[f"{k}_current"][0] for k in motors],
     ]
     x0 = plant.project(x0)
-    from .stages.pushing_simulation import simulation_chain
+    from .replay.pushing import simulation_chain
 
     M = np.array(simulation_chain(st).mass_matrix(x0[:8]), float)
     plant = Plant(
@@ -555,7 +555,7 @@ def stage_plant(
 def _landing(problem: Problem, robot: Robot, q: np.ndarray, st: Any) -> dict[str, Any]:
     """Where the executed motion puts the grippers (swing) or the platform (pushing), m."""
     if problem.stage == "leg_on_air":
-        from .stages.leg_swing import swing_tips
+        from .replay.swing import swing_tips
 
         tips = swing_tips(robot, problem, q)
         by_leg = {

@@ -27,9 +27,10 @@ from .grip import grip_summary
 from .measures import singularity_summary
 from .ocp.stage import Stage
 from .ocp.strategies import MultiStart
+from .replay import replay
 from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
-from .stages import make_stage, replay
+from .stages import make_stage
 from .transcription import Guess, Solution, collocation_errors
 from .verification import CHECKSUM_KEY, Tolerances, file_checksum, flat_report, verify_columns
 

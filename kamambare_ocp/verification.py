@@ -4,7 +4,7 @@
 :func:`kamambare_ocp.results.verify_result`) checks a result with the package's models but none
 of the solver's code paths:
 
-* **re-simulation** (the stage's registered replay, :func:`kamambare_ocp.stages.replay`,
+* **re-simulation** (the stage's registered replay, :func:`kamambare_ocp.replay.replay`,
   CVODES): the saved voltages drive the robot model open loop from the saved initial state; the
   drift is stated at the gripper tips (swing) or the platform centre (pushing stage) as a
   Euclidean distance in metres, over the stage and at the end against the problem's target
@@ -259,7 +259,7 @@ def check_poses(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) 
 
 
 def _swing_poses(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
-    from .stages.leg_swing import swing_tips
+    from .replay.swing import swing_tips
 
     spec = problem.leg_on_air
     names = [f"leg{s.leg}_{j}" for s in spec.swing for j in JOINT_NAMES]
@@ -326,7 +326,7 @@ def _pushing_poses(
 
 def resimulate(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -> dict[str, Any]:
     """The open-loop re-simulation's report without its arrays (see the stage simulations)."""
-    from .stages import replay
+    from .replay import replay
 
     if not all(np.isfinite(np.asarray(v, float)).all() for v in columns.values()):
         return {"failed_at": 0.0, "error": f"{TRAJECTORY} holds values that are not finite"}

@@ -53,6 +53,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("transcription", ("transcription", "stage_form", "compiled", "mesh")),
     ("core", ("ocp",)),
     ("stages", ("stages", "gait", "climb_nlp")),
+    ("replay", ("replay",)),
     ("verification", ("verification",)),
     (
         "results",
@@ -201,7 +202,8 @@ def test_no_lower_layer_imports_a_higher_one() -> None:
 
 
 def test_the_solver_never_imports_matplotlib() -> None:
-    solver_side = [p for p in PKG.rglob("*.py") if layer(module_name(p)) <= 4]
+    top = [name for name, _ in LAYERS].index("replay")
+    solver_side = [p for p in PKG.rglob("*.py") if layer(module_name(p)) <= top]
     for p in solver_side:
         src = p.read_text()
         assert "matplotlib" not in src, p

@@ -170,8 +170,8 @@ def test_replay_of_the_exact_law_has_stiction(exact):
     law the OCP solved) and runs to the end; a smooth-law problem keeps the robot file's width
     (the two replays of the same columns differ).  The effect on the paper case (the held chain
     creeping 0.3 mm with the file's width) is measured by benchmarks/bench_pushing.py --replay."""
+    from kamambare_ocp.replay.pushing import simulate_pushing
     from kamambare_ocp.stages.pushing import friction_law
-    from kamambare_ocp.stages.pushing_simulation import simulate_pushing
 
     ocp, sol = exact
     p, rb, cols = ocp.problem, ocp.robot, ocp.columns(sol)

@@ -166,8 +166,8 @@ def test_pushing_voltage_segments_on_a_nonuniform_grid() -> None:
     """The pushing stage's replay cuts saved voltages on the saved (nonuniform) grid."""
     from pathlib import Path
 
+    from kamambare_ocp.replay.pushing import voltage_segments
     from kamambare_ocp.spec import load_problem
-    from kamambare_ocp.stages.pushing_simulation import voltage_segments
 
     root = Path(__file__).resolve().parents[1]
     p = load_problem(root / "problems" / "pushing_stage.yaml")

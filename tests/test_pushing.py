@@ -22,8 +22,9 @@ import pytest
 from kamambare_ocp.closed_chain import TREE_ORDER
 from kamambare_ocp.errors import UnreachableError
 from kamambare_ocp.paper_example import P0, P1, pushing_geometry
+from kamambare_ocp.replay import replay as simulate_columns
+from kamambare_ocp.replay.pushing import simulate_pushing
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages import replay as simulate_columns
 from kamambare_ocp.stages.pushing import (
     PushingStage,
     derive_foothold_yaw,
@@ -33,7 +34,6 @@ from kamambare_ocp.stages.pushing import (
     pushing_energies,
     setup_pushing,
 )
-from kamambare_ocp.stages.pushing_simulation import simulate_pushing
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
 SMALL = {

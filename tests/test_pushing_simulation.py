@@ -1,4 +1,4 @@
-"""The forward simulation of the pushing stage (kamambare_ocp.stages.pushing_simulation).
+"""The forward simulation of the pushing stage (kamambare_ocp.replay.pushing).
 
 Synthetic data only: the configuration where the clinging legs are parallel (the singular curve
 of the 6-D weld; the numbers are those of the paper-case optimum at t = 30 s, projected), and the
@@ -14,10 +14,8 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages import replay as simulate_columns
-from kamambare_ocp.stages.pushing import PushingStage, pushing_columns, setup_pushing
-from kamambare_ocp.stages.pushing_simulation import (
+from kamambare_ocp.replay import replay as simulate_columns
+from kamambare_ocp.replay.pushing import (
     closed_chain_ode,
     constraint_functions,
     project_state,
@@ -25,6 +23,8 @@ from kamambare_ocp.stages.pushing_simulation import (
     simulation_chain,
     voltage_segments,
 )
+from kamambare_ocp.spec import load_problem
+from kamambare_ocp.stages.pushing import PushingStage, pushing_columns, setup_pushing
 from kamambare_ocp.transcription import make_grid
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"

@@ -14,9 +14,9 @@ import pytest
 
 from kamambare_ocp.cli import main
 from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_VERIFY_FAILED
+from kamambare_ocp.replay.swing import swing_tips, tip_report
 from kamambare_ocp.results import StageResult, verify_result
 from kamambare_ocp.robot import robot_from_dict
-from kamambare_ocp.stages.leg_swing import swing_tips, tip_report
 from kamambare_ocp.verification import (
     CHECKSUM_KEY,
     Tolerances,

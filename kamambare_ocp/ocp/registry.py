@@ -58,7 +58,10 @@ def replay(problem: Any, robot: Any, columns: dict[str, Any]) -> dict[str, Any]:
     try:
         fn = _REPLAYS[problem.stage]
     except KeyError:
-        raise KeyError(f"no re-simulation for stage {problem.stage!r}") from None
+        raise KeyError(
+            f"no re-simulation for stage {problem.stage!r} (importing kamambare_ocp.replay "
+            "registers them)"
+        ) from None
     return fn(problem, robot, columns)
 
 

@@ -65,9 +65,10 @@ from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
 from ..spec import Problem
+from ..stages.pushing import friction_law
+from ..stages.pushing_setup import PushingSetup, setup_pushing
 from ..transcription import grid_from_times
-from .leg_swing import SIM_SIGN_WIDTH
-from .pushing import PushingSetup, friction_law, setup_pushing
+from .swing import SIM_SIGN_WIDTH
 
 BAUMGARTE = 5.0  # 1/s, simulation only
 CLOSURES = ("regular", "weld")
@@ -330,11 +331,12 @@ def simulate_pushing(
     horizon early (the one-step defects and the stability analysis still cover every point).
     ``voltages``, ``closure``: module docstring; ``defects``, ``stability``: compute the one-step
     defects and the linearised stability (otherwise their keys are ``None``).  A solution of the
-    exact Coulomb law (:func:`.pushing.friction_law`) is simulated with the sign smoothed over
-    :data:`~.leg_swing.SIM_SIGN_WIDTH` instead of the robot file's width: Coulomb's law with
-    stiction, as the OCP's (with the file's 1e-3 rad/s the chain held by stiction creeps, 0.3 mm
-    of the paper case's 1.17 mm landing error on the uniform mesh); the linearised stability keeps
-    the file's width (a stuck joint would be a stiff damper whose ``expm`` overflows).
+    exact Coulomb law (:func:`kamambare_ocp.stages.pushing.friction_law`) is simulated with the
+    sign smoothed over :data:`~kamambare_ocp.replay.swing.SIM_SIGN_WIDTH` instead of the robot
+    file's width: Coulomb's law with stiction, as the OCP's (with the file's 1e-3 rad/s the
+    chain held by stiction creeps, 0.3 mm of the paper case's 1.17 mm landing error on the
+    uniform mesh); the linearised stability keeps the file's width (a stuck joint would be a
+    stiff damper whose ``expm`` overflows).
 
     Returns (arrays: ``time``, ``q_sim`` (8, n), ``defect_time``, ``defect_joint``,
     ``defect_platform``, ``growth_rate``, ``amplification``):
