@@ -367,9 +367,50 @@ def simulate_pushing(
     st = setup_pushing(problem, robot)
     full = problem.electrical_model == "full"
     cc = simulation_chain(st)
-    names = st.joint_names
-    mot = st.motor_names
-    nd = len(mot)
+    saved = _saved_motion(st, columns, full)
+    closure, gf, Gf = _closure_for(cc, closure, saved.q)
+    f = closed_chain_ode(st, full, alpha, closure, cc)
+    seg = voltage_segments(problem, saved.t, saved.V, voltages)
+    F = _segment_integrator(f, saved.X.shape[0], len(st.motor_names), seg)
+    got, X, failed_at = _run_horizon(F, seg, project_state(gf, Gf, saved.X[:, 0]), saved.t, until)
+    out = _horizon_report(st, cc, saved, got, X, failed_at)
+    out.update({"closure": closure, "voltages": seg.kind, "baumgarte": float(alpha)})
+    out.update(dict.fromkeys(("defect_time", "defect_joint", "defect_platform"), None))
+    if defects:
+        out.update(_one_step_defects(cc, F, seg, gf, Gf, saved))
+    out.update(dict.fromkeys(("growth_rate", "amplification"), None))
+    if stability:
+        # a stuck joint linearised with stiction is a 1e5 N m s/rad damper: expm of it over a
+        # stretch overflows; the chain's open-loop stability is that of the file's smooth law
+        f_lin = f
+        if robot_file is not robot:
+            f_lin = closed_chain_ode(setup_pushing(problem, robot_file), full, alpha, closure)
+        out.update(_stability(f_lin, gf, Gf, saved))
+    out.update(_conditioning(cc, Gf, saved))
+    return out
+
+
+@dataclass(frozen=True)
+class _SavedMotion:
+    """The saved columns a replay reads: times ``t`` (P,), s; voltages ``V`` (nd, P), V;
+    joint angles ``q`` and rates ``qd`` (8, P); the state ``X`` (nx, P) (``[q; qd]``, and the
+    currents with the full electrical model); the platform centre ``platform`` (3, P), m."""
+
+    t: np.ndarray
+    V: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    X: np.ndarray
+    platform: np.ndarray
+
+    @property
+    def points(self) -> int:
+        return len(self.t)
+
+
+def _saved_motion(st: PushingSetup, columns: dict[str, np.ndarray], full: bool) -> _SavedMotion:
+    """The saved motion of the columns (:class:`_SavedMotion`)."""
+    names, mot = st.joint_names, st.motor_names
     t = np.asarray(columns["time"], float)
     V = np.array([columns[f"{k}_voltage"] for k in mot], float)
     q_saved = np.array([columns[k] for k in names], float)
@@ -378,25 +419,30 @@ def simulate_pushing(
     if full:
         X_saved = np.vstack([X_saved, [columns[f"{k}_current"] for k in mot]])
     P_saved = np.array([columns[f"platform_{a}"] for a in "xyz"], float)
-    nx = X_saved.shape[0]
-    P = len(t)
+    return _SavedMotion(t, V, q_saved, qd_saved, X_saved, P_saved)
 
-    # the regular constraints describe the saved path only if its platform stays parallel
+
+def _closure_for(
+    cc: ClosedChain, closure: str, q_saved: np.ndarray
+) -> tuple[str, ca.Function, ca.Function]:
+    """The closure description to simulate with and its functions
+    (:func:`constraint_functions`): the regular constraints describe the saved path only if
+    its platform stays parallel (residual within :data:`SHEET_TOL`), else the weld."""
     gf, Gf = constraint_functions(cc, closure)
     if closure == "regular":
+        P = q_saved.shape[1]
         res = max(np.abs(np.array(gf(q_saved[:, k]), float)).max() for k in range(P))
         if res > SHEET_TOL:
             closure = "weld"
             gf, Gf = constraint_functions(cc, closure)
-    f = closed_chain_ode(st, full, alpha, closure, cc)
-    seg = voltage_segments(problem, t, V, voltages)
-    F = _segment_integrator(f, nx, nd, seg)
+    return closure, gf, Gf
 
-    def platform(q: np.ndarray) -> np.ndarray:
-        return np.array(cc.kinematics(q)[0], float)[:3, 3]
 
-    # ---- over the horizon
-    x = project_state(gf, Gf, X_saved[:, 0])
+def _run_horizon(
+    F: ca.Function, seg: Segments, x: np.ndarray, t: np.ndarray, until: float | None
+) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """Integrate segment after segment from the state ``x``: the points reached (indices),
+    the simulated states there (nx, n) and the time CVODES failed at (None)."""
     got = [0]
     xs = [x]
     failed_at = None
@@ -410,12 +456,29 @@ def simulate_pushing(
             break
         got.extend(int(j) for j in seg.points[k])
         xs.extend(r[:, j] for j in range(r.shape[1]))
-    got_a = np.array(got)
-    X = np.array(xs).T
+    return np.array(got), np.array(xs).T, failed_at
+
+
+def _platform(cc: ClosedChain, q: np.ndarray) -> np.ndarray:
+    """The platform centre (3,), m, at the joint angles ``q`` (8,)."""
+    return np.array(cc.kinematics(q)[0], float)[:3, 3]
+
+
+def _horizon_report(
+    st: PushingSetup,
+    cc: ClosedChain,
+    saved: _SavedMotion,
+    got_a: np.ndarray,
+    X: np.ndarray,
+    failed_at: float | None,
+) -> dict[str, Any]:
+    """The drift over the horizon of the simulated states ``X`` at the saved points ``got_a``
+    from the saved motion, the weld residuals, the landing error and the lowest chain point."""
+    t = saved.t
     q_sim = X[:8]
-    P_sim = np.array([platform(q_sim[:, j]) for j in range(len(got_a))]).T
-    dj = np.abs(q_sim - q_saved[:, got_a]).max(axis=0)
-    dp = np.linalg.norm(P_sim - P_saved[:, got_a], axis=0)
+    P_sim = np.array([_platform(cc, q_sim[:, j]) for j in range(len(got_a))]).T
+    dj = np.abs(q_sim - saved.q[:, got_a]).max(axis=0)
+    dp = np.linalg.norm(P_sim - saved.platform[:, got_a], axis=0)
     weld = np.array([np.array(cc.closure(q_sim[:, j]), float).ravel() for j in range(len(got_a))])
     wrate = np.array(
         [
@@ -426,7 +489,7 @@ def simulate_pushing(
     pts = np.array([np.array(cc.points(q_sim[:, j]), float) for j in range(len(got_a))])
     heights = pts[:, 2, :].min(axis=1)  # lowest chain point above the surface at each time
     target = np.asarray(st.spec.target, float)
-    out: dict[str, Any] = {
+    return {
         "time": t[got_a],
         "q_sim": q_sim,
         "max_joint_drift": float(dj.max()),
@@ -444,87 +507,88 @@ def simulate_pushing(
         "failed_at": failed_at,
         "max_closure_orientation_residual": float(np.abs(weld[:, 3:]).max()),
         "max_closure_rate_residual": float(wrate.max()),
-        "closure": closure,
-        "voltages": seg.kind,
-        "baumgarte": float(alpha),
     }
 
-    # ---- one-step defects: every segment from its saved start state
-    out.update(dict.fromkeys(("defect_time", "defect_joint", "defect_platform"), None))
-    if defects:
-        n = len(seg.start)
-        d_q, d_p, d_qd = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
-        for k in range(n):
-            x0 = project_state(gf, Gf, X_saved[:, seg.start[k]])
-            try:
-                r = np.array(F(x0=x0, p=_segment_parameters(seg, k))["xf"], float)
-            except RuntimeError:
-                continue
-            pts = seg.points[k]
-            d_q[k] = np.abs(r[:8] - q_saved[:, pts]).max()
-            d_qd[k] = np.abs(r[8:16] - qd_saved[:, pts]).max()
-            d_p[k] = max(
-                np.linalg.norm(platform(r[:8, j]) - P_saved[:, pts[j]]) for j in range(len(pts))
-            )
-        ok = ~np.isnan(d_q)
-        worst = int(np.nanargmax(d_q)) if ok.any() else None
-        out.update(
-            {
-                "defect_time": t[seg.start],
-                "defect_joint": d_q,
-                "defect_platform": d_p,
-                "max_defect_joint": float(np.nanmax(d_q)) if ok.any() else None,
-                "max_defect_platform": float(np.nanmax(d_p)) if ok.any() else None,
-                "max_defect_rate": float(np.nanmax(d_qd)) if ok.any() else None,
-                "max_defect_time": float(t[seg.start[worst]]) if worst is not None else None,
-                "defect_failures": int((~ok).sum()),
-            }
-        )
 
-    # ---- stability of the open-loop chain along the saved path
-    out.update(dict.fromkeys(("growth_rate", "amplification"), None))
-    if stability:
-        Xc = np.array([project_state(gf, Gf, X_saved[:, k]) for k in range(P)]).T
-        # a stuck joint linearised with stiction is a 1e5 N m s/rad damper: expm of it over a
-        # stretch overflows; the chain's open-loop stability is that of the file's smooth law
-        f_lin = f
-        if robot_file is not robot:
-            f_lin = closed_chain_ode(setup_pushing(problem, robot_file), full, alpha, closure)
-        lg = linearised_growth(f_lin, Gf, t, Xc, V)
-        gr, amp = lg["growth_rate"], lg["amplification"]
-        pos = gr > 0
-        dt = np.diff(t)
-        ka, kg = int(np.argmax(amp)), int(np.argmax(gr))
-        out.update(
-            {
-                "growth_rate": gr,
-                "amplification": amp,
-                "max_growth_rate": float(gr[kg]),
-                "max_growth_rate_time": float(t[kg]),
-                "unstable_duration": float(dt[pos[:-1] & pos[1:]].sum()),
-                "max_amplification": float(amp[ka]),
-                "max_amplification_from": float(t[ka]),
-            }
+def _one_step_defects(
+    cc: ClosedChain,
+    F: ca.Function,
+    seg: Segments,
+    gf: ca.Function,
+    Gf: ca.Function,
+    saved: _SavedMotion,
+) -> dict[str, Any]:
+    """Every segment re-simulated from its saved (projected) start state against the saved
+    states in it: the one-step defects (module docstring)."""
+    t = saved.t
+    n = len(seg.start)
+    d_q, d_p, d_qd = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    for k in range(n):
+        x0 = project_state(gf, Gf, saved.X[:, seg.start[k]])
+        try:
+            r = np.array(F(x0=x0, p=_segment_parameters(seg, k))["xf"], float)
+        except RuntimeError:
+            continue
+        pts = seg.points[k]
+        d_q[k] = np.abs(r[:8] - saved.q[:, pts]).max()
+        d_qd[k] = np.abs(r[8:16] - saved.qd[:, pts]).max()
+        d_p[k] = max(
+            np.linalg.norm(_platform(cc, r[:8, j]) - saved.platform[:, pts[j]])
+            for j in range(len(pts))
         )
+    ok = ~np.isnan(d_q)
+    worst = int(np.nanargmax(d_q)) if ok.any() else None
+    return {
+        "defect_time": t[seg.start],
+        "defect_joint": d_q,
+        "defect_platform": d_p,
+        "max_defect_joint": float(np.nanmax(d_q)) if ok.any() else None,
+        "max_defect_platform": float(np.nanmax(d_p)) if ok.any() else None,
+        "max_defect_rate": float(np.nanmax(d_qd)) if ok.any() else None,
+        "max_defect_time": float(t[seg.start[worst]]) if worst is not None else None,
+        "defect_failures": int((~ok).sum()),
+    }
 
-    # ---- conditioning of the two constraint descriptions along the saved path
+
+def _stability(f: ca.Function, gf: ca.Function, Gf: ca.Function, saved: _SavedMotion) -> dict:
+    """The stability of the open-loop chain ``f`` along the saved path
+    (:func:`linearised_growth` at the projected saved states)."""
+    t = saved.t
+    Xc = np.array([project_state(gf, Gf, saved.X[:, k]) for k in range(saved.points)]).T
+    lg = linearised_growth(f, Gf, t, Xc, saved.V)
+    gr, amp = lg["growth_rate"], lg["amplification"]
+    pos = gr > 0
+    dt = np.diff(t)
+    ka, kg = int(np.argmax(amp)), int(np.argmax(gr))
+    return {
+        "growth_rate": gr,
+        "amplification": amp,
+        "max_growth_rate": float(gr[kg]),
+        "max_growth_rate_time": float(t[kg]),
+        "unstable_duration": float(dt[pos[:-1] & pos[1:]].sum()),
+        "max_amplification": float(amp[ka]),
+        "max_amplification_from": float(t[ka]),
+    }
+
+
+def _conditioning(cc: ClosedChain, Gf: ca.Function, saved: _SavedMotion) -> dict[str, float]:
+    """The conditioning of the two constraint descriptions along the saved path: the smallest
+    singular values of the weld's Jacobian (and where) and of the constraints used."""
+    q = saved.q
     sv_w = np.array(
         [
-            np.linalg.svd(np.array(cc.constraint_jacobian(q_saved[:, k])), compute_uv=False)[-1]
-            for k in range(P)
+            np.linalg.svd(np.array(cc.constraint_jacobian(q[:, k])), compute_uv=False)[-1]
+            for k in range(saved.points)
         ]
     )
     sv_g = np.array(
-        [np.linalg.svd(np.array(Gf(q_saved[:, k])), compute_uv=False)[-1] for k in range(P)]
+        [np.linalg.svd(np.array(Gf(q[:, k])), compute_uv=False)[-1] for k in range(saved.points)]
     )
-    out.update(
-        {
-            "weld_jacobian_min_sv": float(sv_w.min()),
-            "weld_jacobian_min_sv_time": float(t[int(np.argmin(sv_w))]),
-            "constraint_jacobian_min_sv": float(sv_g.min()),
-        }
-    )
-    return out
+    return {
+        "weld_jacobian_min_sv": float(sv_w.min()),
+        "weld_jacobian_min_sv_time": float(saved.t[int(np.argmin(sv_w))]),
+        "constraint_jacobian_min_sv": float(sv_g.min()),
+    }
 
 
 register_replay("pushing_stage")(simulate_pushing)

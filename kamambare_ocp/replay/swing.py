@@ -17,7 +17,7 @@ from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spec import Problem
 from ..stance import PlanarPose
-from ..transcription import grid_from_times
+from ..transcription import Grid, grid_from_times
 
 FRICTION_MODELS = ("coulomb", "smooth")
 #: sign smoothing (rad/s) of the re-simulation of a "coulomb" solution (stiction, see
@@ -73,23 +73,13 @@ def simulate_swing(
     ``strategy.friction``, else ``coulomb``):
     for ``"coulomb"`` the simulated sign is smoothed over :data:`SIM_SIGN_WIDTH` instead of the
     robot file's width, i.e. the simulation sees Coulomb's law with stiction as the OCP does
-    (with the file's 1e-3 rad/s a joint held by friction creeps at ~3e-3 rad/s and the drift
-    measures that: 0.21 rad at N = 48 against 0.11); ``"smooth"``: the robot file's model.
+    (docs/decisions.md, the swing's re-simulation); ``"smooth"``: the robot file's model.
     Returns the simulated joint angles at the points (n, P) and the drift from the saved ones:
     largest joint error and the error at the end (rad), and the gripper report of
     :func:`tip_report` (Euclidean tip drift, landing error against the target footholds and
-    the lowest tip height above the surface, m).  The
-    legs are held ~55 s open loop at the edge of the friction cone, so the drift mostly measures
-    how the error of the first move grows (paper's case, both legs: 0.40 / 0.11 / 0.04 rad at
-    N = 12 / 48 / 100).
+    the lowest tip height above the surface, m).
     """
-    friction = friction or problem.strategy.friction or "coulomb"
-    if friction not in FRICTION_MODELS:
-        raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
-    if friction == "coulomb":
-        robot = robot.model_copy(
-            update={"friction": robot.friction.model_copy(update={"sign_width": SIM_SIGN_WIDTH})}
-        )
+    robot = _replay_robot(robot, friction or problem.strategy.friction or "coulomb")
     spec = problem.leg_on_air
     assert spec is not None
     legs = [s.leg for s in spec.swing]
@@ -103,9 +93,42 @@ def simulate_swing(
     q_saved = np.array([columns[k] for k in names])
     qd_saved = np.array([columns[f"{k}_rate"] for k in names])
     i_saved = np.array([columns[f"{k}_current"] for k in names])
-    n = len(names)
     tr = problem.transcription
     grid = grid_from_times(tr.method, tr.degree, t)  # the saved grid (it may be nonuniform)
+    x0 = (
+        np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]]
+        if full
+        else np.r_[q_saved[:, 0], qd_saved[:, 0]]
+    )
+    q_sim = _integrate_intervals(f, grid, V, x0)[: len(names)]
+    tips = tip_report(robot, problem, t, q_sim, q_saved)
+    return {
+        "time": t,
+        "q_sim": q_sim,
+        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
+        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
+        **tips,
+        "simulated_until": float(t[-1]),
+        "failed_at": None,
+    }
+
+
+def _replay_robot(robot: Robot, friction: str) -> Robot:
+    """The robot the replay simulates for the OCP's ``friction`` law: ``"coulomb"``, the sign
+    smoothed over :data:`SIM_SIGN_WIDTH`; ``"smooth"``, the robot file's model."""
+    if friction not in FRICTION_MODELS:
+        raise ValueError(f"friction must be one of {FRICTION_MODELS}, got {friction!r}")
+    if friction == "coulomb":
+        robot = robot.model_copy(
+            update={"friction": robot.friction.model_copy(update={"sign_width": SIM_SIGN_WIDTH})}
+        )
+    return robot
+
+
+def _interval_integrator(f: ca.Function, n: int, grid: Grid) -> ca.Function:
+    """CVODES over one interval of ``grid`` in its fraction ``tau`` (0 to 1), to the
+    interval's points: parameters the voltages (n, nc) at the control polynomial's nodes
+    (Radau: the collocation points; else every point), column-major, and the interval length."""
     tau_pts = grid.tau
     ctrl = tau_pts[1:] if grid.method == "radau" else tau_pts  # nodes of the control polynomial
     nc = len(ctrl)
@@ -121,7 +144,7 @@ def simulate_swing(
     p = ca.SX.sym("p", n * nc + 1)  # control values at the polynomial's nodes, interval length
     Vt = ca.reshape(p[: n * nc], n, nc) @ ca.vertcat(*basis)
     ode = {"x": x, "p": p, "t": tau, "ode": p[-1] * f(x, Vt)}
-    F = ca.integrator(
+    return ca.integrator(
         "sim",
         "cvodes",
         ode,
@@ -129,11 +152,12 @@ def simulate_swing(
         list(tau_pts[1:]),
         {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 200000},
     )
-    x0 = (
-        np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]]
-        if full
-        else np.r_[q_saved[:, 0], qd_saved[:, 0]]
-    )
+
+
+def _integrate_intervals(f: ca.Function, grid: Grid, V: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """The states (nx, P) at the points of ``grid``, integrated interval after interval from
+    ``x0`` under the saved voltages ``V`` (n, P) (:func:`_interval_integrator`)."""
+    F = _interval_integrator(f, V.shape[0], grid)
     h = grid.lengths
     X = np.zeros((len(x0), grid.points))
     X[:, 0] = x0
@@ -142,17 +166,7 @@ def simulate_swing(
         uk = V[:, idx[1:]] if grid.method == "radau" else V[:, idx]
         r = F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), h[k]])
         X[:, idx[1:]] = np.array(r["xf"])
-    q_sim = X[:n]
-    tips = tip_report(robot, problem, t, q_sim, q_saved)
-    return {
-        "time": t,
-        "q_sim": q_sim,
-        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
-        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
-        **tips,
-        "simulated_until": float(t[-1]),
-        "failed_at": None,
-    }
+    return X
 
 
 def swing_tips(robot, problem, q: np.ndarray) -> dict[int, np.ndarray]:  # noqa: ANN001
