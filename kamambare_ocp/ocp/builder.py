@@ -256,9 +256,7 @@ class OCPBuilder:
         sym: ca.SX | None = None,
     ) -> ca.SX:
         """Algebraic variables ``z`` (determined by :meth:`residual` rows)."""
-        n = len(_names(name, names))
-        kw = {"lb": _vec(lb, n), "ub": _vec(ub, n), "scale": _vec(scale, n)}
-        return self._declare("z", name, names, sym, **kw)
+        return self._bounded("z", name, names, lb, ub, scale, sym)
 
     def control(
         self,
@@ -271,9 +269,15 @@ class OCPBuilder:
         sym: ca.SX | None = None,
     ) -> ca.SX:
         """Controls ``u``."""
+        return self._bounded("u", name, names, lb, ub, scale, sym)
+
+    def _bounded(
+        self, kind: str, name: str, names: Any, lb: Any, ub: Any, scale: Any, sym: ca.SX | None
+    ) -> ca.SX:
+        """A block of ``kind`` (``"z"`` or ``"u"``) with bounds and scales per entry."""
         n = len(_names(name, names))
         kw = {"lb": _vec(lb, n), "ub": _vec(ub, n), "scale": _vec(scale, n)}
-        return self._declare("u", name, names, sym, **kw)
+        return self._declare(kind, name, names, sym, **kw)
 
     def parameter(
         self,

@@ -257,14 +257,32 @@ def declare_swing_into(
     by it and the rows' scales by ``nominal_duration`` (a multi-phase NLP); ``None``: time in s.
     """
     st, m = model.setup, model.setup.robot.motor
+    T = (lambda e: e) if duration is None else (lambda e: duration * e)
+    P = prefix
+    _declare_swing_blocks(b, model, bounds, P, 1.0 if duration is None else nominal_duration)
+    b.ode(P + "angle", T(model.qd))
+    b.ode(P + "rate", T(model.qdd))
+    if model.full:
+        b.ode(P + "current", T(model.V - m.resistance * model.i - st.drive.back_emf(model.qd4)))
+    b.residual(P + "dynamics", model.dyn_res)
+    rows.declare(b, *selection, prefix=prefix)
+    if grip:
+        declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
+    _swing_boundary(model, b, prefix)
+    return T(objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4))
+
+
+def _declare_swing_blocks(
+    b: OCPBuilder, model: SwingModel, bounds: dict, P: str, ts: float
+) -> None:
+    """Declare the swing's blocks on the model's symbols (names prefixed by ``P``; the rate
+    scales of the states times ``ts``, the phase's nominal duration)."""
+    st, m = model.setup, model.setup.robot.motor
     lim = st.problem.limits
     jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[model.moving_index()]
-    jm = [prefix + j for j in model.moving_names]
-    jn = [prefix + j for j in model.joint_names]
+    jm = [P + j for j in model.moving_names]
+    jn = [P + j for j in model.joint_names]
     qd_max, qdd_max = bounds["joint_rate_max"], bounds["joint_acc_max"]
-    T = (lambda e: e) if duration is None else (lambda e: duration * e)
-    ts = 1.0 if duration is None else nominal_duration
-    P = prefix
     b.state(
         P + "angle", jm, lb=jl[:, 0], ub=jl[:, 1], scale=Q_SCALE, rate_scale=QD_SCALE * ts,
         sym=model.q,
@@ -291,16 +309,6 @@ def declare_swing_into(
     b.control(
         P + "voltage", [f"{j}_voltage" for j in jn], lb=-Vm, ub=Vm, scale=V_SCALE, sym=model.V
     )
-    b.ode(P + "angle", T(model.qd))
-    b.ode(P + "rate", T(model.qdd))
-    if model.full:
-        b.ode(P + "current", T(model.V - m.resistance * model.i - st.drive.back_emf(model.qd4)))
-    b.residual(P + "dynamics", model.dyn_res)
-    rows.declare(b, *selection, prefix=prefix)
-    if grip:
-        declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
-    _swing_boundary(model, b, prefix)
-    return T(objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4))
 
 
 def _swing_boundary(model: SwingModel, b: OCPBuilder, prefix: str = "") -> None:
