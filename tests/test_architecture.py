@@ -223,3 +223,43 @@ def test_the_product_never_imports_the_paper_package() -> None:
 
     users = [m for m, deps in graph().items() if not in_paper(m) and any(map(in_paper, deps))]
     assert not users, users
+
+
+#: the modules and packages whose functions must fit on a screen (issue 10)
+SHORT_FUNCTION_SCOPE = ("transcription.py", "stage_form.py", "mesh.py", "ocp", "stages", "replay")
+MAX_FUNCTION_LINES = 80
+
+
+def long_functions(paths: list[Path], limit: int, root: Path = PKG) -> list[str]:
+    """``file:line name (n lines)`` of every function or method in ``paths`` longer than
+    ``limit`` lines (from its ``def`` to its last line, docstring included), paths relative to
+    ``root``."""
+    out = []
+    for p in paths:
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > limit:
+                    out.append(f"{p.relative_to(root)}:{node.lineno} {node.name} ({n} lines)")
+    return out
+
+
+def test_no_function_of_the_core_and_the_stages_is_longer_than_80_lines() -> None:
+    paths = [
+        p
+        for entry in SHORT_FUNCTION_SCOPE
+        for p in ([PKG / entry] if entry.endswith(".py") else sorted((PKG / entry).rglob("*.py")))
+    ]
+    assert len(paths) > 10 and all(p.exists() for p in paths)
+    long = long_functions(paths, MAX_FUNCTION_LINES)
+    assert not long, "split these functions:\n" + "\n".join(long)
+
+
+def test_the_length_check_finds_a_long_method(tmp_path: Path) -> None:
+    """81 lines fail, 80 pass; methods count."""
+    body80 = "\n".join(f"        x{k} = {k}" for k in range(79))
+    src = tmp_path / "m.py"
+    src.write_text(
+        f"class A:\n    def ok(self):\n{body80}\n\n    def long(self):\n{body80}\n        y = 1\n"
+    )
+    assert long_functions([src], 80, tmp_path) == ["m.py:83 long (81 lines)"]
