@@ -10,7 +10,9 @@ Cases (``--cases``):
 * ``swing``, ``swing_friction_use``: problems/leg_on_air.yaml, nominal and
   ``margins.friction_use: 0.5`` (Coulomb friction modes, the swing's default);
 * ``swing_clearance``: ``margins.gripper_clearance: 0.02`` m;
-* ``push``, ``push_tight_grip``: problems/pushing_stage.yaml, nominal and the envelope
+* ``push``, ``push_friction_use``: problems/pushing_stage.yaml (the exact Coulomb law's chain
+  modes, the default), nominal and ``margins.friction_use: 0.5``;
+* ``push_tight_grip``: problems/pushing_stage.yaml with the envelope
   ``robot.grip: {peel_moment: 10, safety_factor: 1}`` (the nominal optimum needs about 25 N m,
   the chain at rest 7.97 N m);
 * ``push_coulomb``, ``push_coulomb_friction_use``: the pushing stage with set-valued Coulomb
@@ -39,6 +41,7 @@ CASES: dict[str, tuple[str, str | None, dict]] = {
     "swing_friction_use": ("leg_on_air.yaml", "swing", {"margins": {"friction_use": 0.5}}),
     "swing_clearance": ("leg_on_air.yaml", "swing", {"margins": {"gripper_clearance": 0.02}}),
     "push": ("pushing_stage.yaml", None, {}),
+    "push_friction_use": ("pushing_stage.yaml", "push", {"margins": {"friction_use": 0.5}}),
     "push_tight_grip": (
         "pushing_stage.yaml",
         "push",
