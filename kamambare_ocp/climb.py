@@ -27,10 +27,18 @@ from .errors import InputError
 from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
 from .measures import singularity_summary
 from .ocp.strategies import warm
-from .results import StageResult, save_result, solve_problem, summarize, verify_result
+from .results import (
+    FAILED_SUFFIX,
+    StageResult,
+    build_checked,
+    save_result,
+    solve_problem,
+    summarize,
+    verify_result,
+)
 from .spec import Problem
 from .stages import make_stage, replay
-from .transcription import Solution
+from .transcription import Guess, Solution
 
 CLIMB_SUMMARY = "climb_summary.json"
 SEQUENTIAL = "sequential"
@@ -69,13 +77,47 @@ def finish_phase(stage: Any, sol: Solution, construction: float, say: Log) -> St
     return StageResult(summary, columns, solution=sol)
 
 
-def solve_sequential(problems: list[Problem], say: Log) -> tuple[list[StageResult], float]:
-    """Solve the phases one after the other; stops at the first failure.  Returns the results
-    and the summed solve time (s)."""
+def solve_phase(pr: Problem, widths: tuple[float, ...], compile_steps: bool, say: Log) -> Any:
+    """Solve one phase (:func:`results.solve_problem`); a swing or a lift first with the
+    friction sign smoothed over each of ``widths`` (rad/s, wider than the robot's), each
+    solve warm-started from the one before (primal and duals; the continuation of
+    :func:`solve_joint`; the pushes have their own friction continuation).  A failed step
+    falls back to the stage's own guess.  Returns the phase's result and the steps' solve
+    time (s)."""
+    own = pr.resolved_robot().friction.sign_width
+    steps = [w for w in widths if w > own] if pr.stage == "leg_on_air" else []
+    guess: Guess | None = None
+    t_steps = 0.0
+    for w in steps:
+        step_pr = with_sign_width([pr], w, compile_steps)[0]
+        stage, construction = build_checked(step_pr)
+        step = solve_problem(step_pr, verify=False, guess=guess, built=(stage, construction))
+        s = step.summary
+        say(f"  {pr.name}: width {w:g} rad/s: {s['status']}, {s['iterations']} iterations, "
+            f"{s['solve_time_s']:.1f} s")  # fmt: skip
+        t_steps += s["solve_time_s"]
+        guess = warm(step.solution)[0] if step.success else None
+        if guess is None:
+            break
+    log = lambda m, n=pr.name: say(f"  {n}: {m}")  # noqa: E731
+    built = build_checked(pr)
+    if guess is not None and len(guess.lam_g) != len(built[0].nlp.lbg):
+        guess = Guess(guess.x, guess.z, guess.u)  # another row set (the grip rows): primal only
+    res = solve_problem(pr, log=log, guess=guess, built=built)
+    if guess is not None and not res.success:  # the continuation did not help: cold
+        res = solve_problem(pr, log=lambda m, n=pr.name: say(f"  {n} (cold): {m}"))
+    return res, t_steps
+
+
+def solve_sequential(
+    problems: list[Problem], say: Log, widths: tuple[float, ...] = (), compile_steps: bool = False
+) -> tuple[list[StageResult], float]:
+    """Solve the phases one after the other (:func:`solve_phase`); stops at the first
+    failure.  Returns the results and the summed solve time (s, every step and round)."""
     out, t_solve = [], 0.0
     for k, pr in enumerate(problems):
         say(f"sequential {k + 1}/{len(problems)} {pr.name} ({pr.horizon.duration:.4g} s)")
-        res = solve_problem(pr, log=lambda m, n=pr.name: say(f"  {n}: {m}"))
+        res, t_steps = solve_phase(pr, widths, compile_steps, say)
         s = res.summary
         rounds = s.get("solver_rounds") or []
         say(
@@ -83,6 +125,7 @@ def solve_sequential(problems: list[Problem], say: Log) -> tuple[list[StageResul
             f"{s['objective']:.6g} J, solve {s['solve_time_s']:.1f} s"
         )
         out.append(res)
+        t_solve += t_steps
         t_solve += sum(r["solve_time"] for r in rounds) if rounds else s["solve_time_s"]
         if not res.success:
             break
@@ -322,7 +365,8 @@ def run_climb(
     problems = sequential_phases(plan)
     say(f"planned {spec.n_cycles} cycle(s), {len(problems)} phases, {plan.height:.3g} m in "
         f"{plan.total_time:.4g} s, in {t_plan:.2f} s")  # fmt: skip
-    seq, t_seq = solve_sequential(problems, say)
+    js = spec.joint
+    seq, t_seq = solve_sequential(problems, say, js.sign_widths, js.compile_steps)
     seq_entries = [
         phase_entry(r, ph.kind, ph.cycle, ph.bounds)
         for r, ph in zip(seq, plan.phases, strict=False)
@@ -384,6 +428,9 @@ def run_climb(
         limits_held=_limits_held(entries),
         every_phase_resimulated=all(e["resimulated"] for e in entries),
     )
+    checked = summary["joins_continuous"] and summary["limits_held"]
+    if not (checked and summary["every_phase_resimulated"]):
+        root = root.with_name(root.name + FAILED_SUFFIX)  # never replaces a good climb
     _write(root, summary, final, seq if mode == "joint" else [], force, render, render_climb)
     return summary
 

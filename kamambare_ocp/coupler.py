@@ -195,16 +195,28 @@ class CouplerCoordinates:
         return np.array(self.q_of(np.asarray(xi, float)), float).ravel()
 
 
-def choose_crank_leg(chain: ClosedChain, configurations: list[np.ndarray]) -> int:
-    """The crank leg whose chart keeps the largest :attr:`CouplerCoordinates.margin` (the
-    smallest over ``configurations``, each (8,) on the closure)."""
+def covers(chart: CouplerCoordinates, q: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether the chart reaches the configuration ``q`` (8,): its assembly branch is the
+    reference's, so ``chart(chart.coordinates(q)) == q`` (rad, to ``tol``)."""
+    q = np.asarray(q, float)
+    return bool(np.abs(chart(chart.coordinates(q)) - q).max() <= tol)
+
+
+def choose_crank_leg(chain: ClosedChain, configurations: list[np.ndarray]) -> int | None:
+    """The crank leg whose chart reaches every one of ``configurations`` (each (8,) on the
+    closure; the first fixes the branch) and keeps the largest
+    :attr:`CouplerCoordinates.margin` (the smallest over them); ``None`` when no chart
+    reaches them all (a follower's hip crosses its dead point between them on either
+    chart)."""
     best = None
     for leg in chain.legs:
         m = CouplerCoordinates(chain, configurations[0], leg)
+        if not all(covers(m, q) for q in configurations):
+            continue
         worst = min(float(m.margin(m.coordinates(q))) for q in configurations)
         if best is None or worst > best[0]:
             best = (worst, leg)
-    return best[1]
+    return None if best is None else best[1]
 
 
-__all__ = ["CouplerCoordinates", "choose_crank_leg"]
+__all__ = ["CouplerCoordinates", "choose_crank_leg", "covers"]

@@ -15,7 +15,11 @@ computed by the code that derives the paper's case (:mod:`kamambare_ocp.paper_ex
 * swing ``c``: footholds on the chord of :func:`swing_footholds` at ``(P_c, yaw_c)`` (cycle 1:
   the footholds of problems/leg_on_air.yaml); it starts from exactly the locked pose (lifted)
   and lands in the clinging pose; theta4 is held (its value in the locked pose);
-* lift ``c``: the pair that pushed leaves its footholds for the locked pose of push ``c + 1``.
+* lift ``c``: the pair that pushed leaves its footholds for the locked pose of push ``c + 1``;
+* a push that no chart of the minimal coordinates covers (:func:`coupler.choose_crank_leg`:
+  on the way both clinging hips cross their dead points, as in every push on 2-4 from the
+  paper's start) is split into two halves that meet at rest where one hip has crossed and the
+  other not yet (``c<c>_push_a``, ``c<c>_push_b``, half the duration and bounds each).
 
 Every phase's end poses are checked before anything is solved: reachable, within the joint
 ranges, clear of singularities by ``singularity_margin``; consecutive phases join (platform pose
@@ -32,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .climb_spec import ClimbSpec, PhaseTiming
+from .coupler import CouplerCoordinates, choose_crank_leg
 from .errors import InputError
 from .kinematics import LegKinematics
 from .paper_example import pushing_geometry, swing_footholds
@@ -156,8 +161,14 @@ class _Planner:
         return tuple(k for k in LEGS if k not in self.pair)
 
     # ------------------------------------------------------------------ phases
-    def push(self, c: int, locked: dict[int, np.ndarray] | None) -> PlannedPhase:
-        """Push ``c`` on ``self.pair``; ``locked``: the riding legs' angles (None: derive)."""
+    def push(self, c: int, locked: dict[int, np.ndarray] | None) -> list[PlannedPhase]:
+        """Push ``c`` on ``self.pair``; ``locked``: the riding legs' angles (None: derive).
+
+        One phase, or two halves that meet at rest at the middle pose when no chart of the
+        minimal coordinates reaches the target from the start (a clinging leg's hip angle
+        crosses its dead point, 0 or 180 deg, on the way; in a translation the two legs cross
+        it at different fractions, so each half has a chart): ``c<c>_push_a``, ``_push_b``,
+        each with half the duration and half the bounds."""
         rb, pair = self.robot, self.pair
         target = self.P + self.step
         feet3 = {k: np.r_[self.feet[k], 0.0] for k in pair}
@@ -171,32 +182,95 @@ class _Planner:
             fy = {k: self.grip_yaw[k] for k in pair}
         if locked is None:
             locked = derive_locked(rb, list(pair), target, y1, self.spec.stride.lift)
+        p0, p1 = PlanarPose(self.P, self.yaw), PlanarPose(target, y1)
+        whole = self._push_problem(f"c{c}_push", c, p0, p1, fy, locked, 1.0)
+        if whole is not None:
+            phases = [self._push_phase(whole, c, p0, p1, locked, 1.0)]
+        else:
+            pm = self._middle_pose(c, p0, p1, fy, locked)
+            phases = []
+            for name, a, b in ((f"c{c}_push_a", p0, pm), (f"c{c}_push_b", pm, p1)):
+                pr = self._push_problem(name, c, a, b, fy, locked, 0.5)
+                assert pr is not None  # _middle_pose checked both halves
+                phases.append(self._push_phase(pr, c, a, b, locked, 0.5))
+        self.P, self.yaw = target, y1
+        return phases
+
+    def _middle_pose(
+        self, c: int, p0: PlanarPose, p1: PlanarPose, fy: dict, locked: dict
+    ) -> PlanarPose:
+        """The pose where a push that no chart covers is split: on the start's chart (the
+        crank leg that covers the start), at the femur angle of the start, the crank angle
+        in the middle of those from which a chart reaches the target (one leg has crossed its
+        dead point, the other not yet)."""
+        pr = self._push_problem(f"c{c}_push", c, p0, p1, fy, locked, 1.0, check=False)
+        assert pr is not None
+        st = setup_pushing(pr, self.robot)
+        q0, q1 = st.q_start, st.q_target
+        good: list[tuple[float, PlanarPose]] = []
+        for leg in st.chain.legs:
+            chart = CouplerCoordinates(st.chain, q0, leg)
+            xi0, xi1 = chart.coordinates(q0), chart.coordinates(q1)
+            for f in np.linspace(0.04, 0.96, 24):
+                qm = chart(np.array([xi0[0], xi0[1] + f * (xi1[1] - xi0[1])]))
+                if not np.all(np.isfinite(qm)):
+                    continue
+                if choose_crank_leg(st.chain, [q0, qm]) is None:
+                    continue
+                if choose_crank_leg(st.chain, [qm, q1]) is None:
+                    continue
+                T = np.array(st.chain.kinematics(qm)[0], float)
+                good.append((f, PlanarPose(T[:3, 3], math.atan2(T[1, 0], T[0, 0]))))
+            if good:
+                return good[len(good) // 2][1]
+        raise InputError(
+            f"cycle {c}",
+            "the push crosses dead points of the minimal coordinates that no split avoids",
+        )
+
+    def _push_problem(
+        self, name: str, c: int, p0: PlanarPose, p1: PlanarPose, fy: dict, locked: dict,
+        share: float, check: bool = True,
+    ) -> Problem | None:  # fmt: skip
+        """The pushing-stage problem from ``p0`` to ``p1`` (``share`` of the push's duration),
+        or (``check``) ``None`` when no chart of the minimal coordinates reaches ``p1`` from
+        ``p0``."""
+        pair = self.pair
         data = {
-            "name": f"c{c}_push",
+            "name": name,
             "stage": "pushing_stage",
             "description": f"Cycle {c}: push on legs {pair[0]}-{pair[1]}.",
-            **_common(self.spec, "push", _timing(self.spec, "push").duration),
+            **_common(self.spec, "push", _timing(self.spec, "push").duration * share),
             "pushing_stage": {
                 "clinging": {k: tuple(self.feet[k]) for k in pair},
-                "start": tuple(self.P),
-                "target": tuple(target),
-                "start_yaw_deg": math.degrees(self.yaw),
-                "target_yaw_deg": math.degrees(y1),
+                "start": tuple(p0.position),
+                "target": tuple(p1.position),
+                "start_yaw_deg": math.degrees(p0.yaw),
+                "target_yaw_deg": math.degrees(p1.yaw),
                 "foothold_yaw_deg": {k: math.degrees(v) for k, v in fy.items()},
                 "locked": {k: tuple(float(a) for a in v) for k, v in locked.items()},
                 "locked_lift": self.spec.stride.lift,
             },
         }
         pr = problem_from_dict(data)
-        st = setup_pushing(pr, rb)
+        if not check:
+            return pr
+        st = setup_pushing(pr, self.robot)
+        if choose_crank_leg(st.chain, [st.q_start, st.q_target]) is None:
+            return None
+        return pr
+
+    def _push_phase(
+        self, pr: Problem, c: int, p0: PlanarPose, p1: PlanarPose, locked: dict, share: float
+    ) -> PlannedPhase:
+        """The planned phase of a push problem (its end configurations from its setup)."""
+        pair = self.pair
+        st = setup_pushing(pr, self.robot)
         q0 = {leg: st.q_start[4 * i : 4 * i + 4] for i, leg in enumerate(pair)}
         q1 = {leg: st.q_target[4 * i : 4 * i + 4] for i, leg in enumerate(pair)}
         start = {**q0, **{k: np.array(v) for k, v in locked.items()}}
         end = {**q1, **{k: np.array(v) for k, v in locked.items()}}
-        p0, p1 = PlanarPose(self.P, self.yaw), PlanarPose(target, y1)
-        ph = self._phase(pr, "push", c, start, end, p0, p1, pair)
-        self.P, self.yaw = target, y1
-        return ph
+        return self._phase(pr, "push", c, start, end, p0, p1, pair, share)
 
     def swing(self, c: int, start: dict[int, np.ndarray], hold: dict[int, np.ndarray]) -> Any:
         """Swing ``c`` of the legs not in ``self.pair`` from ``start`` to their next footholds."""
@@ -271,9 +345,9 @@ class _Planner:
         }
         return problem_from_dict(data)
 
-    def _phase(self, pr, kind, c, start, end, p0, p1, clinging) -> PlannedPhase:  # noqa: ANN001
+    def _phase(self, pr, kind, c, start, end, p0, p1, clinging, share=1.0) -> PlannedPhase:  # noqa: ANN001
         tm = _timing(self.spec, kind)
-        lo = max(tm.min, self._least_duration(kind, start, end, pr))
+        lo = max(tm.min * share, self._least_duration(kind, start, end, pr))
         if pr.horizon.duration < lo:
             raise InputError(
                 f"timing.{kind}.duration",
@@ -281,7 +355,7 @@ class _Planner:
                 f"(at least {lo:.3g} s)",
             )
         return PlannedPhase(
-            pr.name, kind, c, pr, start, end, p0, p1 or p0, (lo, tm.max), tuple(clinging)
+            pr.name, kind, c, pr, start, end, p0, p1 or p0, (lo, tm.max * share), tuple(clinging)
         )
 
     def _least_duration(self, kind: str, start: dict, end: dict, pr: Problem) -> float:
@@ -344,8 +418,9 @@ def plan_climb(spec: ClimbSpec) -> ClimbPlan:
     locked: dict[int, np.ndarray] | None = None
     for c in range(1, K + 1):
         try:
-            push = pl.push(c, locked)
-            pl.phases.append(push)
+            pushes = pl.push(c, locked)
+            pl.phases.extend(pushes)
+            push = pushes[-1]
             hold = {k: push.end_angles[k] for k in push.clinging}
             riding = {k: push.end_angles[k] for k in LEGS if k not in push.clinging}
             swing = pl.swing(c, riding, hold)
@@ -354,7 +429,7 @@ def plan_climb(spec: ClimbSpec) -> ClimbPlan:
                 held = {k: swing.end_angles[k] for k in riding}
                 lift, locked = pl.lift(c, hold, held)
                 pl.phases.append(lift)
-            for ph in pl.phases[-3:]:
+            for ph in pl.phases[-(len(pushes) + 2) :]:
                 _check_margins(ph, pl.robot, spec.singularity_margin)
         except InputError as exc:
             where = f" ({exc.field})" if exc.field else ""

@@ -20,7 +20,7 @@ timing:                   # sequential solve: the paper's 40 s push and 60 s swi
 limits:                   # Table 3
   push: {current_max: 3.5, voltage_max: 12.0}
   swing: {current_max: 2.8, voltage_max: 12.0}
-nodes: 20                 # intervals of every phase (the joint NLP puts all phases on one grid)
+nodes: 10                 # intervals of every phase (the joint NLP puts all phases on one grid)
 transcription: {method: radau, degree: 3}
 solver: {print_level: 0}
 threads: 2

@@ -63,7 +63,9 @@ def test_planner_against_hand_derivation(plan2) -> None:
     pose1 = PlanarPose(np.array([0.392, 0.39, 0.231]), g.yaw_target)
     locked = derive_locked(rb, [1, 3], pose1.position, g.yaw_target, 0.05)
     push1, swing1, lift1, push2 = plan2.phases[:4]
-    assert [p.kind for p in plan2.phases] == ["push", "swing", "lift", "push", "swing"]
+    assert [p.kind for p in plan2.phases] == ["push", "swing", "lift", "push", "push", "swing"]
+    # push 2 is split where its chart changes (a hip crosses its dead point): two halves
+    assert [p.name for p in plan2.phases[3:5]] == ["c2_push_a", "c2_push_b"]
     for leg in (2, 4):
         a, b = swing_footholds(rb, leg, pose1)
         assert push1.end_angles[leg] == pytest.approx(locked[leg], abs=1e-12)
@@ -79,6 +81,38 @@ def test_planner_against_hand_derivation(plan2) -> None:
         assert lift1.end_angles[leg][3] == lift1.start_angles[leg][3]
     assert check_joins(plan2.phases, 1e-9) < 1e-9
     assert plan2.height == pytest.approx(0.78)
+
+
+def test_push_split_where_no_chart_covers(plan2) -> None:
+    """Push 2 (legs 2-4) crosses both hips' dead points: no chart of the minimal coordinates
+    reaches its target from its start (the stage refuses it, naming the field), so the
+    planner splits it at rest where one hip has crossed and the other not yet; each half has
+    a chart that reaches both its ends exactly."""
+    from kamambare_ocp.coupler import CouplerCoordinates, choose_crank_leg, covers
+    from kamambare_ocp.errors import InputError
+    from kamambare_ocp.stages import make_stage
+    from kamambare_ocp.stages.pushing_setup import setup_pushing
+
+    a, b = plan2.phases[3].problem, plan2.phases[4].problem
+    sb = b.pushing_stage
+    whole = a.with_overrides(
+        pushing_stage={"target": sb.target, "target_yaw_deg": sb.target_yaw_deg}
+    )
+    st = setup_pushing(whole)
+    assert choose_crank_leg(st.chain, [st.q_start, st.q_target]) is None
+    for leg in st.chain.legs:  # either chart lands on another assembly branch
+        assert not covers(CouplerCoordinates(st.chain, st.q_start, leg), st.q_target)
+    with pytest.raises(InputError) as err:
+        make_stage(whole)
+    assert err.value.field == "pushing_stage.target"
+    assert a.pushing_stage.target == b.pushing_stage.start  # the halves meet at rest
+    for half in (a, b):
+        sh = setup_pushing(half)
+        leg = choose_crank_leg(sh.chain, [sh.q_start, sh.q_target])
+        assert leg is not None
+        chart = CouplerCoordinates(sh.chain, sh.q_start, leg)
+        assert covers(chart, sh.q_start) and covers(chart, sh.q_target)
+    assert plan2.phases[3].duration + plan2.phases[4].duration == pytest.approx(40.0)
 
 
 def _write(tmp_path: Path, **changes) -> Path:
@@ -116,7 +150,10 @@ def test_bad_climb_files_exit_2(tmp_path: Path, capsys, changes, expect) -> None
 def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     """One cycle at N = 5: every phase converges, the joins hold, the limits hold, every phase
     is re-simulated, and the joint optimum is no worse than its sequential initial guess."""
-    s = run_climb(CLIMB, tmp_path, cycles=1, nodes=5)
+    said: list[str] = []
+    s = run_climb(CLIMB, tmp_path, cycles=1, nodes=5, log=said.append)
+    # the sequential swing solves first with the friction sign widened (then the robot's)
+    assert any(m.startswith("  c1_swing: width 0.01 rad/s: Solve_Succeeded") for m in said)
     assert s["success"] and s["mode"] == "joint"
     assert all(e["status"] == "Solve_Succeeded" for e in s["stages"])
     assert all(e["status"] == "Solve_Succeeded" for e in s["sequential"]["phases"])

@@ -84,6 +84,13 @@ class PushingStage:
         coupler = None
         if self.coordinates == "minimal":
             leg = choose_crank_leg(st.chain, [st.q_start, st.q_target])
+            if leg is None:
+                raise InputError(
+                    "pushing_stage.target",
+                    "no chart of the minimal coordinates reaches it from the start (a clinging "
+                    "leg's hip angle crosses 0 or 180 deg on the way); split the push or use "
+                    "pushing_stage.coordinates: full",
+                )
             coupler = CouplerCoordinates(st.chain, st.q_start, leg)
         self.coupler = coupler
         self.model = PushingModel(st, problem.electrical_model == "full", coupler)

@@ -36,7 +36,15 @@ from ..kinematics import JOINT_NAMES, LegKinematics
 from ..motor import JointDrive
 from ..ocp.builder import Layout, OCPBuilder
 from ..ocp.registry import register_stage
-from ..ocp.strategies import FrictionModes, Plan, Screening, Solve, SolveContext, run_plan
+from ..ocp.strategies import (
+    WARM_OPTIONS,
+    FrictionModes,
+    Plan,
+    Screening,
+    Solve,
+    SolveContext,
+    run_plan,
+)
 from ..robot import Robot
 from ..spec import LegOnAir, Problem
 from ..stance import PlanarPose, check_joint_limits, clinging_pose_ik
@@ -423,6 +431,8 @@ class SwingStage:
         if interrupted is not None:
             ctx.interrupted = interrupted
         plan = self.plan()
+        if g.lam_x is not None:  # a warm start: the primal and dual point of a neighbouring NLP
+            plan = Plan(Solve(dict(WARM_OPTIONS)), plan.updaters, plan.max_rounds)
         sol = run_plan(ctx, plan, g)
         self.nlp = ctx.nlp
         fm = [u for u in plan.updaters if isinstance(u, FrictionModes)]
