@@ -1,23 +1,28 @@
 """Benchmark of the error-controlled mesh refinement on the paper's swing (leg_on_air.yaml).
 
-Rows:
+Sections (one run, one machine, so the rows compare):
 
-* ``uniform N``: the problem solved on N equal intervals;
-* ``refined <measure> tol``: :func:`kamambare_ocp.mesh.refine_solve` from the problem's uniform
-  N = 100 mesh with that tolerance on the per-interval estimate (``ode``: its ODE part, the
-  local state error; ``all``: ODE and algebraic parts), at most ``--max-intervals``.
-
-Columns: intervals, total solve time (s, every round), Ipopt iterations (every round), the
-copper loss (J) and its difference from the reference (the uniform solve on 4 x 100 = 400
-intervals, in %), the largest collocation error estimate (both parts and ODE part only), and
-the replay: the saved voltages re-simulated by CVODES (``replay.swing.simulate_swing``), the
-gripper's landing error at t_f (m, the largest over the swinging legs) and the largest tip
-drift over the swing (m).
+1. ``old vs new``: the paper's uniform N = 100 solve against the refined default (the problem
+   file's ``transcription.mesh_tolerance`` and ``mesh_error``, from its N = 100 mesh, as
+   ``kamambare-ocp solve`` runs it: :func:`kamambare_ocp.results.solve_problem`), and a
+   reference: the refined final mesh with every interval cut into 4 equal pieces.  Columns:
+   intervals, build time (s, every round), solve time (s, every round), Ipopt iterations
+   (every round), the copper loss (J) and its difference from the 4x reference (%), the
+   estimate of the refinement's measure, the replay's landing error and largest gripper
+   drift (mm; the saved voltages re-simulated by CVODES, ``replay.swing.simulate_swing``).
+2. ``rounds``: every refinement round (intervals, iterations, estimate) and, interval by
+   interval, the observed order of the estimate: for every interval split in the next round,
+   ``log(e_child / e_parent) / log(h_child / h_parent)`` (median and quartiles over the split
+   intervals; the estimate of a smooth solution falls like ``h^p``, p = 3 for Radau-3).
+3. ``variants``: switch-aware cuts (``switch_aware=True``) and the measure ``ode`` (with the
+   stiff current rows) against the default, same tolerance and bounds.
+4. ``scaling``: uniform meshes up to 400 intervals: iterations, solve time, ms per iteration.
+5. ``repeatability``: the refined default solved twice: iterations and objective.
 
 Usage::
 
-    python benchmarks/bench_mesh.py
-    python benchmarks/bench_mesh.py --tols 1e-2 1e-3 --measures ode --max-intervals 400
+    python benchmarks/bench_mesh.py                  # everything (~15 min on an idle machine)
+    python benchmarks/bench_mesh.py --skip variants scaling
 """
 
 from __future__ import annotations
@@ -31,18 +36,23 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from kamambare_ocp.kinematics import LegKinematics
-from kamambare_ocp.mesh import refine_solve, uniform_mesh
-from kamambare_ocp.replay.swing import simulate_swing
+from kamambare_ocp.mesh import interval_errors, refine_solve, uniform_mesh
+from kamambare_ocp.results import build_checked, solve_problem
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
-from kamambare_ocp.stance import PlanarPose
+from kamambare_ocp.replay.swing import simulate_swing
 from kamambare_ocp.transcription import collocation_errors
 
 ROOT = Path(__file__).resolve().parents[1]
+HEAD = (
+    f"{'case':26s} {'N':>5s} {'build s':>8s} {'solve s':>8s} {'iter':>6s} {'copper J':>10s} "
+    f"{'d %':>8s} {'estimate':>9s} {'land mm':>8s} {'drift mm':>9s}  status"
+)
 
 
-def _on_mesh(base):
+def on_mesh(base):
+    """A stage builder on a mesh of boundary fractions (for :func:`refine_solve`)."""
+
     def build(mesh: np.ndarray):
         fr = [float(v) for v in mesh]
         return make_stage(
@@ -52,38 +62,26 @@ def _on_mesh(base):
     return build
 
 
-def replay_errors(ocp, sol) -> tuple[float, float]:
-    """(landing error at t_f, largest tip drift) of the replayed voltages, m."""
-    problem = ocp.problem
-    cols = ocp.columns(sol)
-    sim = simulate_swing(problem, ocp.robot, cols)
-    spec = problem.leg_on_air
-    pose = PlanarPose(np.array(spec.platform.position), np.radians(spec.platform.yaw_deg))
-    R = pose.matrix()[:3, :3]
-    land = 0.0
-    for k, sw in enumerate(spec.swing):
-        fk = LegKinematics(ocp.robot, sw.leg).fk_air
-        q_sim = sim["q_sim"][4 * k : 4 * k + 4, -1]
-        names = [f"leg{sw.leg}_theta{j}" for j in range(1, 5)]
-        q_end = np.array([cols[n][-1] for n in names])
-        d = R @ (np.array(fk(q_sim)[1]).ravel() - np.array(fk(q_end)[1]).ravel())
-        land = max(land, float(np.linalg.norm(d)))
-    return land, float(sim["max_tip_drift"])
+def replay(ocp, sol) -> tuple[float, float]:
+    """(landing error at t_f, largest gripper drift) of the replayed voltages, m."""
+    sim = simulate_swing(ocp.problem, ocp.robot, ocp.columns(sol))
+    return float(sim["landing_error"]), float(sim["max_tip_drift"])
 
 
-def row(name: str, ocp, sol, seconds: float, iters: int, ref: float | None) -> dict:
+def row(name, ocp, sol, build, solve, iters, ref, max_intervals=400) -> dict:
     ce = collocation_errors(ocp.dae, sol)
+    est = interval_errors("slow", ce, ocp.dae, ocp.grid.duration / max_intervals)
+    land, drift = replay(ocp, sol)
     cu = ocp.energies(sol)["copper"]
-    land, drift = replay_errors(ocp, sol)
     return {
         "case": name,
         "N": sol.grid.intervals,
-        "time": seconds,
+        "build": build,
+        "solve": solve,
         "iter": iters,
         "copper": cu,
         "dcopper": None if ref is None else 100 * (cu - ref) / ref,
-        "err": ce.max,
-        "err_ode": float(ce.ode_per_interval.max()),
+        "err": float(est.max()),
         "land": land,
         "drift": drift,
         "status": sol.status,
@@ -93,64 +91,183 @@ def row(name: str, ocp, sol, seconds: float, iters: int, ref: float | None) -> d
 def show(r: dict) -> None:
     dc = "" if r["dcopper"] is None else f"{r['dcopper']:+8.3f}"
     print(
-        f"{r['case']:22s} {r['N']:5d} {r['time']:8.1f} {r['iter']:6d} {r['copper']:10.6f} "
-        f"{dc:>8s} {r['err']:9.2e} {r['err_ode']:9.2e} {1e3 * r['land']:9.3f} "
+        f"{r['case']:26s} {r['N']:5d} {r['build']:8.2f} {r['solve']:8.2f} {r['iter']:6d} "
+        f"{r['copper']:10.6f} {dc:>8s} {r['err']:9.2e} {1e3 * r['land']:8.3f} "
         f"{1e3 * r['drift']:9.3f}  {r['status']}",
         flush=True,
     )
 
 
+def uniform(base, N: int):
+    t0 = time.perf_counter()
+    ocp = on_mesh(base)(uniform_mesh(N))
+    build = time.perf_counter() - t0
+    sol = ocp.solve(ocp.initial_guess())
+    return ocp, sol, build
+
+
+def refined_default(base):
+    """The CLI's solve of the problem (refinement as the problem file sets it)."""
+    built = build_checked(base)
+    res = solve_problem(base, verify=False, built=built)
+    mr = res.summary["mesh_refinement"]
+    build = sum(r["build_time_s"] for r in mr["rounds"])
+    return res, mr, build
+
+
+def four_times(mesh: np.ndarray) -> np.ndarray:
+    """Every interval of ``mesh`` cut into 4 equal pieces."""
+    b = np.asarray(mesh, float)
+    pieces = [b[:-1] + (b[1:] - b[:-1]) * k / 4 for k in range(4)]
+    return np.r_[np.ravel(np.column_stack(pieces)), 1.0]
+
+
+def observed_orders(meshes, estimates, tol) -> list[str]:
+    """Per round, the orders ``log(e_child/e_parent) / log(h_child/h_parent)`` over the
+    intervals over ``tol`` that the next round split (median [quartiles], count)."""
+    out = []
+    for k in range(len(meshes) - 1):
+        b0, e0, b1, e1 = meshes[k], estimates[k], meshes[k + 1], estimates[k + 1]
+        h0, h1 = np.diff(b0), np.diff(b1)
+        mid = 0.5 * (b1[:-1] + b1[1:])
+        par = np.clip(np.searchsorted(b0, mid) - 1, 0, len(h0) - 1)
+        split = (h1 < h0[par] * (1 - 1e-9)) & (e0[par] > tol) & (e1 > 0)
+        if not split.any():
+            out.append(f"round {k + 1} -> {k + 2}: no split interval")
+            continue
+        p = np.log(e1[split] / e0[par[split]]) / np.log(h1[split] / h0[par[split]])
+        q1, q2, q3 = np.percentile(p, [25, 50, 75])
+        worst = float(np.max(e1[split] / e0[par[split]]))
+        out.append(
+            f"round {k + 1} -> {k + 2}: order {q2:.2f} [{q1:.2f}, {q3:.2f}] over "
+            f"{int(split.sum())} split intervals (children of parents over tol; "
+            f"largest e_child / e_parent {worst:.2g})"
+        )
+    return out
+
+
+def section_old_new(base) -> dict:
+    print("== old (uniform N = 100) vs new (refined default)")
+    print(HEAD)
+    ocp, sol, build = uniform(base, 100)
+    old = (ocp, sol, build)
+    res, mr, rbuild = refined_default(base)
+    tr = base.transcription
+    ref_ocp = on_mesh(base)(four_times(res.solution.grid.mesh))
+    t0 = time.perf_counter()
+    ref_sol = ref_ocp.solve(ref_ocp.initial_guess())
+    ref_solve = time.perf_counter() - t0
+    ref = ref_ocp.energies(ref_sol)["copper"]
+    show(row("uniform 100 (old)", *old[:2], old[2], old[1].solve_time, old[1].iterations, ref))
+    new = row(
+        f"refined {tr.mesh_error} {tr.mesh_tolerance:g} (new)",
+        _stage_of(base, res),
+        res.solution,
+        rbuild,
+        mr["solve_time_s"],
+        mr["iterations"],
+        ref,
+    )
+    show(new)
+    show(row("4x refined (reference)", ref_ocp, ref_sol, 0.0, ref_solve, ref_sol.iterations, ref))
+    print(f"    refinement: {mr['reason']}")
+    return {"res": res, "mr": mr}
+
+
+def _stage_of(base, res):
+    """The stage on the refined result's mesh (for its DAE, energies and replay)."""
+    st = on_mesh(base)(np.asarray(res.summary["mesh_refinement"]["final_mesh"]))
+    assert st.grid.points == res.solution.grid.points
+    return st
+
+
+def section_rounds(base) -> None:
+    tr = base.transcription
+    print(f"== rounds of the refinement ({tr.mesh_error}, tol {tr.mesh_tolerance:g})")
+    res = refine_solve(
+        on_mesh(base),
+        uniform_mesh(base.horizon.nodes),
+        float(tr.mesh_tolerance),
+        max_intervals=tr.max_intervals,
+        measure=tr.mesh_error,
+    )
+    for r in res.rounds:
+        print(f"    N = {r.intervals:4d}  {r.iterations:4d} iterations  estimate {r.error:.2e}")
+    for line in observed_orders(res.meshes, res.estimates, float(tr.mesh_tolerance)):
+        print("    " + line)
+
+
+def section_variants(base) -> None:
+    tr = base.transcription
+    print("== variants (same tolerance and bounds)")
+    print(HEAD)
+    for name, kw in (
+        ("switch-aware cuts", {"switch_aware": True, "measure": tr.mesh_error}),
+        ("measure ode (with currents)", {"measure": "ode"}),
+    ):
+        t0 = time.perf_counter()
+        res = refine_solve(
+            on_mesh(base),
+            uniform_mesh(base.horizon.nodes),
+            float(tr.mesh_tolerance),
+            max_intervals=tr.max_intervals,
+            **kw,
+        )
+        wall = time.perf_counter() - t0
+        build = sum(r.build_time_s for r in res.rounds)
+        show(row(name, res.nlp, res.solution, build, wall - build, res.iterations, None))
+        rounds = ", ".join(f"N={r.intervals}: {r.error:.1e}" for r in res.rounds)
+        print(f"    {res.reason}; rounds {rounds}", flush=True)
+
+
+def section_scaling(base) -> None:
+    print("== uniform meshes: iterations and time vs size")
+    print(f"{'N':>5s} {'build s':>8s} {'solve s':>8s} {'iter':>5s} {'ms/iter':>8s}")
+    for N in (25, 50, 100, 200, 400):
+        ocp, sol, build = uniform(base, N)
+        ms = 1e3 * sol.solve_time / max(sol.iterations, 1)
+        print(
+            f"{N:5d} {build:8.2f} {sol.solve_time:8.2f} {sol.iterations:5d} {ms:8.1f}", flush=True
+        )
+
+
+def section_repeat(base, first: dict | None) -> None:
+    print("== repeatability (the refined default, twice)")
+    runs = [first["res"]] if first else []
+    while len(runs) < 2:
+        runs.append(refined_default(base)[0])
+    for k, r in enumerate(runs):
+        mr = r.summary["mesh_refinement"]
+        print(
+            f"    run {k + 1}: {mr['iterations']} iterations, objective "
+            f"{r.summary['objective']:.12g} J, {len(mr['rounds'])} rounds, "
+            f"N = {r.summary['transcription']['intervals']}"
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tols", type=float, nargs="+", default=[1e-2, 1e-3])
-    ap.add_argument("--measures", nargs="+", default=["ode"], choices=["ode", "all"])
-    ap.add_argument("--max-intervals", type=int, default=400)
-    ap.add_argument("--max-rounds", type=int, default=6)
-    ap.add_argument("--uniform", type=int, nargs="*", default=[100])
     ap.add_argument(
-        "--reference-copper", type=float, help="J, skip the N = 400 solve (from an earlier run)"
+        "--skip",
+        nargs="*",
+        default=[],
+        choices=["old_new", "rounds", "variants", "scaling", "repeat"],
     )
     args = ap.parse_args(argv)
     base = load_problem(ROOT / "problems" / "leg_on_air.yaml").with_overrides(
         solver={"print_level": 0}
     )
-    print(
-        f"{'case':22s} {'N':>5s} {'solve s':>8s} {'iter':>6s} {'copper J':>10s} {'d %':>8s} "
-        f"{'est all':>9s} {'est ode':>9s} {'land mm':>9s} {'drift mm':>9s}  status"
-    )
-    if args.reference_copper is None:
-        t0 = time.perf_counter()
-        ref_ocp = _on_mesh(base)(uniform_mesh(400))
-        ref_sol = ref_ocp.solve(ref_ocp.initial_guess())
-        ref_row = row("uniform 400 (ref)", ref_ocp, ref_sol, time.perf_counter() - t0, 0, None)
-        ref_row["iter"] = ref_sol.iterations
-        ref = ref_row["copper"]
-        show(ref_row)
-    else:
-        ref = args.reference_copper
-    for N in args.uniform:
-        t0 = time.perf_counter()
-        ocp = _on_mesh(base)(uniform_mesh(N))
-        sol = ocp.solve(ocp.initial_guess())
-        r = row(f"uniform {N}", ocp, sol, time.perf_counter() - t0, sol.iterations, ref)
-        show(r)
-    for measure in args.measures:
-        for tol in args.tols:
-            t0 = time.perf_counter()
-            res = refine_solve(
-                _on_mesh(base),
-                uniform_mesh(100),
-                tol,
-                measure=measure,
-                max_intervals=args.max_intervals,
-                max_rounds=args.max_rounds,
-            )
-            secs = time.perf_counter() - t0
-            iters = sum(x.iterations for x in res.rounds)
-            r = row(f"refined {measure} {tol:g}", res.nlp, res.solution, secs, iters, ref)
-            show(r)
-            rounds = ", ".join(f"N={x.intervals}: {x.error:.1e}" for x in res.rounds)
-            print(f"    rounds ({res.reason}): {rounds}", flush=True)
+    first = None
+    if "old_new" not in args.skip:
+        first = section_old_new(base)
+    if "rounds" not in args.skip:
+        section_rounds(base)
+    if "variants" not in args.skip:
+        section_variants(base)
+    if "scaling" not in args.skip:
+        section_scaling(base)
+    if "repeat" not in args.skip:
+        section_repeat(base, first)
 
 
 if __name__ == "__main__":

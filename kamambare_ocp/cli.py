@@ -233,6 +233,15 @@ def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
         f"discretisation {s['collocation_error_estimate']:.2e} (collocation error estimate: "
         f"dynamics residual between the points, scaled; worst on {t0:.3g}-{t1:.3g} s)",
     ]
+    mr = s.get("mesh_refinement")
+    if mr:
+        err, ok = mr.get("error"), "within" if mr["converged"] else "NOT within"
+        lines.append(
+            f"mesh           {len(mr['rounds'])} refinement rounds from N = "
+            f"{mr['rounds'][0]['intervals']} ({mr['iterations']} iterations, "
+            f"{mr['solve_time_s']:.1f} s in all); estimate ({mr['measure']}) {err:.2e} {ok} "
+            f"{mr['tolerance']:g}"
+        )
     if "max_closure_residual_m" in s:
         lines.append(f"loop closure   {s['max_closure_residual_m']:.1e} m at worst")
     if s.get("saving_vs_baseline"):

@@ -34,6 +34,7 @@ The measure
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -49,8 +50,12 @@ from .transcription import (
     Solution,
     collocation_errors,
     interpolate_guess,
+    lagrange_basis,
     make_grid,
 )
+
+#: Ipopt options of a re-solve on a refined mesh from the interpolated solution
+RESOLVE_OPTIONS: dict[str, Any] = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 def estimate_order(method: str, degree: int) -> int:
@@ -251,6 +256,51 @@ def switch_times(grid: Grid, modes: np.ndarray) -> np.ndarray:
     return np.unique(at / grid.duration)
 
 
+def interpolate_solution(sol: Solution | Guess, source: Grid, target: Grid) -> Guess:
+    """A guess on ``target`` from a solution on ``source``, through the scheme's own
+    polynomials: the states through each source interval's points; with Radau the
+    algebraic variables and controls through its collocation points only (the start point's
+    values belong to the previous interval: through them a jump at a node, of a friction
+    sign or a voltage, would swing the polynomial over the whole interval), and a target
+    point on a boundary takes the left interval's values (its last collocation point).
+    Other schemes: :func:`~kamambare_ocp.transcription.interpolate_guess`.
+    """
+    if source.method != "radau":
+        return interpolate_guess(sol, source, target)
+    ts = target.t * (source.duration / target.duration)
+    b, hk, m = source.boundaries, source.lengths, source.per_interval
+    k = np.clip(np.searchsorted(b, ts, side="left") - 1, 0, source.intervals - 1)
+    s = (ts - b[k]) / hk[k]
+    out = []
+    for arr, pts in ((sol.x, np.arange(m + 1)), (sol.z, np.arange(1, m + 1)), (sol.u, None)):
+        pts = np.arange(1, m + 1) if pts is None else pts
+        res = np.zeros((arr.shape[0], target.points))
+        for kk in np.unique(k):
+            sel = k == kk
+            B = lagrange_basis(source.tau[pts], s[sel])
+            res[:, sel] = arr[:, kk * m + pts] @ B.T
+        out.append(res)
+    return Guess(*out)
+
+
+def transfer_modes(modes: np.ndarray, source: Grid, target: Grid) -> np.ndarray:
+    """Per-point modes (m, P) of a solution on ``source`` moved onto ``target`` (m, P').
+
+    A target point takes the mode of the nearest source point in time among the points of
+    the source interval it lies in (its collocation points: a mode governs the interval its
+    point belongs to; the target's first point takes the source's first mode).
+    """
+    M = np.asarray(modes)
+    tt = target.t * (source.duration / target.duration)
+    b, m = source.boundaries, source.per_interval
+    k = np.clip(np.searchsorted(b, tt, side="left") - 1, 0, source.intervals - 1)
+    cand = k[:, None] * m + np.arange(1, m + 1)[None, :]  # (P', m) the interval's points
+    near = cand[np.arange(len(tt)), np.argmin(np.abs(source.t[cand] - tt[:, None]), axis=1)]
+    out = M[:, near]
+    out[:, 0] = M[:, 0]
+    return out
+
+
 class Refinable(Protocol):
     """What :func:`refine_solve` needs of an NLP built on a mesh (a stage OCP or a thin
     wrapper of :class:`~kamambare_ocp.transcription.CollocationNLP`)."""
@@ -309,9 +359,11 @@ class RefinementResult:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: the rounds, the outcome and the final mesh (fractions)."""
+        ok = [r.error for r in self.rounds if r.success]
         return {
             "converged": self.converged,
             "reason": self.reason,
+            "error": min(ok) if ok else None,  # the kept solve's estimate
             "iterations": self.iterations,
             "solve_time_s": self.solve_time,
             "rounds": [r.as_dict() for r in self.rounds],
@@ -333,6 +385,8 @@ def refine_solve(
     first: tuple[Refinable, Solution] | None = None,
     measure: Measure = "all",
     switch_aware: bool = False,
+    carry_modes: bool = True,
+    resolve_options: dict[str, Any] | None = RESOLVE_OPTIONS,
     log: Callable[[str], None] | None = None,
     **rule: Any,
 ) -> RefinementResult:
@@ -345,15 +399,18 @@ def refine_solve(
         ``dae`` and ``solve(guess)`` (``guess`` None: its own initial guess).
     mesh, guess
         The first mesh (e.g. :func:`uniform_mesh`) and guess (None: the NLP's own).
-    tol, measure
-        Tolerance on every interval's error of ``measure`` (:func:`interval_errors`).
-    max_intervals, max_rounds
-        Bounds on the mesh size and on the number of solves.
+    tol, measure, max_intervals, max_rounds
+        Tolerance on every interval's ``measure`` (:func:`interval_errors`); bounds on the
+        mesh size and on the number of solves.
     first
         An NLP already solved on ``mesh`` and its solution: the first round (no rebuild).
-    switch_aware
+    switch_aware, carry_modes
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
-        modes, if it has that method; :func:`switch_times`).
+        modes, if it has that method; :func:`switch_times`); start the next NLP from those
+        modes (its ``set_start_modes``, :func:`transfer_modes`).
+    resolve_options
+        Solver options of the re-solves (``solve(guess, options=...)`` if it takes them):
+        the interpolated solution is close, a cold barrier start would push it away.
     rule
         Passed to :func:`refine_mesh` (default ``max_length``: the first mesh's longest
         interval, so a quiet phase is never coarser than it started).
@@ -369,25 +426,18 @@ def refine_solve(
     mesh = np.asarray(mesh, float)
     rule.setdefault("max_length", float(np.diff(mesh).max()))
     result: RefinementResult | None = None
-    upd, best = MeshUpdate(mesh, np.ones(len(mesh) - 1, dtype=int), 0), np.inf
+    upd, modes = MeshUpdate(mesh, np.ones(len(mesh) - 1, dtype=int), 0), None
     for _ in range(max_rounds):
-        nlp, sol, rec, est = _round(make_nlp, upd, guess, first, measure, max_intervals)
+        nlp, sol, rec, est = _round(
+            make_nlp, upd, guess, first, measure, max_intervals, resolve_options, modes
+        )
         first = None
         result = result or RefinementResult(sol, nlp)
-        result.rounds.append(rec)
-        result.meshes.append(nlp.grid.mesh)
-        result.estimates.append(est)
         say(
-            f"mesh round {len(result.rounds)}: N = {rec.intervals}, {sol.status}, "
+            f"mesh round {len(result.rounds) + 1}: N = {rec.intervals}, {sol.status}, "
             f"{sol.iterations} iterations, error {rec.error:.2e}, J {sol.objective:.6g}"
         )
-        if not sol.success:
-            result.reason = f"the solve on {rec.intervals} intervals failed ({sol.status})"
-            return result
-        if rec.error < best:  # the solution kept: the smallest estimate so far
-            result.solution, result.nlp, best = sol, nlp, rec.error
-        if rec.error <= tol:
-            result.converged, result.reason = True, f"estimate {rec.error:.2e} <= {tol:g}"
+        if _record(result, nlp, sol, rec, est, tol):
             return result
         g = nlp.grid
         sw = _switches(nlp, sol) if switch_aware else None
@@ -398,10 +448,36 @@ def refine_solve(
         if upd.intervals == g.intervals and np.allclose(upd.mesh, g.mesh, rtol=0, atol=1e-15):
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
-        guess = interpolate_guess(sol, g, _grid_like(g, upd.mesh))
+        g2 = _grid_like(g, upd.mesh)
+        guess, M = interpolate_solution(sol, g, g2), _point_modes(nlp, sol)
+        modes = None if M is None or not carry_modes else transfer_modes(M, g, g2)
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
     return result
+
+
+def _record(
+    result: RefinementResult,
+    nlp: Any,
+    sol: Solution,
+    rec: RefinementRound,
+    est: np.ndarray,
+    tol: float,
+) -> bool:
+    """Add a round to ``result`` (keeping the successful solve with the smallest estimate);
+    whether the loop stops here (a failed solve, or converged)."""
+    kept = [r.error for r in result.rounds if r.success]
+    result.rounds.append(rec)
+    result.meshes.append(nlp.grid.mesh)
+    result.estimates.append(est)
+    if not sol.success:
+        result.reason = f"the solve on {rec.intervals} intervals failed ({sol.status})"
+        return True
+    if not kept or rec.error < min(kept):
+        result.solution, result.nlp = sol, nlp
+    if rec.error <= tol:
+        result.converged, result.reason = True, f"estimate {rec.error:.2e} <= {tol:g}"
+    return result.converged
 
 
 def _round(
@@ -411,6 +487,8 @@ def _round(
     first: tuple[Refinable, Solution] | None,
     measure: Measure,
     max_intervals: int,
+    options: dict[str, Any] | None = None,
+    modes: np.ndarray | None = None,
 ) -> tuple[Any, Solution, RefinementRound, np.ndarray]:
     """One round: build on ``upd.mesh`` and solve from ``guess`` (or take ``first``); its
     record and per-interval estimate."""
@@ -420,8 +498,11 @@ def _round(
         build, solve = float(getattr(nlp, "build_time", 0.0)), sol.solve_time
     else:
         nlp = make_nlp(upd.mesh)
+        if modes is not None and hasattr(nlp, "set_start_modes"):
+            nlp.set_start_modes(modes)
         t1 = time.perf_counter()
-        sol = nlp.solve(guess)
+        takes = options is not None and "options" in inspect.signature(nlp.solve).parameters
+        sol = nlp.solve(guess, options=options) if takes else nlp.solve(guess)
         build, solve = t1 - t0, time.perf_counter() - t1
     ce = collocation_errors(nlp.dae, sol)
     est = interval_errors(measure, ce, nlp.dae, nlp.grid.duration / max_intervals)
@@ -440,9 +521,13 @@ def _round(
     return nlp, sol, rec, est
 
 
-def _switches(nlp: Any, sol: Solution) -> np.ndarray | None:
+def _point_modes(nlp: Any, sol: Solution) -> np.ndarray | None:
     modes = getattr(nlp, "point_modes", None)
-    M = None if modes is None else modes(sol)
+    return None if modes is None else modes(sol)
+
+
+def _switches(nlp: Any, sol: Solution) -> np.ndarray | None:
+    M = _point_modes(nlp, sol)
     return None if M is None else switch_times(sol.grid, M)
 
 
@@ -489,14 +574,17 @@ def uniform_mesh(intervals: int) -> np.ndarray:
 
 
 __all__ = [
+    "RESOLVE_OPTIONS",
     "MeshUpdate",
     "Refinable",
     "RefinementResult",
     "RefinementRound",
     "estimate_order",
+    "interpolate_solution",
     "interval_errors",
     "refine_mesh",
     "refine_solve",
     "switch_times",
+    "transfer_modes",
     "uniform_mesh",
 ]

@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import math
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -361,34 +362,66 @@ def build_checked(problem: Problem) -> tuple[Stage, float]:
     return ocp, construction
 
 
+#: ``KAMAMBARE_OCP_REFINE=0`` in the environment: no mesh refinement for any problem
+REFINE_ENV = "KAMAMBARE_OCP_REFINE"
+
+
+def mesh_tolerance(problem: Problem, ocp: Stage) -> float | None:
+    """The mesh tolerance a solve refines to: ``transcription.mesh_tolerance``, its stage's
+    ``default_mesh_tolerance`` when None (the swing: 1e-4), None when ``"off"``, when the
+    stage has no default, or when ``$KAMAMBARE_OCP_REFINE`` is ``0``."""
+    tol = problem.transcription.mesh_tolerance
+    if tol == "off" or os.environ.get(REFINE_ENV, "1").strip() == "0":
+        return None
+    if tol is None:
+        tol = getattr(ocp, "default_mesh_tolerance", None)
+    return None if tol is None else float(tol)
+
+
 def _refine_mesh(
-    problem: Problem, ocp: Stage, sol: Solution, say: Callable[[str], None]
+    problem: Problem, ocp: Stage, sol: Solution, say: Callable[[str], None], tol: float
 ) -> tuple[Stage, Solution, dict[str, Any]]:
-    """Refine the mesh from the first solve until ``transcription.mesh_tolerance`` holds
+    """Refine the mesh from the first solve until the estimate is within ``tol``
     (:func:`kamambare_ocp.mesh.refine_solve`); the final OCP, its solution and the record."""
     from .mesh import refine_solve
 
     tr = problem.transcription
+    last = [ocp]
 
     def on_mesh(mesh: np.ndarray) -> Stage:
         fractions = [float(v) for v in mesh]
-        return make_stage(
+        new = make_stage(
             problem.with_overrides(
                 horizon={"nodes": len(mesh) - 1}, transcription={"mesh": fractions}
             )
         )
+        _carry_selection(last[0], new)
+        last[0] = new
+        return new
 
     res = refine_solve(
         on_mesh,
         ocp.grid.mesh,
-        float(tr.mesh_tolerance),
+        tol,
         max_intervals=tr.max_intervals,
         measure=tr.mesh_error,
         first=(ocp, sol),
         log=say,
     )
     say(f"mesh refinement: {res.reason}, {res.solution.grid.intervals} intervals")
-    return res.nlp, res.solution, {**res.as_dict(), "tolerance": tr.mesh_tolerance}
+    return res.nlp, res.solution, {**res.as_dict(), "tolerance": tol, "measure": tr.mesh_error}
+
+
+def _carry_selection(old: Any, new: Any) -> None:
+    """The screened rows the previous mesh's solve ended with (a stage with ``selection``
+    and ``build_nlp(selection)``; they do not depend on the mesh) also in the new NLP, so
+    that its solve does not find them violated and rebuild."""
+    sel_old, sel_new = getattr(old, "selection", None), getattr(new, "selection", None)
+    if sel_old is None or sel_new is None or not hasattr(new, "build_nlp"):
+        return
+    union = tuple(sorted(set(a) | set(b)) for a, b in zip(sel_new, sel_old, strict=True))
+    if union != tuple(sel_new):
+        new.nlp = new.build_nlp(union)
 
 
 def solve_problem(
@@ -417,8 +450,9 @@ def solve_problem(
     sol = ocp.solve(guess)
     say(f"solve: {sol.status}, {sol.iterations} iterations, objective {sol.objective:.6g} J")
     refinement = None
-    if problem.transcription.mesh_tolerance is not None and sol.success:
-        ocp, sol, refinement = _refine_mesh(problem, ocp, sol, say)
+    tol = mesh_tolerance(problem, ocp)
+    if tol is not None and sol.success:
+        ocp, sol, refinement = _refine_mesh(problem, ocp, sol, say, tol)
     ms = problem.multistart
     multistart = None
     if ms.runs > 0:
@@ -441,7 +475,7 @@ def solve_problem(
         multistart=multistart,
         construction_time=construction,
     )
-    # the rounds of the mesh refinement (transcription.mesh_tolerance), None when off
+    # the rounds of the mesh refinement (mesh_tolerance(problem, ocp)), None when off
     summary["mesh_refinement"] = refinement
     try:
         summary["singularity"] = singularity_summary(summary, columns)

@@ -8,7 +8,7 @@ field by field.  Every error is an :class:`~kamambare_ocp.errors.InputError` tha
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
@@ -54,11 +54,11 @@ class Transcription(_Spec):
         description="interval boundaries as fractions of the duration, from 0 to 1, "
         "horizon.nodes + 1 of them (None: equal intervals)",
     )
-    mesh_tolerance: float | None = Field(
+    mesh_tolerance: Annotated[Number, Field(gt=0)] | Literal["off"] | None = Field(
         default=None,
-        gt=0,
-        description="refine the mesh (kamambare_ocp.mesh) until every interval's collocation "
-        "error estimate is at most this; None: no refinement",
+        description="refine the mesh (kamambare_ocp.mesh) until every interval's error "
+        "estimate (mesh_error, dimensionless) is at most this; None: the stage's default "
+        "(swing 1e-4, pushing stage off), written resolved into summary.json; 'off': none",
     )
     max_intervals: int = Field(
         default=400, ge=2, le=5000, description="bound on the refined mesh's intervals"

@@ -148,9 +148,9 @@ def check_electrical(
         g = _grid(problem, t)
         if g is None:
             raise InputError(TRAJECTORY, "the time column is not the grid of the problem")
-        L, h, tau = m.inductance, g.duration / g.intervals, g.tau
+        L, tau = m.inductance, g.tau
         rows, where = [], []
-        for k in range(g.intervals):
+        for k, h in enumerate(g.lengths):  # per interval: the grid may be nonuniform
             idx = g.interval_points(k)
             if g.method == "radau":
                 D = _diff_matrix(tau)[1:]
@@ -204,13 +204,12 @@ def check_energies(
     g = _grid(problem, t)
     if g is None:
         raise InputError(TRAJECTORY, "the time column is not the grid of the problem")
-    h = g.duration / g.intervals
     wl = interval_weights(g.tau)
     xg, wg = np.polynomial.legendre.leggauss(2 * len(g.tau) + 2)
     B = lagrange_basis(g.tau, 0.5 * (xg + 1))
     rule = {"copper": 0.0, "electrical": 0.0}
     exact = {"copper": 0.0, "electrical": 0.0}
-    for k in range(g.intervals):
+    for k, h in enumerate(g.lengths):  # per interval: the grid may be nonuniform
         idx = g.interval_points(k)
         ik, vk = i[:, idx], V[:, idx]
         rule["copper"] += h * float((R * ik**2).sum(axis=0) @ wl)

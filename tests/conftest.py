@@ -12,6 +12,10 @@ from kamambare_ocp.robot import Robot, load_robot
 # The suite builds many NLPs on a machine with an empty cache: compiling each would cost more
 # than it saves.  Only tests/test_compiled.py compiles (small functions, a temporary cache).
 os.environ["KAMAMBARE_OCP_COMPILE"] = "0"
+# Likewise the mesh refinement that a swing runs by default (transcription.mesh_tolerance):
+# the suite's small swings would each refine to the paper's tolerance.  tests/test_mesh.py
+# switches it back on where it tests it.
+os.environ["KAMAMBARE_OCP_REFINE"] = "0"
 
 #: Seed of every random sample in the reference tests (reproducible failures).
 SEED = 20110601

@@ -136,25 +136,39 @@ def test_refinement_stops_at_the_bound() -> None:
     assert res.solution.grid.intervals <= 24
 
 
-def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) -> None:
+def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path, monkeypatch) -> None:
     """``transcription.mesh_tolerance`` in a problem file: solve_problem refines, the summary
-    lists the rounds and the final (nonuniform) interval boundaries, and the saved result
-    re-simulates from its own time column (verify) with the drift of the in-process check."""
+    lists the rounds (with their iterations in total) and the final (nonuniform) interval
+    boundaries, and the saved result re-simulates from its own time column (verify) with the
+    drift of the in-process check.  A swing refines by default (1e-4), ``off`` or
+    ``$KAMAMBARE_OCP_REFINE=0`` (the suite's setting, conftest.py) switch it off."""
     from pathlib import Path
 
-    from kamambare_ocp.results import StageResult, solve_problem, verify_result
+    from kamambare_ocp.results import StageResult, mesh_tolerance, solve_problem, verify_result
     from kamambare_ocp.spec import load_problem
+    from kamambare_ocp.stages import make_stage
 
+    monkeypatch.setenv("KAMAMBARE_OCP_REFINE", "1")
     root = Path(__file__).resolve().parents[1]
     p = load_problem(root / "problems" / "leg_on_air.yaml").with_overrides(
         horizon={"nodes": 12},
         solver={"print_level": 0},
         transcription={"mesh_tolerance": 1e-2, "max_intervals": 16},
     )
-    res = solve_problem(p)
+    ocp = make_stage(p)
+    assert mesh_tolerance(p, ocp) == 1e-2
+    default = p.with_overrides(transcription={"mesh_tolerance": None})
+    assert mesh_tolerance(default, ocp) == 1e-4
+    assert mesh_tolerance(p.with_overrides(transcription={"mesh_tolerance": "off"}), ocp) is None
+    monkeypatch.setenv("KAMAMBARE_OCP_REFINE", "0")
+    assert mesh_tolerance(default, ocp) is None
+    monkeypatch.setenv("KAMAMBARE_OCP_REFINE", "1")
+    res = solve_problem(p, built=(ocp, 0.0))
     assert res.success
     mr = res.summary["mesh_refinement"]
     assert len(mr["rounds"]) >= 2 and mr["rounds"][0]["intervals"] == 12
+    assert mr["iterations"] == sum(r["iterations"] for r in mr["rounds"])
+    assert mr["tolerance"] == 1e-2 and mr["measure"] == "slow"
     tr = res.summary["transcription"]
     assert 12 < tr["intervals"] <= 16 and not tr["uniform"]
     b = np.array(tr["boundaries_s"])
@@ -162,7 +176,12 @@ def test_swing_refined_in_solve_problem_saves_and_verifies_its_mesh(tmp_path) ->
     np.testing.assert_array_equal(b, res.columns["time"][::3])  # Radau-3: nodes every 3 points
     assert res.problem.horizon.nodes == tr["intervals"]  # the problem as solved: its mesh
     res.write(tmp_path)
-    again = verify_result(tmp_path)["resimulation"]
+    report = verify_result(tmp_path)
+    # verify's recomputations use each interval's own length on the nonuniform grid
+    assert report["electrical"]["max_residual_v"] < 1e-9
+    for term in ("copper", "electrical", "objective"):
+        assert report["energies"][term]["relative_difference"] < 1e-9
+    again = report["resimulation"]
     for k in ("max_joint_drift", "max_tip_drift", "landing_error"):
         assert again[k] == pytest.approx(res.summary["verification"][k], rel=1e-6, abs=1e-12)
     assert StageResult.load(tmp_path).summary["mesh_refinement"]["rounds"] == mr["rounds"]
@@ -226,3 +245,29 @@ def test_swing_refinement_reaches_its_tolerance() -> None:
     assert ce.ode[stiff].max() > 3 * tol  # the left-out rows: O(1) at the voltage steps
     assert res.iterations == sum(r.iterations for r in res.rounds)
     assert res.as_dict()["rounds"][0]["intervals"] == 10
+
+
+def test_interpolation_and_modes_onto_a_refined_mesh() -> None:
+    """From a Radau solution the states go through each interval's points, the algebraic
+    variables and controls through its collocation points only (the start point's value,
+    which belongs to the previous interval, is ignored): a cubic state and quadratic z, u are
+    reproduced exactly on another mesh.  Modes move to the nearest point of the same
+    interval."""
+    from kamambare_ocp.mesh import interpolate_solution, transfer_modes
+
+    src = make_grid("radau", 3, 5, 2.0, np.array([0, 0.1, 0.3, 0.6, 0.8, 1.0]))
+    dst = make_grid("radau", 3, 7, 2.0)
+    cubic = 1 + src.t - 0.3 * src.t**2 + 0.1 * src.t**3
+    quad = 2 - src.t + 0.5 * src.t**2
+    z = quad[None].copy()
+    z[0, 0] = 99.0  # the first point's algebraic value enters no collocation equation
+    out = interpolate_solution(Guess(cubic[None], z, z), src, dst)
+    np.testing.assert_allclose(out.x[0], 1 + dst.t - 0.3 * dst.t**2 + 0.1 * dst.t**3, atol=1e-12)
+    np.testing.assert_allclose(out.z[0], 2 - dst.t + 0.5 * dst.t**2, atol=1e-12)
+    M = np.zeros((1, src.points), dtype=int)
+    M[0, 5:] = 1  # moving from point 5 on (t = 0.2 + ... inside interval 1)
+    M2 = transfer_modes(M, src, dst)
+    t_switch = 0.5 * (src.t[4] + src.t[5])
+    moving = dst.t > t_switch
+    assert M2[0, 0] == 0 and np.all(M2[0, moving] == 1)
+    assert np.all(M2[0, dst.t < src.t[4]] == 0)

@@ -197,6 +197,9 @@ class FrictionModes:
     use: float = 1.0
     name: str = "friction_modes"
     modes: np.ndarray | None = None
+    #: (m, P) modes to start from instead of the guess's (e.g. a previous mesh's, moved
+    #: onto this grid by :func:`kamambare_ocp.mesh.transfer_modes`)
+    initial: np.ndarray | None = None
 
     def _idx(self, ctx: SolveContext) -> tuple[np.ndarray, np.ndarray]:
         lay = ctx.layout
@@ -229,7 +232,10 @@ class FrictionModes:
         )
 
     def start(self, ctx: SolveContext, guess: Guess) -> None:
-        self.apply(ctx, self.modes_of(ctx.layout, guess))
+        M = self.initial
+        if M is None or np.shape(M) != (len(self._idx(ctx)[0]), ctx.nlp.grid.points):
+            M = self.modes_of(ctx.layout, guess)
+        self.apply(ctx, M)
 
     def reapply(self, ctx: SolveContext) -> None:
         """After a rebuild: the current modes on the new NLP's bounds."""

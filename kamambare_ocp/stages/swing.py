@@ -340,6 +340,10 @@ class SwingStage:
     """The swing stage of a :class:`Problem` with ``stage: leg_on_air``: the model, the NLP
     declared on the builder, the guess and the solve plan (from ``problem.strategy``)."""
 
+    #: ``transcription.mesh_tolerance`` when the problem leaves it None (docs/performance.md:
+    #: the replay of the paper's swing lands within 1 mm of its footholds)
+    default_mesh_tolerance = 1e-4
+
     def __init__(self, problem: Problem) -> None:
         t0 = time.perf_counter()
         self.problem = problem
@@ -411,7 +415,10 @@ class SwingStage:
         if self.friction == "coulomb":
             mi = self.model.moving_index()
             use = self.problem.margins.friction_use
-            ups.append(FrictionModes("rate", "friction_sign", None, mi, sp.widen, use))
+            start = getattr(self, "start_modes", None)
+            ups.append(
+                FrictionModes("rate", "friction_sign", None, mi, sp.widen, use, initial=start)
+            )
         return Plan(Solve(), ups, sp.max_rounds)
 
     def build_nlp(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
@@ -424,14 +431,22 @@ class SwingStage:
         bad_rows, bad_pairs = self.rows.violations(self.split(sol), self.grid)
         return sorted(set(rows) | set(bad_rows)), sorted(set(pairs) | set(bad_pairs))
 
-    def solve(self, guess: Guess | None = None, interrupted: Any = None) -> Solution:
-        """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`)."""
+    def solve(
+        self,
+        guess: Guess | None = None,
+        interrupted: Any = None,
+        options: dict[str, Any] | None = None,
+    ) -> Solution:
+        """Run :meth:`plan` from ``guess`` (default: :meth:`initial_guess`); ``options``:
+        Ipopt options of its first solve (e.g. a smaller ``mu_init`` from a close guess)."""
         g = guess if guess is not None else self.initial_guess()
         ctx = SolveContext(self.nlp, self.layout, rebuild=self._build)
         if interrupted is not None:
             ctx.interrupted = interrupted
         plan = self.plan()
-        if g.lam_x is not None:  # a warm start: the primal and dual point of a neighbouring NLP
+        if options:
+            plan = Plan(Solve(options), plan.updaters, plan.max_rounds)
+        elif g.lam_x is not None:  # a warm start: the primal and dual point of a neighbouring NLP
             plan = Plan(Solve(dict(WARM_OPTIONS)), plan.updaters, plan.max_rounds)
         sol = run_plan(ctx, plan, g)
         self.nlp = ctx.nlp
@@ -450,6 +465,11 @@ class SwingStage:
         switch_times`)."""
         M = getattr(self, "modes", None)
         return None if M is None or M.shape[1] != sol.grid.points else np.asarray(M)
+
+    def set_start_modes(self, modes: np.ndarray | None) -> None:
+        """Friction modes (3 per leg, P) the next solve starts from instead of reading them
+        off its guess (a previous mesh's, :func:`kamambare_ocp.mesh.transfer_modes`)."""
+        self.start_modes = None if modes is None else np.asarray(modes, int)
 
     def friction_law_violation(self, sol: Solution) -> float:
         """Largest deviation from Coulomb's law at the points (0 with smooth friction)."""
