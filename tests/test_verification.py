@@ -85,15 +85,15 @@ def test_voltage_tampered_by_10_percent_fails(tmp_path: Path, capsys) -> None:  
     assert rep["electrical"]["max_residual_v"] > 0.5  # 10 % of up to 11.3 V
 
 
-def test_shipped_swing_fails_visibly() -> None:
-    """Replayed open loop, the shipped swing lands 16.9 mm off and inside the wall: it must
-    fail the 1 mm tolerance and the surface check (until the mesh is refined)."""
+def test_shipped_swing_passes_on_its_refined_mesh() -> None:
+    """Replayed open loop, the shipped swing (refined mesh, transcription.mesh_tolerance) lands
+    within verify's 1 mm of its footholds and stays out of the wall (on the paper's uniform
+    N = 100 grid it landed 16.9 mm off, 6.7 mm inside the wall)."""
     rep = verify_result(SWING)
     sim = rep["resimulation"]
-    assert sim["landing_error"] == pytest.approx(0.0169, abs=5e-4)
-    assert sim["min_tip_height"] < -1e-3
-    text = " | ".join(rep["failures"])
-    assert "landing error 16.9 mm" in text and "into the surface" in text
+    assert sim["landing_error"] < 1e-3 and sim["max_tip_drift"] < 1e-3
+    assert sim["min_tip_height"] >= -1e-5
+    assert rep["passed"], rep["failures"]
     assert rep["poses"]["end_tip_error_m"] < 1e-6  # the saved motion itself lands
 
 
@@ -119,8 +119,8 @@ def test_halved_energies_fail() -> None:
     rep = verify_columns(s, res.columns, simulate=False)
     text = " | ".join(rep["failures"])
     assert "copper energy" in text and "electrical energy" in text
-    # the discretisation uncertainty is reported, and is ~1 % for the swing
-    assert 0.001 < rep["energies"]["copper"]["discretisation_uncertainty"] < 0.05
+    # the discretisation uncertainty is reported: ~0.1 % for the refined swing (1 % at N = 100)
+    assert 1e-4 < rep["energies"]["copper"]["discretisation_uncertainty"] < 0.05
 
 
 def test_checksum_binds_summary_and_trajectory(tmp_path: Path) -> None:
