@@ -118,9 +118,13 @@ def test_schedule_skips_holds_and_keeps_the_motion() -> None:
     assert frames[0].k == 0 and frames[-1].k == len(ph.time) - 1
     moving = [f for f in frames if not f.hold]
     held = [f for f in frames if f.hold]
-    # the robot moves only ~2 s of the 60 s: every moving sample is drawn, every moving second
-    # gets fps/speed frames, the 58 s hold far fewer
-    assert {f.k for f in moving} == set(np.flatnonzero(ph.moving))
+    # the robot moves only ~2 s of the 60 s: every moving sample is drawn or within one frame
+    # step of a drawn one (the refined mesh is denser than the frames in the bursts), every
+    # moving second gets fps/speed frames, the 58 s hold far fewer
+    drawn = np.array(sorted({float(ph.time[f.k]) for f in moving}))
+    t_moving = ph.time[ph.moving]
+    gap = np.abs(t_moving[:, None] - drawn[None, :]).min(axis=1)
+    assert gap.max() <= timing.speed / timing.fps
     t_move = float(np.diff(ph.time)[ph.moving[1:] | ph.moving[:-1]].sum())
     assert len(moving) >= 0.6 * t_move * timing.fps / timing.speed
     assert len(held) < 0.2 * 58.0 * timing.fps
