@@ -37,10 +37,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 from kamambare_ocp.mesh import interval_errors, refine_solve, uniform_mesh
+from kamambare_ocp.replay.swing import simulate_swing
 from kamambare_ocp.results import build_checked, solve_problem
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
-from kamambare_ocp.replay.swing import simulate_swing
 from kamambare_ocp.transcription import collocation_errors
 
 ROOT = Path(__file__).resolve().parents[1]
