@@ -187,3 +187,27 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     res = [StageResult.load(root / n) for n in ("c1_push", "c1_swing")]
     assert measure_joins(res)["max_jump"] < 1e-8
     assert math.isclose(res[0].summary["problem"]["horizon"]["duration"], s["durations_s"][0])
+
+
+def test_shipped_climb() -> None:
+    """results/climb_wall (one run of ``kamambare-ocp climb problems/climb_wall.yaml``): at
+    least 3 cycles, every phase Solve_Succeeded within its limits and re-simulated, the joins
+    continuous, the joint optimum no worse than the sequential solve; the animation's scene
+    plays its phases in the summary's order."""
+    from kamambare_ocp.results import StageResult
+    from kamambare_ocp.scene import load_scene
+
+    root = ROOT / "results" / "climb_wall"
+    s = json.loads((root / "climb_summary.json").read_text())
+    assert s["success"] and s["mode"] == "joint" and s["cycles"] >= 3
+    assert s["height_m"] == pytest.approx(1.17)
+    assert all(e["status"] == "Solve_Succeeded" for e in s["stages"])
+    assert s["joint"]["status"] == "Solve_Succeeded"
+    assert s["joins_continuous"] and s["joins"]["max_jump"] <= 1e-8
+    assert s["limits_held"] and s["every_phase_resimulated"]
+    assert s["objective_J"] <= s["sequential"]["objective_J"]
+    names = [e["name"] for e in s["stages"]]
+    res = [StageResult.load(root / n) for n in names]
+    assert measure_joins(res)["max_jump"] <= 1e-8  # from the saved trajectories themselves
+    assert sum(r.summary["objective"] for r in res) == pytest.approx(s["objective_J"], rel=1e-9)
+    assert [p.name for p in load_scene(root).phases] == names
