@@ -152,7 +152,6 @@ def section_old_new(base) -> dict:
     ocp, sol, build = uniform(base, 100)
     old = (ocp, sol, build)
     res, mr, rbuild = refined_default(base)
-    tr = base.transcription
     ref_ocp = on_mesh(base)(four_times(res.solution.grid.mesh))
     t0 = time.perf_counter()
     ref_sol = ref_ocp.solve(ref_ocp.initial_guess())
@@ -160,7 +159,7 @@ def section_old_new(base) -> dict:
     ref = ref_ocp.energies(ref_sol)["copper"]
     show(row("uniform 100 (old)", *old[:2], old[2], old[1].solve_time, old[1].iterations, ref))
     new = row(
-        f"refined {tr.mesh_error} {tr.mesh_tolerance:g} (new)",
+        f"refined {mr['measure']} {mr['tolerance']:g} (new)",
         _stage_of(base, res),
         res.solution,
         rbuild,
@@ -181,19 +180,26 @@ def _stage_of(base, res):
     return st
 
 
+def _tolerance(base) -> float:
+    """The tolerance the problem refines to (its field, else the stage's default)."""
+    tol = base.transcription.mesh_tolerance
+    return float(make_stage(base).default_mesh_tolerance if tol is None else tol)
+
+
 def section_rounds(base) -> None:
     tr = base.transcription
-    print(f"== rounds of the refinement ({tr.mesh_error}, tol {tr.mesh_tolerance:g})")
+    tol = _tolerance(base)
+    print(f"== rounds of the refinement ({tr.mesh_error}, tol {tol:g})")
     res = refine_solve(
         on_mesh(base),
         uniform_mesh(base.horizon.nodes),
-        float(tr.mesh_tolerance),
+        tol,
         max_intervals=tr.max_intervals,
         measure=tr.mesh_error,
     )
     for r in res.rounds:
         print(f"    N = {r.intervals:4d}  {r.iterations:4d} iterations  estimate {r.error:.2e}")
-    for line in observed_orders(res.meshes, res.estimates, float(tr.mesh_tolerance)):
+    for line in observed_orders(res.meshes, res.estimates, tol):
         print("    " + line)
 
 
@@ -209,7 +215,7 @@ def section_variants(base) -> None:
         res = refine_solve(
             on_mesh(base),
             uniform_mesh(base.horizon.nodes),
-            float(tr.mesh_tolerance),
+            _tolerance(base),
             max_intervals=tr.max_intervals,
             **kw,
         )
