@@ -27,6 +27,7 @@ from .errors import InputError
 from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
 from .measures import singularity_summary
 from .ocp.strategies import warm
+from .replay import replay
 from .results import (
     FAILED_SUFFIX,
     StageResult,
@@ -37,7 +38,7 @@ from .results import (
     verify_result,
 )
 from .spec import Problem
-from .stages import make_stage, replay
+from .stages import make_stage
 from .transcription import Guess, Solution
 
 CLIMB_SUMMARY = "climb_summary.json"
