@@ -11,9 +11,9 @@ A thin shell over the Python API.  Exit codes, the same for every command:
 * 4  verification failed (``verify``: the re-simulated gripper/platform or joints drift
      beyond tolerance, land off target or go into the surface, the re-simulation stopped before
      the end, a claim of the summary -- poses, currents, energies, checksum -- does not hold, or
-     the result is damaged; ``execute``: a closed-loop run stopped early); ``solve`` re-simulates
-     a converged result and writes one whose joints drift beyond its ``--tolerance`` (rad) to
-     ``<out>/<name>.unverified`` (never over a good result)
+     the result is damaged; ``execute``: a closed-loop run stopped early); ``solve`` verifies
+     a converged result as ``verify`` does (``--tolerance`` m, ``--joint-tolerance`` rad) and
+     writes one that fails to ``<out>/<name>.unverified`` (never over a good result)
 * 130  interrupted (SIGINT or SIGTERM): nothing is written, a previous result stays as it was
 * 1  an internal error: one line, "please report", and the path of a log with the traceback
 """
@@ -58,7 +58,8 @@ EPILOG = """exit codes:
   3 solver failure (status in words; a good result is never overwritten)
   4 verification failed (drift or landing error above the tolerance, penetration of the
     surface, the re-simulation stopped early, a claim of the summary not met, or a damaged
-    result); solve writes a result whose joints drift beyond --tolerance to <out>/<name>.unverified
+    result); solve verifies as verify does and writes a result that fails to
+    <out>/<name>.unverified
   130 interrupted (SIGINT, SIGTERM): nothing written, a previous result untouched"""
 FMT = argparse.RawDescriptionHelpFormatter
 
@@ -191,7 +192,7 @@ def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) ->
     from .results import save_result, solve_problem
 
     log = _logger(args)
-    tolerance = None if args.no_verify else args.tolerance
+    tolerance = _tolerances(args)
     render = _stage_render(args)
     with name_lock(prepare_out(out), problem.name):
         if args.workers is not None or args.scheduler is not None:
@@ -261,7 +262,10 @@ def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
         verdict = ""
         if acc:
             ok = "passed" if acc["accepted"] else "FAILED"
-            verdict = f"; {ok} (tolerance {acc['tolerance_rad']:.3g} rad)"
+            tol = acc["tolerances"]
+            verdict = (
+                f"; {ok} (tolerance {tol['position_m'] * 1e3:.3g} mm, {tol['joint_rad']:.3g} rad)"
+            )
         lines.append(f"verification   {format_report(s['verification'])}{verdict}")
     elif s.get("success"):
         lines.append("verification   skipped (--no-verify)")
@@ -283,7 +287,7 @@ def cmd_cycle(args: argparse.Namespace) -> int:
         args.out,
         overrides=ov or None,
         force=args.force,
-        tolerance=None if args.no_verify else args.tolerance,
+        tolerance=_tolerances(args),
         log=_logger(args),
         render=_render(),
     )
@@ -314,13 +318,11 @@ def cmd_verify(args: argparse.Namespace) -> int:
     """Verify a saved result (re-simulation, poses, electrical equation, energies, checksum)."""
     from .climb import is_climb
     from .results import jsonable, verify_result
-    from .verification import Tolerances
 
     if is_climb(args.results):
         return cmd_verify_climb(args)
 
-    tol = Tolerances(position_m=args.tolerance, joint_rad=args.joint_tolerance)
-    report = verify_result(args.results, tol)
+    report = verify_result(args.results, _tolerances(args))
     interrupts.check("the verification")  # CVODES may have swallowed it
     print(json.dumps(jsonable(report), indent=2))  # non-finite figures as strings
     if report["failures"]:
@@ -373,12 +375,7 @@ def _stage_options(s: argparse.ArgumentParser, what: str) -> None:
         help=f"extra solves from perturbed guesses (0 .. {MAX_MULTISTART_RUNS})",
     )
     s.add_argument("--force", action="store_true", help="replace an existing result")
-    s.add_argument(
-        "--tolerance",
-        type=_finite(0.0),
-        default=0.05,
-        help="acceptance: max joint drift of the re-simulation, rad (default 0.05, as verify)",
-    )
+    _tolerance_options(s, "acceptance (as verify): ")
     s.add_argument(
         "--no-verify",
         action="store_true",
@@ -388,6 +385,38 @@ def _stage_options(s: argparse.ArgumentParser, what: str) -> None:
         "--animate", action="store_true", help="also write animation.gif and animation.html"
     )
     s.add_argument("--quiet", action="store_true", help="no solver progress")
+
+
+def _tolerance_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--tolerance``, ``--surface-tolerance`` (m) and ``--joint-tolerance`` (rad): verify's
+    tolerances, also the acceptance of solve, cycle and sweep."""
+    p.add_argument(
+        "--tolerance",
+        type=_finite(0.0, strict=True),
+        default=1e-3,
+        help=f"{what}gripper/platform drift and landing error allowed, m (> 0, default 0.001)",
+    )
+    p.add_argument(
+        "--joint-tolerance",
+        type=_finite(0.0, strict=True),
+        default=1e-2,
+        help=f"{what}joint drift allowed, rad (> 0, default 0.01)",
+    )
+    p.add_argument(
+        "--surface-tolerance",
+        type=_finite(0.0, strict=True),
+        default=1e-5,
+        help=f"{what}depth into the surface allowed, m (> 0, default 1e-05)",
+    )
+
+
+def _tolerances(args: argparse.Namespace) -> Any:
+    """The acceptance of ``solve``/``cycle`` (a :class:`Tolerances`), None with --no-verify."""
+    from .verification import tolerances_from
+
+    if getattr(args, "no_verify", False):
+        return None
+    return tolerances_from(args)
 
 
 def _command(sub: Any, name: str, help: str) -> argparse.ArgumentParser:  # noqa: A002
@@ -423,9 +452,7 @@ def _add_sweep(sub: Any) -> None:
     start.add_argument("--warm", action="store_true", help="seed points from solved neighbours")
     start.add_argument("--cold", action="store_true", help="every point from its default guess")
     sw.add_argument("--plots", action="store_true", help="figures in every point's directory")
-    sw.add_argument(
-        "--tolerance", type=_finite(0.0), default=0.05, help="max joint drift of a point, rad"
-    )
+    _tolerance_options(sw, "acceptance of every point (as verify): ")
     sw.add_argument("--no-verify", action="store_true", help="no re-simulation of the points")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
@@ -436,18 +463,7 @@ def _add_checks(sub: Any) -> None:
         sub, "verify", "check a saved result (re-simulation, poses, currents, energies, checksum)"
     )
     v.add_argument("results", help="a results directory, e.g. results/leg_on_air")
-    v.add_argument(
-        "--tolerance",
-        type=_finite(0.0, strict=True),
-        default=1e-3,
-        help="gripper/platform drift and landing error allowed, m (> 0, default 0.001)",
-    )
-    v.add_argument(
-        "--joint-tolerance",
-        type=_finite(0.0, strict=True),
-        default=1e-2,
-        help="joint drift allowed, rad (> 0, default 0.01)",
-    )
+    _tolerance_options(v, "")
     v.set_defaults(func=cmd_verify)
     x = _command(
         sub, "execute", "closed-loop execution of a saved result (per-joint tracking controllers)"

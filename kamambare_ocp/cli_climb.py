@@ -82,9 +82,9 @@ def cmd_verify_climb(args: argparse.Namespace) -> int:
     """``verify`` of a climb directory: every phase verified as ``verify`` does a stage."""
     from .climb import verify_climb
     from .results import jsonable
-    from .verification import Tolerances
+    from .verification import tolerances_from
 
-    tol = Tolerances(position_m=args.tolerance, joint_rad=args.joint_tolerance)
+    tol = tolerances_from(args)
     report = verify_climb(args.results, tol)
     print(json.dumps(jsonable(report), indent=2))
     bad = [f"{name}: {'; '.join(r['failures'])}" for name, r in report.items() if r["failures"]]

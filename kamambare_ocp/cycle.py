@@ -26,6 +26,7 @@ from .errors import InputError
 from .robot import format_validation_error
 from .spec import Problem, load_problem, read_yaml
 from .strict import Name
+from .verification import Tolerances
 
 JOIN_TOL = 1e-6  # m, rad
 SUMMARY_NAME = "cycle_summary.json"
@@ -133,7 +134,7 @@ def run_cycle(
     *,
     overrides: dict[str, Any] | None = None,
     force: bool = False,
-    tolerance: float | None = None,
+    tolerance: Tolerances | None = None,
     log: Callable[[str], None] | None = None,
     render: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
@@ -141,8 +142,8 @@ def run_cycle(
 
     Everything is checked before the first solve: the files, the joins, every stage's NLP and
     limits, the output root, and that no result (nor ``cycle_summary.json``) would be replaced
-    without ``force``.  ``tolerance`` (rad): the acceptance of ``solve`` for every stage (None:
-    not verified).  ``render`` adds each stage's figures
+    without ``force``.  ``tolerance``: the acceptance of ``solve`` for every stage, ``verify``'s
+    checks at those tolerances (None: not verified).  ``render`` adds each stage's figures
     (:func:`kamambare_ocp.results.save_result`).  The cycle stops at the first stage that fails
     or fails the verification.
     """

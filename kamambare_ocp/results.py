@@ -16,7 +16,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,14 @@ from .robot import robot_from_dict
 from .spec import Problem, problem_from_dict
 from .stages import make_stage
 from .transcription import Guess, Solution, collocation_errors
-from .verification import CHECKSUM_KEY, Tolerances, file_checksum, flat_report, verify_columns
+from .verification import (
+    CHECKSUM_KEY,
+    Tolerances,
+    failures,
+    file_checksum,
+    flat_report,
+    verify_columns,
+)
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -487,28 +494,17 @@ def solve_problem(
 #: Suffixes of the directories that never replace a good result.
 FAILED_SUFFIX = ".failed"
 UNVERIFIED_SUFFIX = ".unverified"
-#: Default acceptance of ``solve`` and ``verify``: largest joint drift of the re-simulation, rad.
-DEFAULT_TOLERANCE = 0.05
 
 
-def acceptance_failures(report: dict[str, Any], tolerance: float) -> list[str]:
+def acceptance_failures(report: dict[str, Any], tol: Tolerances | None = None) -> list[str]:
     """Why a result fails ``solve``'s acceptance; [] if it passes.
 
-    ``report`` is :func:`verify_result`'s (its re-simulation under ``"resimulation"``) or a
-    re-simulation report itself: the re-simulation reached the end of the stage and the
-    largest joint drift is finite and at most ``tolerance`` (rad).  ``verify`` itself applies
-    every check of :func:`kamambare_ocp.verification.failures` (``report["failures"]``).
+    ``report`` is :func:`verify_result`'s.  The acceptance is ``verify``'s own
+    (:func:`kamambare_ocp.verification.failures`) at ``tol`` (default :class:`Tolerances`():
+    1 mm at the gripper/platform, 10 mrad at the joints), so a result ``solve`` writes as
+    ``<name>`` is one ``kamambare-ocp verify`` passes at the same tolerances.
     """
-    sim = report.get("resimulation") or report
-    out = []
-    if sim.get("failed_at") is not None:
-        out.append(
-            f"the re-simulation stopped at t = {float(sim['failed_at']):.3g} s (integrator failure)"
-        )
-    drift = float(sim.get("max_joint_drift", math.nan))
-    if not drift <= tolerance:
-        out.append(f"max joint drift {drift:.3g} rad exceeds the tolerance {tolerance:.3g} rad")
-    return out
+    return failures(report, tol or Tolerances())
 
 
 def result_directory(result: StageResult, out: Path) -> Path:
@@ -521,15 +517,15 @@ def result_directory(result: StageResult, out: Path) -> Path:
     return atomic.inside(out, name)
 
 
-def _accept(result: StageResult, directory: Path, tolerance: float) -> None:
+def _accept(result: StageResult, directory: Path, tol: Tolerances) -> None:
     """Re-simulate the written result as ``verify`` does and record the verdict in it."""
-    report = verify_result(directory)
+    report = verify_result(directory, tol)
     interrupts.check("the verification")
-    reasons = acceptance_failures(report, tolerance)
+    reasons = acceptance_failures(report, tol)
     result.summary["verification"] = flat_report(report)
     result.summary["acceptance"] = {
         "accepted": not reasons,
-        "tolerance_rad": tolerance,
+        "tolerances": asdict(tol),
         "reasons": reasons,
     }
     result.write_summary(directory)
@@ -541,16 +537,17 @@ def save_result(
     *,
     force: bool = False,
     render: Callable[[StageResult, Path], Any] | None = None,
-    tolerance: float | None = None,
+    tolerance: Tolerances | None = None,
     log: Callable[[str], None] | None = None,
 ) -> Path:
     """Write a result under ``out_dir/<name>`` and swap it into place in one step.
 
     The files go into a temporary sibling first (:mod:`kamambare_ocp.atomic`), under the lock
     of the name; ``render(result, directory)`` (e.g. :func:`kamambare_ocp.plots.render_result`)
-    adds the figures.  With ``tolerance`` (rad) a converged result is first re-simulated from the
-    written files exactly as ``kamambare-ocp verify`` does (:func:`acceptance_failures`); a
-    result that fails goes to ``<name>.unverified`` with ``summary["acceptance"]`` saying why.
+    adds the figures.  With ``tolerance`` a converged result is first verified from the written
+    files exactly as ``kamambare-ocp verify`` does at those tolerances
+    (:func:`acceptance_failures`); a result that fails goes to ``<name>.unverified`` with
+    ``summary["acceptance"]`` saying why.
     A failed solve goes to ``<name>.failed``.  Neither ever replaces a good result; a good
     result removes a stale ``<name>.failed`` / ``<name>.unverified``.  An interrupt
     (:mod:`kamambare_ocp.interrupts`) before the swap leaves everything as it was.
@@ -598,7 +595,6 @@ def verify_result(directory: str | Path, tol: Tolerances | None = None) -> dict[
 
 
 __all__ = [
-    "DEFAULT_TOLERANCE",
     "StageResult",
     "acceptance_failures",
     "build_checked",

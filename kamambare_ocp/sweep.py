@@ -41,10 +41,14 @@ from . import atomic
 from .errors import InputError
 from .ocp import strategies
 from .ocp.strategies import MultiStart
-from .results import DEFAULT_TOLERANCE, SUMMARY, StageResult, save_result, solve_problem
+from .results import SUMMARY, StageResult, save_result, solve_problem
 from .spec import Problem
 from .sweep_spec import SweepPoint, load_sweep, points_from_overrides
 from .transcription import Grid, Guess, interpolate_guess
+from .verification import Tolerances, tolerances_from
+
+#: ``solve``'s acceptance of every point (``verify``'s defaults: 1 mm, 10 mrad).
+DEFAULT_TOLERANCES = Tolerances()
 
 if TYPE_CHECKING:  # pragma: no cover
     from distributed import Client
@@ -154,7 +158,7 @@ def solve_point(
     seed_from: str | None = None,
     plots: bool = False,
     sweep: str = "sweep",
-    tolerance: float | None = DEFAULT_TOLERANCE,
+    tolerance: Tolerances | None = DEFAULT_TOLERANCES,
 ) -> PointOutcome:
     """Solve one point and render its result directory (runs on a worker; never raises)."""
     t0 = time.perf_counter()
@@ -210,7 +214,7 @@ def solve_point(
 
 
 def _render(
-    result: StageResult, plots: bool, tolerance: float | None
+    result: StageResult, plots: bool, tolerance: Tolerances | None
 ) -> tuple[dict[str, bytes], str]:
     """The result directory's files, written by :func:`save_result` into a scratch folder (with
     ``tolerance`` re-simulated and accepted or not, as a single solve: ``<id>.unverified``)."""
@@ -488,7 +492,7 @@ def run_points(
     resume: bool = False,
     plots: bool = False,
     progress: bool = False,
-    tolerance: float | None = DEFAULT_TOLERANCE,
+    tolerance: Tolerances | None = DEFAULT_TOLERANCES,
 ) -> SweepRun:
     """Solve validated points on ``client``; write each under ``out_dir/points/`` if given.
 
@@ -590,7 +594,7 @@ def run_sweep(
     plots: bool = False,
     progress: bool = False,
     workers: int | None = None,
-    tolerance: float | None = DEFAULT_TOLERANCE,
+    tolerance: Tolerances | None = DEFAULT_TOLERANCES,
 ) -> Any:
     """Solve ``base_problem`` with each ``{dotted field: value}`` of ``overrides_list``.
 
@@ -662,7 +666,7 @@ def run_sweep_file(
     plots: bool = False,
     progress: bool = True,
     warm_start: bool | None = None,
-    tolerance: float | None = DEFAULT_TOLERANCE,
+    tolerance: Tolerances | None = DEFAULT_TOLERANCES,
 ) -> tuple[SweepRun, list[Path]]:
     """Run a sweep file (``kamambare-ocp sweep``): validate, solve, write; returns the run."""
     spec, _base, points = load_sweep(path)
@@ -793,7 +797,7 @@ def cli_sweep(args: Any) -> int:
         plots=args.plots,
         progress=not args.quiet,
         warm_start=True if args.warm else False if args.cold else None,
-        tolerance=None if args.no_verify else args.tolerance,
+        tolerance=None if args.no_verify else tolerances_from(args),
     )
     n = len(run.table)
     print(

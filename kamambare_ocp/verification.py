@@ -336,6 +336,16 @@ def resimulate(problem: Problem, robot: Robot, columns: dict[str, np.ndarray]) -
     return {k: v for k, v in out.items() if not isinstance(v, np.ndarray)}
 
 
+def tolerances_from(args: Any) -> Tolerances:
+    """The :class:`Tolerances` of a command line (``--tolerance``, ``--joint-tolerance``,
+    ``--surface-tolerance``; the other fields at their defaults)."""
+    return Tolerances(
+        position_m=args.tolerance,
+        joint_rad=args.joint_tolerance,
+        surface_m=args.surface_tolerance,
+    )
+
+
 # ------------------------------------------------------------------------------ acceptance
 def failures(report: dict[str, Any], tol: Tolerances) -> list[str]:
     """Every reason the report fails, in words (empty: verified)."""

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from acceptance import LOOSE
 
 from kamambare_ocp.cli import main
 from kamambare_ocp.errors import (
@@ -156,10 +157,7 @@ def _small(tmp_path: Path, **changes) -> Path:  # noqa: ANN003
 def solved(tmp_path_factory) -> Path:  # noqa: ANN001
     tmp = tmp_path_factory.mktemp("cli")
     prob = _small(tmp)
-    assert (
-        main(["solve", str(prob), "--out", str(tmp / "res"), "--quiet", "--tolerance", "10"])
-        == EXIT_OK
-    )
+    assert main(["solve", str(prob), "--out", str(tmp / "res"), "--quiet", *LOOSE]) == EXIT_OK
     return tmp
 
 
@@ -232,13 +230,12 @@ def test_failed_solve_never_overwrites(solved: Path, capsys) -> None:  # noqa: A
 
 
 def test_verify_command(solved: Path, capsys) -> None:  # noqa: ANN001
-    loose = ["--tolerance", "10", "--joint-tolerance", "10"]
+    loose = LOOSE
     code, out, err = _run(["verify", str(solved / "res" / "leg_on_air"), *loose], capsys)
     rep = json.loads(out)
     assert rep["resimulation"]["max_joint_drift"] >= 0.0
     assert rep["resimulation"]["landing_error"] >= 0.0
-    # with 10 m and 10 rad only a penetration of the surface can fail the small solve
-    assert code == EXIT_OK or "into the surface" in err, err
+    assert code == EXIT_OK, err
     tight = ["--tolerance", "1e-9"]
     code, _, err = _run(["verify", str(solved / "res" / "leg_on_air"), *tight], capsys)
     assert code == 4 and "drift" in err and len(err.strip().splitlines()) == 1

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+from acceptance import LOOSE
 
 from kamambare_ocp import atomic
 from kamambare_ocp.cli import main
@@ -30,6 +31,7 @@ from kamambare_ocp.errors import (
     EXIT_VERIFY_FAILED,
 )
 from kamambare_ocp.results import StageResult, acceptance_failures, save_result, verify_result
+from kamambare_ocp.verification import Tolerances
 
 ROOT = Path(__file__).resolve().parents[1]
 LEG = ROOT / "problems" / "leg_on_air.yaml"
@@ -67,7 +69,7 @@ def good(tmp_path_factory) -> Path:  # noqa: ANN001
     """A complete, accepted result at N = 40 (results root ``good/``)."""
     out = tmp_path_factory.mktemp("robust") / "good"
     argv = ["solve", str(LEG), "--nodes", "40", "--out", str(out), "--quiet", "--no-plots"]
-    assert main([*argv, "--tolerance", "1"]) == EXIT_OK
+    assert main([*argv, *LOOSE]) == EXIT_OK
     return out
 
 
@@ -87,7 +89,7 @@ def test_signal_during_ipopt_stops_everything(good: Path, tmp_path: Path, sig) -
     before = _digest(out / NAME)
     argv = ["solve", str(LEG), "--nodes", "40", "--out", str(out), "--force", "--no-plots"]
     proc = subprocess.Popen(
-        _cli(*argv, "--tolerance", "1"),
+        _cli(*argv, *LOOSE),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -134,7 +136,7 @@ def test_swallowed_interrupt_never_saves(good: Path, tmp_path: Path, monkeypatch
 
     monkeypatch.setattr(results, "verify_result", swallowing)
     argv = ["solve", str(LEG), "--nodes", "10", "--out", str(out), "--force", "--no-plots"]
-    code, _, err = _run([*argv, "--quiet", "--tolerance", "10"], capsys)
+    code, _, err = _run([*argv, "--quiet", *LOOSE], capsys)
     assert code == EXIT_INTERRUPTED and "interrupted" in err
     assert _digest(out / NAME) == before and _leftovers(out) == []
     # the same during `verify` (before: exit 1 with a traceback)
@@ -151,7 +153,7 @@ def test_two_force_solves_of_one_name(good: Path, tmp_path: Path) -> None:
     argv = ["solve", str(LEG), "--nodes", "20", "--out", str(out), "--force", "--quiet"]
     procs = [
         subprocess.Popen(
-            _cli(*argv, "--no-plots", "--tolerance", "10"),
+            _cli(*argv, "--no-plots", *LOOSE),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -168,7 +170,8 @@ def test_two_force_solves_of_one_name(good: Path, tmp_path: Path) -> None:
             assert "another kamambare-ocp process" in err and len(err.strip().splitlines()) == 1
     loaded = StageResult.load(out / NAME)
     assert loaded.summary["transcription"]["intervals"] == 20
-    assert acceptance_failures(verify_result(out / NAME), 10.0) == []
+    loose = Tolerances(position_m=10.0, joint_rad=10.0, surface_m=10.0)
+    assert acceptance_failures(verify_result(out / NAME, loose), loose) == []
     assert _leftovers(out) == []
 
 
@@ -222,21 +225,25 @@ def test_good_result_removes_a_stale_failed_one(good: Path, tmp_path: Path) -> N
 
 # ------------------------------------------------------------------ unverified solves
 def test_solve_applies_the_verification(good: Path, tmp_path: Path, capsys) -> None:  # noqa: ANN001
-    """Defect 7: a solve whose re-simulation drifts beyond the tolerance exits 4 (before: 0)
-    and is kept as ``<name>.unverified``, never over the good result; ``--no-verify`` skips."""
+    """Defect 7: a solve that ``verify`` would fail exits 4 (before: 0) and is kept as
+    ``<name>.unverified``, never over the good result; ``--no-verify`` skips.  The acceptance
+    is verify's own, at its defaults (1 mm, 10 mrad, 10 µm into the surface)."""
     out = _copy(good, tmp_path)
     before = _digest(out / NAME)
     argv = ["solve", str(LEG), "--nodes", "6", "--out", str(out), "--quiet", "--no-plots"]
     code, stdout, err = _run([*argv, "--force"], capsys)
     assert code == EXIT_VERIFY_FAILED
-    assert "verification failed: max joint drift" in err and len(err.strip().splitlines()) == 1
-    assert "FAILED (tolerance 0.05 rad)" in stdout
+    assert "verification failed: landing error" in err and len(err.strip().splitlines()) == 1
+    assert "FAILED (tolerance 1 mm, 0.01 rad)" in stdout
     assert _digest(out / NAME) == before
     s = json.loads((out / f"{NAME}.unverified" / "summary.json").read_text())
-    assert s["acceptance"]["accepted"] is False and s["acceptance"]["tolerance_rad"] == 0.05
-    # `verify` agrees with `solve`
-    code, _, _ = _run(["verify", str(out / f"{NAME}.unverified")], capsys)
+    acc = s["acceptance"]
+    assert acc["accepted"] is False and acc["tolerances"]["position_m"] == 1e-3
+    assert acc["tolerances"]["joint_rad"] == 1e-2 and acc["tolerances"]["surface_m"] == 1e-5
+    # `verify` agrees with `solve`, reason by reason
+    code, _, err = _run(["verify", str(out / f"{NAME}.unverified")], capsys)
     assert code == EXIT_VERIFY_FAILED
+    assert err.strip() == "kamambare-ocp: error: verification failed: " + "; ".join(acc["reasons"])
     code, stdout, _ = _run([*argv, "--force", "--no-verify"], capsys)
     assert code == EXIT_OK and "skipped (--no-verify)" in stdout
     assert json.loads((out / NAME / "summary.json").read_text())["verification"] is None

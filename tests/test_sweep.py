@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from acceptance import LOOSE
 
 from kamambare_ocp.cli import main
 from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOLVER_FAILED, InputError
-from kamambare_ocp.results import StageResult, solve_problem
+from kamambare_ocp.results import StageResult, solve_problem, verify_result
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.sweep_spec import (
     SweepSpec,
@@ -27,6 +28,7 @@ from kamambare_ocp.sweep_spec import (
     problem_key,
 )
 from kamambare_ocp.sweep_table import SweepTable
+from kamambare_ocp.verification import Tolerances, failures
 
 ROOT = Path(__file__).resolve().parents[1]
 LEG = ROOT / "problems" / "leg_on_air.yaml"
@@ -216,11 +218,13 @@ def test_sweep_matches_one_by_one(client, tmp_path: Path) -> None:  # noqa: ANN0
         cur = max(np.abs(res.columns[c]).max() for c in res.columns if c.endswith("_current"))
         assert row["peak_current_A"] == pytest.approx(cur, rel=1e-12)
         assert res.summary["sweep_point"]["key"] == row["key"]
-        # the acceptance of a single solve: re-simulated from the files, 0.05 rad
+        # the acceptance of a single solve: verify's checks on the files, at its defaults
         drift = res.summary["verification"]["max_joint_drift"]
         assert row["verify_max_joint_drift"] == drift
-        assert row["accepted"] is (drift <= 0.05)
-        assert row["point"].endswith(".unverified") is (drift > 0.05)
+        reasons = failures(verify_result(tmp_path / "cold" / "points" / row["point"]), Tolerances())
+        assert res.summary["acceptance"]["reasons"] == reasons
+        assert row["accepted"] is (not reasons)
+        assert row["point"].endswith(".unverified") is bool(reasons)
     back = SweepTable.read_csv(tmp_path / "cold" / "sweep.csv")
     assert back.fields == cold.fields and back.columns == cold.columns
     np.testing.assert_allclose(back.column("objective_J"), cold.column("objective_J"), rtol=1e-15)
@@ -255,7 +259,7 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     cmd = [sys.executable, "-m", "kamambare_ocp.cli", "sweep", str(sweep), "--out", str(out)]
     addr = client.scheduler.address
     proc = subprocess.Popen(
-        [*cmd, "--scheduler", addr, "--tolerance", "10", "--quiet"],
+        [*cmd, "--scheduler", addr, *LOOSE, "--quiet"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -285,8 +289,7 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
             "--resume",
             "--scheduler",
             addr,
-            "--tolerance",
-            "10",
+            *LOOSE,
             "--quiet",
         ]
     )
@@ -320,8 +323,7 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
                 "--resume",
                 "--scheduler",
                 addr,
-                "--tolerance",
-                "10",
+                *LOOSE,
                 "--quiet",
             ]
         )
@@ -341,8 +343,7 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
                 "--resume",
                 "--scheduler",
                 addr,
-                "--tolerance",
-                "10",
+                *LOOSE,
                 "--quiet",
             ]
         )
