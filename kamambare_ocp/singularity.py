@@ -730,49 +730,77 @@ def closed_chain_singularity_measures(
     for l in legs_t:
         A = np.asarray(footholds[l], dtype=float)
         As.append(np.broadcast_to(A, (N, 3)) if A.ndim == 1 else A)
-    L1 = robot.L["L1"]
-    n = len(legs_t)
     out: dict[str, np.ndarray] = {}
     for fname, R_ref in EULER_FRAMES.items():
         res = _map_eval(f, *qs, *As, np.broadcast_to(R_ref, (N, 3, 3)))
-        (_, Jq, Jxp1, Jx2, Jxc7, Jxc6, ang, dist, _, Jfull, perr, rerr, _) = res
-        th = ang[:, 1, 0]
-        out[f"theta_P_{fname}"] = th
-        out[f"det_Jx2_{fname}"] = np.linalg.det(Jx2)
-        if n == 2:
-            out[f"det_Jx_paper_{fname}"] = np.linalg.det(Jxp1 @ Jx2)
-        else:
-            out[f"det_Jx_paper_{fname}"] = np.full(N, np.nan)
-        detc = np.linalg.det(Jxc6)
-        out[f"det_Jx_corrected_{fname}"] = detc
-        S = np.diag([1.0, 1.0, 1.0, L1, L1, L1])
-        Jxc7s = Jxc7 @ S
-        Jxc7s[:, 6, :] *= L1
-        out[f"Jx_corrected_sigma_min_{fname}"] = svd_measures(Jxc7s)["sigma_min"]
         if fname == "surface":
-            for i, l in enumerate(legs_t):
-                blk = Jq[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3]
-                out[f"det_Jq_leg{l}"] = np.linalg.det(blk)
-                out[f"det_Jq_leg{l}_closed_form"] = det_jq_closed_form(robot, qs[i])
-                Jl = Jfull[:, :, 4 * i : 4 * i + 4].copy()
-                Jl[:, :3, :] *= L1
-                out[f"sigma_min_leg{l}_full"] = svd_measures(Jl)["sigma_min"]
-            # actuators locked: the platform can only turn about each passive hip axis; it moves
-            # iff those screws are dependent (a real type-II singularity)
-            xi = np.stack([Jfull[:, :, 4 * i] for i in range(n)], axis=2)
-            xi[:, :3, :] *= L1
-            out["sigma_min_locked_actuators"] = svd_measures(xi)["sigma_min"]
-            out["det_Jq"] = np.prod([out[f"det_Jq_leg{l}"] for l in legs_t], axis=0)
-            sv = svd_measures(Jq)
-            out["Jq_cond"] = sv["cond"]
-            out["Jq_sigma_min"] = sv["sigma_min"]
-            out["sigma_min_Jxp1"] = np.linalg.svd(Jxp1, compute_uv=False)[:, -1]
-            out["closure_position"] = perr[:, :, 0].max(axis=1)
-            out["closure_rotation"] = rerr[:, :, 0].max(axis=1)
-            out["hip_distance"] = dist[:, 0, 0]
-        wq = np.abs(out["det_Jq"]) / jq_det_scale(robot) ** n
+            out.update(_inverse_kinematics_measures(robot, legs_t, qs, res))
+        detc = _direct_kinematics_measures(robot, fname, res, len(legs_t), out)
+        wq = np.abs(out["det_Jq"]) / jq_det_scale(robot) ** len(legs_t)
         wx = np.abs(detc) / out["hip_distance"] ** 2
         out[f"combined_{fname}"] = np.maximum(wq, wx)
+    return out
+
+
+def _direct_kinematics_measures(
+    robot: Robot,
+    fname: str,
+    res: Sequence[np.ndarray],
+    n_legs: int,
+    out: dict[str, np.ndarray],
+) -> np.ndarray:
+    """Eq. 54's measures in the Euler frame ``fname`` into ``out``; returns det(J_x corrected).
+
+    ``res``: the outputs of :func:`closed_chain_function` mapped over the N points;
+    ``n_legs`` clinging legs (the paper's det(J_xp1 J_x2) is square for two only).
+    """
+    (_, _, Jxp1, Jx2, Jxc7, Jxc6, ang, _, _, _, _, _, _) = res
+    N = ang.shape[0]
+    L1 = robot.L["L1"]
+    out[f"theta_P_{fname}"] = ang[:, 1, 0]
+    out[f"det_Jx2_{fname}"] = np.linalg.det(Jx2)
+    if n_legs == 2:
+        out[f"det_Jx_paper_{fname}"] = np.linalg.det(Jxp1 @ Jx2)
+    else:
+        out[f"det_Jx_paper_{fname}"] = np.full(N, np.nan)
+    detc = np.linalg.det(Jxc6)
+    out[f"det_Jx_corrected_{fname}"] = detc
+    S = np.diag([1.0, 1.0, 1.0, L1, L1, L1])
+    Jxc7s = Jxc7 @ S
+    Jxc7s[:, 6, :] *= L1
+    out[f"Jx_corrected_sigma_min_{fname}"] = svd_measures(Jxc7s)["sigma_min"]
+    return detc
+
+
+def _inverse_kinematics_measures(
+    robot: Robot, legs: tuple[int, ...], qs: Sequence[np.ndarray], res: Sequence[np.ndarray]
+) -> dict[str, np.ndarray]:
+    """Eqs. 49-53's measures (frame independent), the locked-actuator measure and the closure
+    residuals; ``res`` as in :func:`_direct_kinematics_measures` (surface frame)."""
+    (_, Jq, Jxp1, _, _, _, _, dist, _, Jfull, perr, rerr, _) = res
+    L1 = robot.L["L1"]
+    n = len(legs)
+    out: dict[str, np.ndarray] = {}
+    for i, l in enumerate(legs):
+        blk = Jq[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3]
+        out[f"det_Jq_leg{l}"] = np.linalg.det(blk)
+        out[f"det_Jq_leg{l}_closed_form"] = det_jq_closed_form(robot, qs[i])
+        Jl = Jfull[:, :, 4 * i : 4 * i + 4].copy()
+        Jl[:, :3, :] *= L1
+        out[f"sigma_min_leg{l}_full"] = svd_measures(Jl)["sigma_min"]
+    # actuators locked: the platform can only turn about each passive hip axis; it moves iff
+    # those screws are dependent (a real type-II singularity)
+    xi = np.stack([Jfull[:, :, 4 * i] for i in range(n)], axis=2)
+    xi[:, :3, :] *= L1
+    out["sigma_min_locked_actuators"] = svd_measures(xi)["sigma_min"]
+    out["det_Jq"] = np.prod([out[f"det_Jq_leg{l}"] for l in legs], axis=0)
+    sv = svd_measures(Jq)
+    out["Jq_cond"] = sv["cond"]
+    out["Jq_sigma_min"] = sv["sigma_min"]
+    out["sigma_min_Jxp1"] = np.linalg.svd(Jxp1, compute_uv=False)[:, -1]
+    out["closure_position"] = perr[:, :, 0].max(axis=1)
+    out["closure_rotation"] = rerr[:, :, 0].max(axis=1)
+    out["hip_distance"] = dist[:, 0, 0]
     return out
 
 

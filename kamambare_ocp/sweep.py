@@ -501,8 +501,6 @@ def run_points(
     seeded from its nearest solved neighbour (:func:`next_point`); without it every point is
     submitted at once, cold.  Returns the table (rows in point order) and the counts.
     """
-    from distributed import as_completed
-
     from .sweep_table import SweepTable, sort_rows
 
     t0 = time.perf_counter()
@@ -511,54 +509,29 @@ def run_points(
         points_dir.mkdir(parents=True, exist_ok=True)
     rows, seeds = _resumed(points, points_dir if resume else None)
     resumed = len(rows)
-    by_index = {p.index: p for p in points}
-    coords = np.zeros((max(by_index, default=-1) + 1, len(points[0].values) if points else 0))
-    coords[[p.index for p in points]] = coordinates(points)
-    todo = [p.index for p in points if p.index not in rows]
-    running: dict[Any, int] = {}
-    queue = as_completed()
+    job = _Dispatch(client, points, seeds, warm_start, (plots, sweep, tolerance))
+    job.todo = [p.index for p in points if p.index not in rows]
     bar = _progress(len(points), progress)
     bar.update(resumed)
     failed = sum(1 for r in rows.values() if not r["success"])
     try:
-        while todo or running:
-            slots = _threads(client) if warm_start else len(todo) + len(running)
-            while todo and len(running) < slots:
-                seeded = [i for i in seeds if warm_start]
-                i, src = next_point(todo, coords, seeded, list(running.values()))
-                todo.remove(i)
-                fut = client.submit(
-                    solve_point,
-                    by_index[i],
-                    seeds.get(src) if src is not None else None,
-                    by_index[src].point_id if src is not None else None,
-                    plots,
-                    sweep,
-                    tolerance,
-                    pure=False,
-                )
-                running[fut] = i
-                queue.add(fut)
-            fut = next(queue)
-            i = running.pop(fut)
-            outcome = _collect(fut, by_index[i])
+        while job.todo or job.running:
+            job.fill()
+            point, outcome = job.take()
             written = _write_point(points_dir, outcome) if points_dir is not None else None
-            rows[i] = _row(
-                by_index[i],
+            rows[point.index] = _row(
+                point,
                 outcome.summary,
                 status=outcome.status,
                 source="solved",
                 directory=written.name if written is not None else outcome.directory,
                 error=outcome.error,
             )
-            if outcome.seed is not None:
-                seeds[i] = outcome.seed
             failed += not outcome.success
             bar.update(1)
-            bar.set_postfix_str(f"failed {failed}, running {len(running)}")
+            bar.set_postfix_str(f"failed {failed}, running {len(job.running)}")
     except BaseException:
-        for f in running:
-            f.cancel()
+        job.cancel()
         raise
     finally:
         bar.close()
@@ -571,6 +544,66 @@ def run_points(
         _threads(client),
         warm_start,
     )
+
+
+class _Dispatch:
+    """The points in flight on a Dask client: which to submit next and with which seed.
+
+    With ``warm_start`` at most one point per worker thread runs and each new point is seeded
+    from its nearest solved neighbour (:func:`next_point`); otherwise every point is submitted
+    at once, cold.  ``options``: ``(plots, sweep, tolerance)`` of :func:`solve_point`.
+    """
+
+    def __init__(
+        self,
+        client: Client,
+        points: list[SweepPoint],
+        seeds: dict[int, Seed],
+        warm_start: bool,
+        options: tuple[bool, str, Tolerances | None],
+    ) -> None:
+        from distributed import as_completed
+
+        self.client, self.seeds, self.warm_start, self.options = client, seeds, warm_start, options
+        self.by_index = {p.index: p for p in points}
+        width = len(points[0].values) if points else 0
+        self.coords = np.zeros((max(self.by_index, default=-1) + 1, width))
+        self.coords[[p.index for p in points]] = coordinates(points)
+        self.todo: list[int] = []
+        self.running: dict[Any, int] = {}
+        self.queue = as_completed()
+
+    def fill(self) -> None:
+        """Submit points until every slot (one per worker thread when warm) is busy."""
+        slots = _threads(self.client) if self.warm_start else len(self.todo) + len(self.running)
+        while self.todo and len(self.running) < slots:
+            seeded = list(self.seeds) if self.warm_start else []
+            i, src = next_point(self.todo, self.coords, seeded, list(self.running.values()))
+            self.todo.remove(i)
+            fut = self.client.submit(
+                solve_point,
+                self.by_index[i],
+                self.seeds.get(src) if src is not None else None,
+                self.by_index[src].point_id if src is not None else None,
+                *self.options,
+                pure=False,
+            )
+            self.running[fut] = i
+            self.queue.add(fut)
+
+    def take(self) -> tuple[SweepPoint, PointOutcome]:
+        """The next finished point and its outcome (its seed kept for its neighbours)."""
+        fut = next(self.queue)
+        point = self.by_index[self.running.pop(fut)]
+        outcome = _collect(fut, point)
+        if outcome.seed is not None:
+            self.seeds[point.index] = outcome.seed
+        return point, outcome
+
+    def cancel(self) -> None:
+        """Cancel every point still in flight."""
+        for f in self.running:
+            f.cancel()
 
 
 @contextlib.contextmanager
