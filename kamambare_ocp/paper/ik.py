@@ -46,6 +46,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -1171,87 +1172,21 @@ def numerical_ik(
         The residual stays above ``tol`` from every start point.
     """
     geo, kin = _cached(robot, leg)
-    fns = _residual_fns(kin)
     if chain not in ("air", "clinging"):
         raise InputError("chain", "must be 'air' or 'clinging'")
     if limits not in ("enforce", "prefer", "ignore"):
         raise InputError("limits", "must be 'enforce', 'prefer' or 'ignore'")
     tgt = np.asarray(target, dtype=float)
     w = float(orientation_weight)
-    seeds: list[np.ndarray] = []
     is_pose = tgt.shape == (4, 4)
-    if chain == "clinging":
-        if not is_pose:
-            raise InputError("target", "a clinging target is the platform pose T_O_P (4x4)")
-        if p_A is None:
-            raise InputError("p_A", "required for chain='clinging'")
-        T = _homog(tgt, "target")
-        pA = _vec3(p_A, "p_A")
-        tvec = np.concatenate([T[:3, 3], T[:3, :3].reshape(-1, order="F")])
-
-        def fun(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r, J = fns.clinging(q, tvec, w, pA, yaw_A)
-            return np.array(r, dtype=float).ravel(), np.array(J, dtype=float)
-
-        if q0 is None:
-            try:
-                seeds += [s.q for s in leg_ik_clinging_all(robot, leg, T, pA, yaw_A)]
-            except UnreachableError:
-                pass
-            seeds += [s.q for s in platform_ik_all(robot, leg, T, pA, yaw_A, strict=False)]
-    elif is_pose:
-        T = _homog(tgt, "target")
-        tvec = np.concatenate([T[:3, 3], T[:3, :3].reshape(-1, order="F")])
-
-        def fun(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r, J = fns.air_pose(q, tvec, w)
-            return np.array(r, dtype=float).ravel(), np.array(J, dtype=float)
-
-        if q0 is None:
-            try:
-                seeds += [s.q for s in leg_ik_air_all(robot, leg, T[:3, 3])]
-            except UnreachableError:
-                pass
-    else:
-        tpos = _vec3(tgt, "target")
-
-        def fun(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r, J = fns.air_pos(q, tpos)
-            return np.array(r, dtype=float).ravel(), np.array(J, dtype=float)
-
-        if q0 is None:
-            try:
-                seeds += [s.q for s in leg_ik_air_all(robot, leg, tpos)]
-            except UnreachableError:
-                pass
-
-    if q0 is not None:
-        arr = np.asarray(q0, dtype=float)
-        seeds = [arr] if arr.ndim == 1 else list(arr)
-        for s in seeds:
-            if s.shape != (4,) or not np.all(np.isfinite(s)):
-                raise InputError("q0", "each start point must be 4 finite angles (rad)")
-    else:
-        mid = geo.limits.mean(axis=1)
-        seeds += [np.zeros(4), mid]
-        rng = np.random.default_rng(12345)
-        for _ in range(6):
-            seeds.append(rng.uniform(geo.limits[:, 0], geo.limits[:, 1]))
-    if not is_pose and phi is not None:
-        seeds = [np.array([s[0], s[1], s[2], phi]) for s in seeds]
-
+    fns = _residual_fns(kin)
+    fun, closed = _ik_residual(robot, leg, fns, tgt, chain, p_A, yaw_A, w, seeded=q0 is None)
+    seeds = _ik_start_points(geo, q0, closed, None if is_pose else phi)
     lo, hi = geo.limits[:, 0], geo.limits[:, 1]
     periodic = (hi - lo) >= 2.0 * math.pi - _LIMIT_EPS
 
-    def errors(r: np.ndarray) -> tuple[float, float]:
-        pe = float(np.linalg.norm(r[:3]))
-        if r.shape[0] == 3:
-            return pe, 0.0
-        f = np.linalg.norm(r[3:]) / max(w, 1e-300) / (2.0 * math.sqrt(2.0))
-        return pe, 2.0 * math.asin(min(1.0, f))
-
     def stop(r: np.ndarray) -> bool:
-        pe, re = errors(r)
+        pe, re = _ik_errors(r, w)
         return pe <= 0.1 * tol and re <= 0.1 * tol
 
     passes = {"enforce": (True,), "prefer": (True, False), "ignore": (False,)}[limits]
@@ -1262,7 +1197,7 @@ def numerical_ik(
             if not is_pose and phi is not None:
                 q = q.copy()
                 q[3] = float(wrap_angle(phi))
-            pe, re = errors(r)
+            pe, re = _ik_errors(r, w)
             res = NumericalIKResult(
                 q=q,
                 residual=float(np.linalg.norm(r)),
@@ -1286,6 +1221,99 @@ def numerical_ik(
             f"rotation error {math.degrees(best.rotation_error):.3g} deg)",
         )
     return best
+
+
+_Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _ik_residual(
+    robot: Robot,
+    leg: int,
+    fns: Any,
+    tgt: np.ndarray,
+    chain: str,
+    p_A: Sequence[float] | np.ndarray | None,
+    yaw_A: float,
+    w: float,
+    *,
+    seeded: bool,
+) -> tuple[_Residual, list[np.ndarray]]:
+    """The residual ``q -> (r, dr/dq)`` of :func:`numerical_ik`'s target and, if ``seeded``,
+    the closed-form solutions that seed it (none where no closed form reaches the target)."""
+    seeds: list[np.ndarray] = []
+
+    def closed_forms(solve: Callable[[], Sequence[Any]]) -> None:
+        if not seeded:
+            return
+        try:
+            seeds.extend(s.q for s in solve())
+        except UnreachableError:
+            pass
+
+    if chain == "clinging":
+        if tgt.shape != (4, 4):
+            raise InputError("target", "a clinging target is the platform pose T_O_P (4x4)")
+        if p_A is None:
+            raise InputError("p_A", "required for chain='clinging'")
+        T = _homog(tgt, "target")
+        pA = _vec3(p_A, "p_A")
+        tvec = np.concatenate([T[:3, 3], T[:3, :3].reshape(-1, order="F")])
+        closed_forms(lambda: leg_ik_clinging_all(robot, leg, T, pA, yaw_A))
+        if seeded:
+            seeds += [s.q for s in platform_ik_all(robot, leg, T, pA, yaw_A, strict=False)]
+        return _as_numpy(lambda q: fns.clinging(q, tvec, w, pA, yaw_A)), seeds
+    if tgt.shape == (4, 4):
+        T = _homog(tgt, "target")
+        tvec = np.concatenate([T[:3, 3], T[:3, :3].reshape(-1, order="F")])
+        closed_forms(lambda: leg_ik_air_all(robot, leg, T[:3, 3]))
+        return _as_numpy(lambda q: fns.air_pose(q, tvec, w)), seeds
+    tpos = _vec3(tgt, "target")
+    closed_forms(lambda: leg_ik_air_all(robot, leg, tpos))
+    return _as_numpy(lambda q: fns.air_pos(q, tpos)), seeds
+
+
+def _as_numpy(f: Callable[[np.ndarray], Any]) -> _Residual:
+    """``f``'s CasADi outputs ``(r, J)`` as a flat residual and a matrix."""
+
+    def fun(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r, J = f(q)
+        return np.array(r, dtype=float).ravel(), np.array(J, dtype=float)
+
+    return fun
+
+
+def _ik_start_points(
+    geo: Any,
+    q0: np.ndarray | Sequence[np.ndarray] | None,
+    closed: list[np.ndarray],
+    phi: float | None,
+) -> list[np.ndarray]:
+    """Start points of :func:`numerical_ik`: ``q0`` (validated), or the closed-form solutions,
+    zero, the middle of the joint ranges and six fixed pseudo-random points; ``theta4 = phi``
+    when given (a position target)."""
+    if q0 is not None:
+        arr = np.asarray(q0, dtype=float)
+        seeds = [arr] if arr.ndim == 1 else list(arr)
+        for s in seeds:
+            if s.shape != (4,) or not np.all(np.isfinite(s)):
+                raise InputError("q0", "each start point must be 4 finite angles (rad)")
+    else:
+        seeds = [*closed, np.zeros(4), geo.limits.mean(axis=1)]
+        rng = np.random.default_rng(12345)
+        for _ in range(6):
+            seeds.append(rng.uniform(geo.limits[:, 0], geo.limits[:, 1]))
+    if phi is not None:
+        seeds = [np.array([s[0], s[1], s[2], phi]) for s in seeds]
+    return seeds
+
+
+def _ik_errors(r: np.ndarray, w: float) -> tuple[float, float]:
+    """Position error (m) and rotation angle (rad) of a residual (rotation scaled by ``w``)."""
+    pe = float(np.linalg.norm(r[:3]))
+    if r.shape[0] == 3:
+        return pe, 0.0
+    f = np.linalg.norm(r[3:]) / max(w, 1e-300) / (2.0 * math.sqrt(2.0))
+    return pe, 2.0 * math.asin(min(1.0, f))
 
 
 def _better(a: NumericalIKResult, b: NumericalIKResult) -> bool:
