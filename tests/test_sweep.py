@@ -280,20 +280,9 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     # without --resume an earlier run is never overwritten
     assert main(["sweep", str(sweep), "--out", str(out), "--quiet"]) == EXIT_BAD_INPUT
     assert "--resume" in capsys.readouterr().err
-    code = main(
-        [
-            "sweep",
-            str(sweep),
-            "--out",
-            str(out),
-            "--resume",
-            "--scheduler",
-            addr,
-            *LOOSE,
-            "--quiet",
-        ]
-    )
-    assert code == EXIT_OK
+    resume = ["sweep", str(sweep), "--out", str(out), "--resume", "--scheduler", addr, "--quiet"]
+    resume += LOOSE
+    assert main(resume) == EXIT_OK
     after = _complete_dirs(points)
     # nothing left by the killed writer: no .tmp-/.old- directories (a point's .lock file stays)
     leftovers = [d for d in points.iterdir() if d.name.startswith(".") and d.suffix != ".lock"]
@@ -313,42 +302,12 @@ def test_resume_after_kill(client, tmp_path: Path, capsys) -> None:  # noqa: ANN
     for r in seeded:
         assert abs(index[r["warm_start_from"]] - r["index"]) == 1
     # a second resume computes nothing
-    assert (
-        main(
-            [
-                "sweep",
-                str(sweep),
-                "--out",
-                str(out),
-                "--resume",
-                "--scheduler",
-                addr,
-                *LOOSE,
-                "--quiet",
-            ]
-        )
-        == EXIT_OK
-    )
+    assert main(resume) == EXIT_OK
     assert "(0 solved, 4 resumed)" in capsys.readouterr().out
     assert _complete_dirs(points) == after
     # a point added in front: one solve; the others keep their files under their new index
     _sweep_file(tmp_path, [250.0, *RATIOS], name="killed", warm_start=True)
-    assert (
-        main(
-            [
-                "sweep",
-                str(sweep),
-                "--out",
-                str(out),
-                "--resume",
-                "--scheduler",
-                addr,
-                *LOOSE,
-                "--quiet",
-            ]
-        )
-        == EXIT_OK
-    )
+    assert main(resume) == EXIT_OK
     assert "(1 solved, 4 resumed)" in capsys.readouterr().out
     moved = _complete_dirs(points)
     assert len(moved) == 5
