@@ -144,17 +144,21 @@ def with_sign_width(problems: list[Problem], width: float, compile_nlp: bool) ->
     ]
 
 
-def _joint_nlp(plan: ClimbPlan, problems: list[Problem]) -> tuple[JointClimbNLP, float]:
-    """The joint NLP of ``problems`` (its phase stages built too) and its build time (s)."""
+def _joint_nlp(
+    plan: ClimbPlan, problems: list[Problem], grip: frozenset[int] = frozenset()
+) -> tuple[JointClimbNLP, float]:
+    """The joint NLP of ``problems`` (its phase stages built too; the holding grippers' rows
+    in the phases ``grip``) and its build time (s)."""
     t0 = time.perf_counter()
     stages = [make_stage(pr) for pr in problems]
-    nlp = JointClimbNLP(stages, [ph.bounds for ph in plan.phases], plan.total_time)
+    nlp = JointClimbNLP(stages, [ph.bounds for ph in plan.phases], plan.total_time, grip)
     return nlp, time.perf_counter() - t0
 
 
 def _round(width: float, nlp: JointClimbNLP, sol: Solution, build: float) -> dict[str, Any]:
     return {
         "sign_width": width,
+        "grip_rows": sorted(nlp.grip),
         "status": sol.status,
         "success": sol.success,
         "iterations": sol.iterations,
@@ -165,21 +169,23 @@ def _round(width: float, nlp: JointClimbNLP, sol: Solution, build: float) -> dic
     }
 
 
-def solve_joint(
+def _width_continuation(
     plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
-) -> dict[str, Any]:
-    """The joint NLP from the sequential solution, through the continuation in the friction
+) -> tuple[Solution, JointClimbNLP, list[dict[str, Any]]]:
+    """The joint NLP from the sequential solution through the continuation in the friction
     sign's width (``climb.joint``: each step warm-started from the one before; a failed step
-    falls back to the sequential guess); returns its solution, the NLP, its phase results
-    (on the optimal durations), its rounds and timings."""
+    falls back to the sequential guess): the last solution, its NLP and the rounds.  The
+    swings whose sequential solve needed the holding grippers' rows (:func:`needs_grip_rows`)
+    have them in the joint NLP from the start (their guess lies on the envelope)."""
     js = plan.spec.joint
     own = problems[0].resolved_robot().friction.sign_width
     steps = [w for w in js.sign_widths if w > own] + [own]
+    grip = frozenset(k for k, r in enumerate(seq) if needs_grip_rows(r.summary))
     rounds: list[dict[str, Any]] = []
     prev: Solution | None = None
     for w in steps:
         prs = problems if w == own else with_sign_width(problems, w, js.compile_steps)
-        nlp, build = _joint_nlp(plan, prs)
+        nlp, build = _joint_nlp(plan, prs, grip)
         say(f"joint NLP of {len(prs)} phases, friction sign width {w:g} rad/s, built in "
             f"{build:.1f} s ({nlp.grid.points} points, {nlp.layout.nw * nlp.grid.points} "
             "variables)")  # fmt: skip
@@ -193,6 +199,71 @@ def solve_joint(
         say(f"joint solve (width {w:g}): {sol.status}, {sol.iterations} iterations, "
             f"{sol.objective:.6g} J, {sol.solve_time:.1f} s")  # fmt: skip
         prev = sol if sol.success else None
+    return sol, nlp, rounds
+
+
+def needs_grip_rows(summary: dict[str, Any]) -> bool:
+    """Whether a phase's solve added the holding grippers' rows (a swing's
+    :func:`~kamambare_ocp.stages.swing_grip.swing_grip_pass`: rounds ``grip_rows/...``)."""
+    rounds = summary.get("solver_rounds") or []
+    return any(str(r.get("strategy", "")).startswith("grip_rows/") for r in rounds)
+
+
+def grip_overuse(nlp: JointClimbNLP, sol: Solution, problems: list[Problem]) -> list[int]:
+    """The swing phases (indices) of a joint solution whose holding grippers leave their
+    envelope and that have no envelope rows yet: the check of the stand-alone swing
+    (:func:`~kamambare_ocp.stages.swing_grip.swing_grip_pass`: the largest use over
+    ``1 / safety_factor``), on each phase's own stage at its optimal duration."""
+    out = []
+    for k, (pr, T) in enumerate(zip(problems, nlp.durations(sol), strict=True)):
+        if pr.stage != "leg_on_air" or k in nlp.grip:
+            continue
+        stage = make_stage(pr.with_overrides(horizon={"duration": T}))
+        hr = stage.holding
+        if hr is None or not hr.grip.enforce:
+            continue
+        cols = stage.columns(phase_solution(nlp, sol, k, stage))
+        worst = max(float(v.max()) for c, v in cols.items() if c.endswith("_grip_use"))
+        if worst > (1 + 1e-6) / hr.grip.safety_factor:
+            out.append(k)
+    return out
+
+
+def _grip_pass(
+    plan: ClimbPlan,
+    problems: list[Problem],
+    nlp: JointClimbNLP,
+    sol: Solution,
+    rounds: list[dict[str, Any]],
+    say: Log,
+) -> tuple[Solution, JointClimbNLP]:
+    """A joint optimum whose swings leave the holding grippers' envelope
+    (:func:`grip_overuse`) is solved again with those phases' envelope rows, from its primal
+    point (another row set: no duals), until no phase leaves it; a failed re-solve is the
+    result (the climb falls back to the sequential solve)."""
+    own = problems[0].resolved_robot().friction.sign_width
+    while sol.success:
+        over = grip_overuse(nlp, sol, problems)
+        if not over:
+            break
+        nlp, build = _joint_nlp(plan, problems, nlp.grip | set(over))
+        say("joint solve leaves the holding grippers' envelope in "
+            f"{', '.join(problems[k].name for k in over)}: again with their rows")  # fmt: skip
+        sol = nlp.solve(Guess(sol.x, sol.z, sol.u))
+        rounds.append(_round(own, nlp, sol, build))
+        say(f"joint solve (grip rows): {sol.status}, {sol.iterations} iterations, "
+            f"{sol.objective:.6g} J, {sol.solve_time:.1f} s")  # fmt: skip
+    return sol, nlp
+
+
+def solve_joint(
+    plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
+) -> dict[str, Any]:
+    """The joint NLP from the sequential solution (:func:`_width_continuation`), within the
+    holding grippers' envelope (:func:`_grip_pass`); returns its solution, the NLP, its phase
+    results (on the optimal durations), its rounds and timings."""
+    sol, nlp, rounds = _width_continuation(plan, problems, seq, say)
+    sol, nlp = _grip_pass(plan, problems, nlp, sol, rounds, say)
     out: dict[str, Any] = {
         "solution": sol,
         "nlp": nlp,
@@ -485,7 +556,9 @@ __all__ = [
     "ClimbSpec",
     "JOIN_TOL",
     "finish_phase",
+    "grip_overuse",
     "is_climb",
+    "needs_grip_rows",
     "measure_joins",
     "phase_configurations",
     "run_climb",

@@ -67,12 +67,21 @@ class JointClimbNLP:
         ``(least, largest)`` duration of every phase, s.
     total_time
         Sum of the durations, s.
+    grip
+        Phases (indices) whose swing declares the holding grippers' envelope rows
+        (:func:`~kamambare_ocp.stages.swing_grip.declare_holding_grip_rows`, as the stand-alone
+        swing's :func:`~kamambare_ocp.stages.swing_grip.swing_grip_pass` adds them).
     """
 
     def __init__(
-        self, stages: list[Any], bounds: list[tuple[float, float]], total_time: float
+        self,
+        stages: list[Any],
+        bounds: list[tuple[float, float]],
+        total_time: float,
+        grip: frozenset[int] = frozenset(),
     ) -> None:
         t0 = time.perf_counter()
+        self.grip = frozenset(grip)
         self.phases = [
             JointPhase(k, st, bd) for k, (st, bd) in enumerate(zip(stages, bounds, strict=True))
         ]
@@ -120,7 +129,7 @@ class JointClimbNLP:
                 model = SwingModel(md.setup, md.full, md.friction, s=s)
                 rows = SwingRows(model)
                 cost = cost + declare_swing_into(
-                    b, model, rows, rows.everything(), st.bounds, P, T, Tn
+                    b, model, rows, rows.everything(), st.bounds, P, T, Tn, ph.k in self.grip
                 )
         b.initial("total_time", sum(durations) - self.total_time, scale=self.total_time)
         b.objective(cost)

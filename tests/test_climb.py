@@ -115,6 +115,33 @@ def test_push_split_where_no_chart_covers(plan2) -> None:
     assert plan2.phases[3].duration + plan2.phases[4].duration == pytest.approx(40.0)
 
 
+def test_lift_lands_on_its_planned_pose(plan2) -> None:
+    """A lift ends in the pose it rides in next (its target_angles, 5 cm above the next
+    foothold), so the replay's landing error is measured there: zero for a motion that ends in
+    that pose (the planned joint angles), the lift height against the foothold itself."""
+    from kamambare_ocp.replay.swing import swing_tips, tip_report
+
+    lift = plan2.phases[2]
+    assert lift.kind == "lift"
+    pr = lift.problem
+    rb = pr.resolved_robot()
+    legs = [sw.leg for sw in pr.leg_on_air.swing]
+    q = np.column_stack(
+        [
+            np.concatenate([getattr(lift, w)[k] for k in legs])
+            for w in ("start_angles", "end_angles")
+        ]
+    )
+    rep = tip_report(rb, pr, np.array([0.0, 1.0]), q, q)
+    assert rep["landing_error"] < 1e-12
+    tips = swing_tips(rb, pr, q[:, -1:])
+    heights = [float(tips[k][2, 0]) for k in legs]
+    assert heights == pytest.approx([0.05] * 2, abs=1e-9)  # the stride's lift above the surface
+    for sw in pr.leg_on_air.swing:  # against the foothold: the lift height
+        off = np.linalg.norm(tips[sw.leg][:, 0] - np.r_[sw.target, 0.0])
+        assert off == pytest.approx(0.05, abs=1e-9)
+
+
 def _write(tmp_path: Path, **changes) -> Path:
     data = yaml.safe_load(CLIMB.read_text())
     data.update(cycles=1)
@@ -187,6 +214,55 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     res = [StageResult.load(root / n) for n in ("c1_push", "c1_swing")]
     assert measure_joins(res)["max_jump"] < 1e-8
     assert math.isclose(res[0].summary["problem"]["horizon"]["duration"], s["durations_s"][0])
+
+
+def test_joint_keeps_the_holding_grippers_in_their_envelope() -> None:
+    """One cycle at N = 5: the joint optimum of the file's robot, checked against the swing
+    with its peel moment limited to 1 % above what its holding grippers need with the legs at
+    rest at either end, leaves that envelope on the way (the check of swing_grip_pass), so the
+    joint NLP is solved again with the swing's envelope rows; its optimum then keeps every
+    holding gripper within the limit at every point, as the stand-alone swing does."""
+    from kamambare_ocp.climb import (
+        _grip_pass,
+        _width_continuation,
+        grip_overuse,
+        phase_solution,
+        solve_sequential,
+    )
+    from kamambare_ocp.climb_spec import JointSolve
+    from kamambare_ocp.gait import sequential_phases
+    from kamambare_ocp.grip import envelope_use
+    from kamambare_ocp.robot import Grip
+    from kamambare_ocp.stages import make_stage
+    from kamambare_ocp.stages.swing_grip import swing_base_wrench_values
+
+    spec = load_climb(CLIMB).with_cycles(1)
+    spec = spec.model_copy(update={"nodes": 5, "joint": JointSolve(sign_widths=())})
+    plan = plan_climb(spec)
+    problems = sequential_phases(plan)
+    seq, _ = solve_sequential(problems, lambda _m: None)
+    sol, nlp, rounds = _width_continuation(plan, problems, seq, lambda _m: None)
+    assert sol.success and rounds[0]["grip_rows"] == []  # no swing needed them
+    k = [pr.stage for pr in problems].index("leg_on_air")
+    st = make_stage(problems[k])
+    hr, need = st.holding, 0.0
+    for attr in ("q_start", "q_target"):
+        q = np.concatenate([getattr(lm, attr) for lm in st.setup.legs])[:, None]
+        z = np.zeros_like(q)
+        for w in hr.wrenches(swing_base_wrench_values(hr, st.model, q, z, z)).values():
+            need = max(need, float(envelope_use(Grip(), w)["peel"][0]))
+    tight = list(problems)
+    grip = {"peel_moment": 1.01 * 50.0 * need, "safety_factor": 1.0}
+    tight[k] = problems[k].with_overrides(robot={"grip": grip})
+    assert grip_overuse(nlp, sol, tight) == [k]
+    sol, nlp = _grip_pass(plan, tight, nlp, sol, rounds, lambda _m: None)
+    assert sol.success and rounds[-1]["grip_rows"] == [k] and nlp.grip == {k}
+    assert grip_overuse(nlp, sol, tight) == []
+    T = nlp.durations(sol)[k]
+    swing = make_stage(tight[k].with_overrides(horizon={"duration": T}))
+    cols = swing.columns(phase_solution(nlp, sol, k, swing))
+    for leg in hr.legs:
+        assert cols[f"leg{leg}_grip_peel"].max() <= 1 + 1e-6
 
 
 def test_shipped_climb() -> None:

@@ -186,6 +186,21 @@ def swing_tips(robot, problem, q: np.ndarray) -> dict[int, np.ndarray]:  # noqa:
     return out
 
 
+def _targets(robot, problem) -> list[np.ndarray]:  # noqa: ANN001
+    """Where each swinging leg's tip must end (3,), m in {O}: its foothold on the surface, or
+    the tip of its ``target_angles`` when the problem gives them (a lift, gait.py)."""
+    out = []
+    for sw in problem.leg_on_air.swing:
+        if sw.target_angles is None:
+            out.append(np.array([*sw.target, 0.0]))
+            continue
+        q = np.zeros((4 * len(problem.leg_on_air.swing), 1))
+        k = [s.leg for s in problem.leg_on_air.swing].index(sw.leg)
+        q[4 * k : 4 * k + 4, 0] = sw.target_angles
+        out.append(swing_tips(robot, problem, q)[sw.leg][:, 0])
+    return out
+
+
 def tip_report(  # noqa: ANN001
     robot, problem, t: np.ndarray, q_sim: np.ndarray, q_saved: np.ndarray
 ) -> dict[str, object]:
@@ -195,16 +210,16 @@ def tip_report(  # noqa: ANN001
     the swinging legs.
     Returns (metres, Euclidean distances in {O}): ``max_tip_drift`` (largest distance of a
     simulated tip from its saved position over the stage), ``final_tip_drift`` (at the end),
-    ``landing_error`` (largest distance of a simulated tip at the end from its problem's target
-    foothold) and ``landing_error_by_leg``, ``min_tip_height`` (lowest simulated tip above the
-    surface z = 0, negative: inside the surface) and ``min_tip_height_time`` (s).
+    ``landing_error`` (largest distance of a simulated tip at the end from its problem's target:
+    the foothold, or the tip of ``target_angles`` when given, a lift) and
+    ``landing_error_by_leg``, ``min_tip_height`` (lowest simulated tip above the surface z = 0,
+    negative: inside the surface) and ``min_tip_height_time`` (s).
     """
     sim = swing_tips(robot, problem, q_sim)
     saved = swing_tips(robot, problem, q_saved)
     drift = np.max([np.linalg.norm(sim[leg] - saved[leg], axis=0) for leg in sim], axis=0)
     landing = {}
-    for sw in problem.leg_on_air.swing:
-        target = np.array([*sw.target, 0.0])
+    for sw, target in zip(problem.leg_on_air.swing, _targets(robot, problem), strict=True):
         landing[sw.leg] = float(np.linalg.norm(sim[sw.leg][:, -1] - target))
     z = np.min([sim[leg][2] for leg in sim], axis=0)
     return {

@@ -275,7 +275,7 @@ def declare_swing_into(
     b.residual(P + "dynamics", model.dyn_res)
     rows.declare(b, *selection, prefix=prefix)
     if grip:
-        declare_holding_grip_rows(model, b)  # the holding grippers' envelope (swing_grip)
+        declare_holding_grip_rows(model, b, P)  # the holding grippers' envelope (swing_grip)
     _swing_boundary(model, b, prefix)
     return T(objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4))
 

@@ -118,9 +118,10 @@ class HoldingReactions:
         return np.vstack([R @ wg[:3], R @ wg[3:]])
 
 
-def declare_holding_grip_rows(model: Any, b: Any) -> HoldingReactions | None:
+def declare_holding_grip_rows(model: Any, b: Any, prefix: str = "") -> HoldingReactions | None:
     """The holding grippers' envelope rows on a swing builder (``robot.grip.enforce``): one
-    path block ``leg<l>_grip`` per holding leg.  Returns the map (None without holding legs)."""
+    path block ``<prefix>leg<l>_grip`` per holding leg.  Returns the map (None without holding
+    legs)."""
     st = model.setup
     if not st.clinging_q:
         return None
@@ -129,7 +130,7 @@ def declare_holding_grip_rows(model: Any, b: Any) -> HoldingReactions | None:
         W_s = hr.swing_base_wrench(model, model.q4, model.qd4, model.qdd4)
         for leg, wg in hr.wrenches(W_s).items():
             rows, lb, ub, sc = envelope_rows(hr.grip, wg)
-            b.path(f"leg{leg}_grip", rows, lb, ub, sc)
+            b.path(f"{prefix}leg{leg}_grip", rows, lb, ub, sc)
     return hr
 
 
