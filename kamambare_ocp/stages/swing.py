@@ -75,8 +75,12 @@ QDD_SCALE = 0.01
 I_SCALE = 1.0
 V_SCALE = 5.0
 COST_SCALE = 10.0  # J
-#: Ipopt options of the first solve of the swing (over the problem's solver settings)
-SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
+#: MUMPS ordering of the swing's KKT systems: approximate minimum degree without the weighted
+#: matching (MUMPS's automatic choice, AMF after a matching, redoes an analysis that grows like
+#: N^2 in every warm-started round; docs/performance.md)
+MUMPS_OPTIONS: dict[str, Any] = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0}
+#: Ipopt options of every solve of the swing (over the problem's solver settings)
+SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone", **MUMPS_OPTIONS}
 
 
 @dataclass
