@@ -35,10 +35,8 @@ from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = {
-    "old": {"mu_strategy": "monotone"},
-    "new": dict(swing.SOLVE_OPTIONS),
-}
+#: the swing's MUMPS options per variant (old: none, MUMPS's automatic choice)
+VARIANTS = {"old": {}, "new": dict(swing.MUMPS_OPTIONS)}
 TIMERS = (
     "LinearSystemSymbolicFactorization",
     "LinearSystemBackSolve",
@@ -74,8 +72,8 @@ def ipopt_cpu(lines: list[str]) -> dict[str, float]:
     return out
 
 
-def run(base, N: int, options: dict) -> dict:
-    swing.SOLVE_OPTIONS = {**options, "print_timing_statistics": "yes"}
+def run(base, N: int, mumps: dict) -> dict:
+    swing.MUMPS_OPTIONS = {**mumps, "print_timing_statistics": "yes"}
     pr = base.with_overrides(
         horizon={"nodes": N}, transcription={"mesh": [float(v) for v in uniform_mesh(N)]}
     )

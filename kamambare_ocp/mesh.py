@@ -283,12 +283,20 @@ def interpolate_solution(sol: Solution | Guess, source: Grid, target: Grid) -> G
     return Guess(*out)
 
 
-def transfer_modes(modes: np.ndarray, source: Grid, target: Grid) -> np.ndarray:
+def transfer_modes(
+    modes: np.ndarray, source: Grid, target: Grid, prefer_moving: bool = False
+) -> np.ndarray:
     """Per-point modes (m, P) of a solution on ``source`` moved onto ``target`` (m, P').
 
     A target point takes the mode of the nearest source point in time among the points of
     the source interval it lies in (its collocation points: a mode governs the interval its
     point belongs to; the target's first point takes the source's first mode).
+
+    ``prefer_moving``: a target point between two source points of which one is stuck (0)
+    and the other moving (+-1) takes the moving mode.  A moving mode allows the joint to stand
+    (its rate bound is one-sided), a stuck one forbids motion: where a refined mesh puts new
+    points around a switch, the moving mode keeps the pattern feasible and the active set
+    (:func:`~kamambare_ocp.ocp.friction_modes.update_modes`) sticks the points that stand.
     """
     M = np.asarray(modes)
     tt = target.t * (source.duration / target.duration)
@@ -297,6 +305,10 @@ def transfer_modes(modes: np.ndarray, source: Grid, target: Grid) -> np.ndarray:
     cand = k[:, None] * m + np.arange(1, m + 1)[None, :]  # (P', m) the interval's points
     near = cand[np.arange(len(tt)), np.argmin(np.abs(source.t[cand] - tt[:, None]), axis=1)]
     out = M[:, near]
+    if prefer_moving:
+        left = np.clip(np.searchsorted(source.t, tt, side="right") - 1, k * m, k * m + m - 1)
+        ml, mr = M[:, left], M[:, left + 1]
+        out = np.where(ml == 0, mr, np.where(mr == 0, ml, out))
     out[:, 0] = M[:, 0]
     return out
 
@@ -386,6 +398,7 @@ def refine_solve(
     measure: Measure = "all",
     switch_aware: bool = False,
     carry_modes: bool = True,
+    prefer_moving: bool = True,
     resolve_options: dict[str, Any] | None = RESOLVE_OPTIONS,
     log: Callable[[str], None] | None = None,
     **rule: Any,
@@ -404,10 +417,11 @@ def refine_solve(
         mesh size and on the number of solves.
     first
         An NLP already solved on ``mesh`` and its solution: the first round (no rebuild).
-    switch_aware, carry_modes
+    switch_aware, carry_modes, prefer_moving
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
         modes, if it has that method; :func:`switch_times`); start the next NLP from those
-        modes (its ``set_start_modes``, :func:`transfer_modes`).
+        modes (its ``set_start_modes``, :func:`transfer_modes` with ``prefer_moving``: new
+        points beside a switch between standing and moving get the moving mode).
     resolve_options
         Solver options of the re-solves (``solve(guess, options=...)`` if it takes them):
         the interpolated solution is close, a cold barrier start would push it away.
@@ -448,12 +462,20 @@ def refine_solve(
         if upd.intervals == g.intervals and np.allclose(upd.mesh, g.mesh, rtol=0, atol=1e-15):
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
-        g2 = _grid_like(g, upd.mesh)
-        guess, M = interpolate_solution(sol, g, g2), _point_modes(nlp, sol)
-        modes = None if M is None or not carry_modes else transfer_modes(M, g, g2)
+        guess, modes = _carried(nlp, sol, _grid_like(g, upd.mesh), carry_modes, prefer_moving)
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
     return result
+
+
+def _carried(
+    nlp: Any, sol: Solution, g2: Grid, carry: bool, prefer_moving: bool
+) -> tuple[Guess, np.ndarray | None]:
+    """The next round's guess on ``g2`` (:func:`interpolate_solution`) and its start modes
+    (:func:`transfer_modes`; None when not ``carry`` or the NLP has no modes)."""
+    M = _point_modes(nlp, sol) if carry else None
+    modes = None if M is None else transfer_modes(M, nlp.grid, g2, prefer_moving)
+    return interpolate_solution(sol, nlp.grid, g2), modes
 
 
 def _record(

@@ -271,3 +271,15 @@ def test_interpolation_and_modes_onto_a_refined_mesh() -> None:
     moving = dst.t > t_switch
     assert M2[0, 0] == 0 and np.all(M2[0, moving] == 1)
     assert np.all(M2[0, dst.t < src.t[4]] == 0)
+    # prefer_moving: the target points between the last standing and the first moving source
+    # point move (the moving mode allows standing, the stuck one forbids moving)
+    between = (dst.t > src.t[4]) & (dst.t < t_switch)
+    assert between.any() and np.all(M2[0, between] == 0)
+    Mp = transfer_modes(M, src, dst, prefer_moving=True)
+    assert np.all(Mp[0, dst.t > src.t[4]] == 1) and np.all(Mp[0, dst.t < src.t[4]] == 0)
+    R = M.copy()
+    R[0, 8:] = -1  # a reversal between points 7 and 8: the nearest point's mode, as before
+    np.testing.assert_array_equal(
+        transfer_modes(R, src, dst, prefer_moving=True)[0, dst.t > src.t[5]],
+        transfer_modes(R, src, dst)[0, dst.t > src.t[5]],
+    )

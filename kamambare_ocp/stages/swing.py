@@ -75,12 +75,13 @@ QDD_SCALE = 0.01
 I_SCALE = 1.0
 V_SCALE = 5.0
 COST_SCALE = 10.0  # J
-#: MUMPS ordering of the swing's KKT systems: approximate minimum degree without the weighted
-#: matching (MUMPS's automatic choice, AMF after a matching, redoes an analysis that grows like
-#: N^2 in every warm-started round; docs/performance.md)
+#: MUMPS ordering of the swing's KKT systems with Coulomb friction: approximate minimum degree
+#: without the weighted matching (MUMPS's automatic choice, AMF after a matching, redoes an
+#: analysis that grows like N^2 in every warm-started friction-mode round; docs/performance.md)
 MUMPS_OPTIONS: dict[str, Any] = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0}
-#: Ipopt options of every solve of the swing (over the problem's solver settings)
-SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone", **MUMPS_OPTIONS}
+#: Ipopt options of every solve of the swing (over the problem's solver settings); with
+#: Coulomb friction also :data:`MUMPS_OPTIONS` (smooth friction: one solve, one analysis)
+SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
 
 
 @dataclass
@@ -385,7 +386,8 @@ class SwingStage:
         self.dae, self.boundary, self.layout = declare_swing(
             self.model, self.rows, selection, self.bounds, self.grip_rows
         )
-        opts = solver_options(self.problem, SOLVE_OPTIONS)
+        extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if self.friction == "coulomb" else {})}
+        opts = solver_options(self.problem, extra)
         return CollocationNLP(
             self.dae,
             self.boundary,
