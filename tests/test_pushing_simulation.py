@@ -16,8 +16,10 @@ from scipy.linalg import null_space
 
 from kamambare_ocp.replay import replay as simulate_columns
 from kamambare_ocp.replay.pushing import (
+    closed_chain_kkt,
     closed_chain_ode,
     constraint_functions,
+    numeric_ode,
     project_state,
     simulate_pushing,
     simulation_chain,
@@ -119,6 +121,69 @@ def test_simulation_crosses_the_parallel_leg_singularity(model):
     for k in range(X.shape[1]):
         assert np.abs(np.array(cc.closure(X[:8, k]))).max() < 1e-8
         assert np.abs(np.array(cc.constraint_jacobian(X[:8, k])) @ X[8:16, k]).max() < 1e-7
+
+
+def _states(Gf, cc, rng, n: int = 3) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Consistent states (x (22,), V (6,)): the parallel-leg configuration and near-start ones."""
+    qs = [_parallel_configuration(cc)] + [
+        project_state(*constraint_functions(cc, "regular"), np.r_[Q_PARALLEL, np.zeros(14)])[:8]
+    ] * (n - 1)
+    out = []
+    for q in qs:
+        qd = _tangent(Gf, q, 0.3 * rng.standard_normal(8))
+        out.append((np.r_[q, qd, rng.standard_normal(6)], 5.0 * rng.standard_normal(6)))
+    return out
+
+
+def test_numeric_solve_is_the_symbolic_one(model, rng):
+    """The replay's two forms of the dynamics -- the KKT system solved numerically (MX, the
+    compiled path) and symbolically (SX, without a compiler) -- give the same rates and the
+    same Jacobian (what CVODES's Newton iterations use), also at the parallel-leg singularity
+    of the weld."""
+    st, cc = model
+    _, Gf = constraint_functions(cc, "regular")
+    f_sym = closed_chain_ode(st, True, cc=cc, compile=False)
+    f_num = numeric_ode(closed_chain_kkt(st, True, cc=cc))
+    assert f_sym.is_a("SXFunction") and f_num.is_a("MXFunction")
+    xs, us = ca.SX.sym("x", 22), ca.SX.sym("u", 6)
+    xm, um = ca.MX.sym("x", 22), ca.MX.sym("u", 6)
+    J_sym = ca.Function("J", [xs, us], [ca.jacobian(f_sym(xs, us), xs)])
+    J_num = ca.Function("J", [xm, um], [ca.jacobian(f_num(xm, um), xm)])
+    for x, V in _states(Gf, cc, rng):
+        a, b = np.array(f_sym(x, V)).ravel(), np.array(f_num(x, V)).ravel()
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-10 * np.abs(a).max())
+        A, B = np.array(J_sym(x, V)), np.array(J_num(x, V))
+        np.testing.assert_allclose(B, A, rtol=1e-8, atol=1e-9 * np.abs(A).max())
+
+
+def test_compiled_replay_dynamics(model, rng, tmp_path, monkeypatch):
+    """Compiled (a fresh cache, -O0 to keep the test short): the matrix and right-hand side
+    equal the interpreted ones bit for bit, the library carries their Jacobian (CVODES
+    integrates with it) and one segment lands where the symbolic form's does."""
+    from kamambare_ocp import compiled
+
+    monkeypatch.setenv(compiled.ENV_CACHE, str(tmp_path))
+    monkeypatch.setenv(compiled.ENV_FLAGS, "-O0 -ffp-contract=off")
+    if compiled._compiler() is None:
+        pytest.skip("no C compiler")
+    st, cc = model
+    gf, Gf = constraint_functions(cc, "regular")
+    kkt = closed_chain_kkt(st, True, cc=cc)
+    kkt_c = compiled.compile_functions([kkt, kkt.jacobian()], "replay")[0]
+    assert kkt_c.is_a("External")
+    f_c = closed_chain_ode(st, True, cc=cc, compile=True)
+    f_s = closed_chain_ode(st, True, cc=cc, compile=False)
+    for x, V in _states(Gf, cc, rng, 2):
+        for u, v in zip(kkt(x, V), kkt_c(x, V), strict=True):
+            assert np.array_equal(np.array(u), np.array(v))
+    x0 = project_state(gf, Gf, _states(Gf, cc, rng, 1)[0][0])
+    ends = []
+    for f, sym in ((f_c, ca.MX.sym), (f_s, ca.SX.sym)):
+        x, u = sym("x", 22), sym("u", 6)
+        opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 20000}
+        F = ca.integrator("F", "cvodes", {"x": x, "p": u, "ode": f(x, u)}, 0.0, 0.02, opts)
+        ends.append(np.array(F(x0=x0, p=V_PARALLEL)["xf"]).ravel())
+    np.testing.assert_allclose(ends[0], ends[1], rtol=1e-7, atol=1e-9)
 
 
 def test_voltage_segments_interpolate_the_samples(problem):

@@ -61,6 +61,7 @@ import numpy as np
 from scipy.linalg import expm, null_space
 
 from ..closed_chain import ClosedChain
+from ..compiled import choose_flags, compile_enabled, compile_functions
 from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
@@ -142,27 +143,24 @@ def _joint_torques(st: PushingSetup, i: ca.SX, qd: ca.SX) -> ca.SX:
     return ca.vertcat(*tau)
 
 
-def closed_chain_ode(
+def closed_chain_kkt(
     st: PushingSetup,
     full: bool,
     alpha: float = BAUMGARTE,
     closure: str = "regular",
     cc: ClosedChain | None = None,
 ) -> ca.Function:
-    """``(x, V) -> xdot`` of the closed chain driven by the motor voltages.
-
-    Independent of the collocation: the KKT forward dynamics ``[M G^T; G 0] [qdd; -mu] =
-    [tau - b; -Gdot qd - 2 alpha G qd - alpha^2 g]`` with the reflected rotor inertia as
-    armature, ``g`` the constraints of ``closure`` (module docstring) and Baumgarte
-    stabilisation ``alpha`` (1/s).  ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static).
-    """
+    """``(x, V) -> (K, r, di)`` (SX): the KKT matrix ``K = [M G^T; G 0]`` (14, 14), its
+    right-hand side ``r = [tau - b; -Gdot qd - 2 alpha G qd - alpha^2 g]`` (14,) and the current
+    rates ``di`` (nd,; (0,) with the quasi-static electrical model) of :func:`closed_chain_ode`."""
     cc = cc or simulation_chain(st)
     drv = st.drive
     nd = len(st.driven)
     gf, Gf = constraint_functions(cc, closure)
-    q, qd, V = ca.SX.sym("q", 8), ca.SX.sym("qd", 8), ca.SX.sym("V", nd)
+    x, V = ca.SX.sym("x", 16 + (nd if full else 0)), ca.SX.sym("V", nd)
+    q, qd = x[:8], x[8:16]
     qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
-    i = ca.SX.sym("i", nd) if full else drv.quasi_static_current(V, qd_d)
+    i = x[16:] if full else drv.quasi_static_current(V, qd_d)
     tau = _joint_torques(st, i, qd)
     G = Gf(q)
     Gqd = G @ qd
@@ -170,14 +168,56 @@ def closed_chain_ode(
     if alpha:
         rhs_c = rhs_c - 2 * alpha * Gqd - alpha**2 * gf(q)
     K = ca.blockcat([[cc.mass_matrix(q), G.T], [G, ca.SX.zeros(6, 6)]])
-    qdd = ca.solve(K, ca.vertcat(tau - cc.bias(q, qd), rhs_c))[:8]
-    if full:
-        x = ca.vertcat(q, qd, i)
-        xdot = ca.vertcat(qd, qdd, drv.current_rate(V, i, qd_d))
-    else:
-        x = ca.vertcat(q, qd)
-        xdot = ca.vertcat(qd, qdd)
-    return ca.Function("closed_chain_ode", [x, V], [xdot], ["x", "V"], ["xdot"])
+    r = ca.vertcat(tau - cc.bias(q, qd), rhs_c)
+    di = drv.current_rate(V, i, qd_d) if full else ca.SX(0, 1)
+    return ca.Function("closed_chain_kkt", [x, V], [K, r, di], ["x", "V"], ["K", "r", "di"])
+
+
+def closed_chain_ode(
+    st: PushingSetup,
+    full: bool,
+    alpha: float = BAUMGARTE,
+    closure: str = "regular",
+    cc: ClosedChain | None = None,
+    compile: bool | None = None,  # noqa: A002 - the problem files' word (solver.compile)
+) -> ca.Function:
+    """``(x, V) -> xdot`` of the closed chain driven by the motor voltages.
+
+    Independent of the collocation: the KKT forward dynamics ``[M G^T; G 0] [qdd; -mu] =
+    [tau - b; -Gdot qd - 2 alpha G qd - alpha^2 g]`` with the reflected rotor inertia as
+    armature, ``g`` the constraints of ``closure`` (module docstring) and Baumgarte
+    stabilisation ``alpha`` (1/s).  ``x = [q, qd, i]`` (full) or ``[q, qd]`` (quasi-static).
+
+    With ``compile`` (None: :func:`kamambare_ocp.compiled.compile_enabled`) the matrix and the
+    right-hand side (:func:`closed_chain_kkt`) are compiled with their Jacobian and cached on
+    disk, and the system is solved numerically (:func:`numeric_ode`, an MX function); without,
+    it is solved symbolically (an SX function, the CasADi virtual machine).  Both are the same
+    equations (tests/test_pushing_simulation.py compares them and their Jacobians).
+    """
+    kkt = closed_chain_kkt(st, full, alpha, closure, cc)
+    if compile_enabled(compile):
+        jac = kkt.jacobian()  # in the same library: casadi.external finds jac_<name> there
+        lib = compile_functions([kkt, jac], "replay", flags=choose_flags(jac))[0]
+        if lib is not kkt:  # else no compiler: the symbolic solve below
+            return numeric_ode(lib)
+    x, V = ca.SX.sym("x", kkt.size1_in(0)), ca.SX.sym("V", kkt.size1_in(1))
+    K, r, di = kkt(x, V)
+    qdd = ca.solve(K, r)[:8]
+    return ca.Function(
+        "closed_chain_ode", [x, V], [ca.vertcat(x[8:16], qdd, di)], ["x", "V"], ["xdot"]
+    )
+
+
+def numeric_ode(kkt: ca.Function) -> ca.Function:
+    """``(x, V) -> xdot`` (MX) from :func:`closed_chain_kkt`'s ``(K, r, di)``: the KKT system
+    solved numerically (CasADi's sparse QR), so the Jacobian CVODES needs is that of ``K`` and
+    ``r`` (one call of ``kkt``'s Jacobian and one factorisation), not of a symbolic solve."""
+    x, V = ca.MX.sym("x", kkt.size1_in(0)), ca.MX.sym("V", kkt.size1_in(1))
+    K, r, di = kkt(x, V)
+    qdd = ca.solve(K, r, "qr")[:8]
+    return ca.Function(
+        "closed_chain_ode", [x, V], [ca.vertcat(x[8:16], qdd, di)], ["x", "V"], ["xdot"]
+    )
 
 
 def project_state(
@@ -247,9 +287,10 @@ def voltage_segments(problem: Problem, t: np.ndarray, V: np.ndarray, kind: str) 
 
 def _segment_integrator(f: ca.Function, nx: int, nd: int, seg: Segments) -> ca.Function:
     deg = seg.coeffs.shape[2] - 1
-    x = ca.SX.sym("x", nx)
-    p = ca.SX.sym("p", nd * (deg + 1) + 1)
-    s = ca.SX.sym("s")
+    sym = ca.SX.sym if f.is_a("SXFunction") else ca.MX.sym
+    x = sym("x", nx)
+    p = sym("p", nd * (deg + 1) + 1)
+    s = sym("s")
     C = ca.reshape(p[: nd * (deg + 1)], nd, deg + 1)
     Vs = C @ ca.vertcat(*[s**j for j in range(deg + 1)])
     ode = {"x": x, "p": p, "t": s, "ode": p[-1] * f(x, Vs)}
@@ -282,14 +323,15 @@ def linearised_growth(
     """
     nx = X.shape[0]
     x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("V", V.shape[0])
     q, qd = x[:8], x[8:16]
     G = Gf(q)
     C = ca.vertcat(
         ca.horzcat(G, ca.SX.zeros(6, nx - 8)),
         ca.horzcat(ca.jacobian(G @ qd, q), G, ca.SX.zeros(6, nx - 16)),
     )
-    lin = ca.Function("lin", [x, u], [ca.jacobian(f(x, u), x), C])
+    sym = ca.SX.sym if f.is_a("SXFunction") else ca.MX.sym
+    xs, u = sym("x", nx), sym("V", V.shape[0])
+    lin = ca.Function("lin", [xs, u], [ca.jacobian(f(xs, u), xs), ca.Function("C", [x], [C])(xs)])
     P = X.shape[1]
     A = []
     bases = []
@@ -598,9 +640,11 @@ __all__ = [
     "CLOSURES",
     "VOLTAGE_INTERPOLATIONS",
     "Segments",
+    "closed_chain_kkt",
     "closed_chain_ode",
     "constraint_functions",
     "linearised_growth",
+    "numeric_ode",
     "project_state",
     "regular_closure",
     "simulate_pushing",
