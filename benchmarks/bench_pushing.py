@@ -28,16 +28,32 @@ file's, i.e. on where the code has the option); ``--repeat``: solves per case (t
 and objective of every repeat are printed: the same problem must give the same numbers).
 Old code (before a field existed) runs with the default only: compare old and new in one run
 with ``PYTHONPATH`` pointing at each checkout.
+
+``--cycle``: instead, the trot cycle end to end (``kamambare-ocp cycle problems/trot_cycle.yaml
+--force --quiet`` into a temporary directory, warm compile cache), in a child process per
+checkout (this one and each ``--compare`` checkout, through ``PYTHONPATH``), optionally with the
+swing's mesh refinement off (``--refine off``: ``KAMAMBARE_OCP_REFINE=0``); one row each: wall
+and CPU time of the command, and its parts (the imports, the stage solves, the re-simulations of
+``verify``, the figures), the iterations and objectives; then new / old ratios::
+
+    python benchmarks/bench_pushing.py --cycle --compare /path/to/old/checkout --refine on off
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
-from kamambare_ocp.spec import load_problem
-from kamambare_ocp.stages.pushing import PushingStage
+T_START = time.perf_counter()  # before the package is imported (the cycle's import time)
+
+from kamambare_ocp.spec import load_problem  # noqa: E402
+from kamambare_ocp.stages.pushing import PushingStage  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMES = {
@@ -112,6 +128,92 @@ def run_case(
     }
 
 
+# ------------------------------------------------------------------------------ the trot cycle
+CYCLE_PARTS = ("solve", "resimulate", "figures")
+
+
+def _timed(module: object, name: str, acc: dict[str, float], key: str) -> None:
+    """Wrap ``module.name`` so that its wall time adds up in ``acc[key]``."""
+    f = getattr(module, name)
+
+    def wrapper(*a: object, **k: object) -> object:
+        t0 = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            acc[key] = acc.get(key, 0.0) + time.perf_counter() - t0
+
+    setattr(module, name, wrapper)
+
+
+def cycle_child(cycle_file: Path) -> dict:
+    """Run ``kamambare-ocp cycle`` in this process with timers on its parts; the figures."""
+    from kamambare_ocp import cli, plots, results, verification
+
+    t_import = time.perf_counter() - T_START
+    acc: dict[str, float] = {}
+    _timed(results, "solve_problem", acc, "solve")
+    _timed(verification, "resimulate", acc, "resimulate")
+    _timed(plots, "render_result", acc, "figures")
+    c0, t0 = time.process_time(), time.perf_counter()
+    with tempfile.TemporaryDirectory() as out:
+        code = cli.main(["cycle", str(cycle_file), "--out", out, "--force", "--quiet"])
+        summ = json.loads(next(Path(out).glob("*/cycle_summary.json")).read_text())
+        stages = []
+        for st in summ["stages"]:
+            s = json.loads((Path(st["directory"]) / "summary.json").read_text())
+            stages.append(f"{s['iterations']} it {s['objective']:.6f} J")
+    wall = time.perf_counter() - t0 + t_import
+    return {
+        "exit": code,
+        "wall": wall,
+        "cpu": time.process_time() - c0,
+        "import": t_import,
+        **{k: acc.get(k, 0.0) for k in CYCLE_PARTS},
+        "stages": "; ".join(stages),
+    }
+
+
+def run_cycles(checkouts: list[tuple[str, Path]], refine: list[str], cycle: str) -> None:
+    """One child process per checkout and refinement setting; the table and the ratios."""
+    head = (
+        f"{'code':<6} {'refine':<6} {'wall s':>7} {'cpu s':>7} {'import':>7} {'solve':>7} "
+        f"{'resim':>7} {'figures':>7} {'other':>7}  exit  stages"
+    )
+    print(head)
+    print("-" * len(head))
+    rows = {}
+    for rf in refine:
+        for label, root in checkouts:
+            env = dict(os.environ, PYTHONPATH=str(root))
+            if rf == "off":
+                env["KAMAMBARE_OCP_REFINE"] = "0"
+            cmd = [sys.executable, __file__, "--cycle-child", str(root / cycle)]
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+            lines = out.stdout.strip().splitlines()
+            if out.returncode != 0 or not lines:
+                print(f"{label:<6} {rf:<6} failed: {(out.stderr.strip().splitlines() or [''])[-1]}")
+                continue
+            r = json.loads(lines[-1])
+            rows[(label, rf)] = r
+            other = r["wall"] - r["import"] - sum(r[k] for k in CYCLE_PARTS)
+            print(
+                f"{label:<6} {rf:<6} {r['wall']:>7.1f} {r['cpu']:>7.1f} {r['import']:>7.2f} "
+                f"{r['solve']:>7.1f} {r['resimulate']:>7.1f} {r['figures']:>7.1f} {other:>7.1f}"
+                f"  {r['exit']:>4}  {r['stages']}",
+                flush=True,
+            )
+    new = checkouts[0][0]
+    for rf in refine:
+        for label, _ in checkouts[1:]:
+            a, b = rows.get((new, rf)), rows.get((label, rf))
+            if a and b:
+                parts = ", ".join(
+                    f"{k} {a[k] / b[k]:.2f}x" for k in ("wall", "cpu", *CYCLE_PARTS) if b[k] > 0
+                )
+                print(f"{new} / {label} (refine {rf}): {parts}")
+
+
 def main() -> None:
     """Print the benchmark table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -126,7 +228,19 @@ def main() -> None:
     ap.add_argument("--replay", action="store_true")
     ap.add_argument("--max-iter", type=int, default=1000)
     ap.add_argument("--max-wall", type=float, default=900.0)
+    ap.add_argument("--cycle", action="store_true", help="time the trot cycle end to end")
+    ap.add_argument("--cycle-file", default="problems/trot_cycle.yaml")
+    ap.add_argument("--compare", type=Path, nargs="*", default=[], help="other checkouts")
+    ap.add_argument("--refine", nargs="+", default=["on"], choices=["on", "off"])
+    ap.add_argument("--cycle-child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.cycle_child is not None:
+        print(json.dumps(cycle_child(args.cycle_child)))
+        return
+    if args.cycle:
+        outs = [("new", ROOT)] + [(f"old{k or ''}", p) for k, p in enumerate(args.compare)]
+        run_cycles(outs, args.refine, args.cycle_file)
+        return
     head = (
         f"{'N':>5} {'scheme':<8} {'coords':<8} {'friction':<8} {'cc':<3} {'build s':>8} "
         f"{'solve s':>9} {'iter':>5} {'rounds':<26} {'J':>11} {'viol':>9} {'land mm':>8} "
