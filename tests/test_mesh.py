@@ -283,3 +283,42 @@ def test_interpolation_and_modes_onto_a_refined_mesh() -> None:
         transfer_modes(R, src, dst, prefer_moving=True)[0, dst.t > src.t[5]],
         transfer_modes(R, src, dst)[0, dst.t > src.t[5]],
     )
+
+
+class _Recorded:
+    """A swing stage on a mesh whose solves keep their plan rounds (strategy names)."""
+
+    log: list[list[str]] = []
+
+    def __init__(self, mesh: np.ndarray) -> None:
+        self.stage = _small_swing_on(mesh)
+        self.grid, self.dae = self.stage.grid, self.stage.dae
+
+    def solve(self, guess, options=None):  # noqa: ANN001, ANN201
+        sol = self.stage.solve(guess, options=options)
+        _Recorded.log.append([r["strategy"] for r in sol.stats["rounds"]])
+        return sol
+
+    def point_modes(self, sol):  # noqa: ANN001, ANN201
+        return self.stage.point_modes(sol)
+
+    def set_start_modes(self, modes) -> None:  # noqa: ANN001
+        self.stage.set_start_modes(modes)
+
+
+def test_refined_meshes_start_from_a_feasible_friction_pattern() -> None:
+    """New points beside a switch between standing and moving take the moving mode
+    (``prefer_moving``): the first pattern on every refined mesh of the swing solves without
+    the widening retries, and the refinement converges; with the nearest point's mode the
+    first pattern on the first refined mesh was infeasible (widened; docs/performance.md)."""
+    kw = {"max_intervals": 60, "max_rounds": 6, "measure": "slow"}
+    _Recorded.log = []
+    res = refine_solve(_Recorded, uniform_mesh(16), 1e-3, **kw)
+    assert res.converged, (res.reason, [r.error for r in res.rounds])
+    assert len(_Recorded.log) == len(res.rounds) >= 3
+    assert all("widening" not in rounds for rounds in _Recorded.log), _Recorded.log
+    _Recorded.log = []
+    kw["max_rounds"] = 2
+    old = refine_solve(_Recorded, uniform_mesh(16), 1e-3, prefer_moving=False, **kw)
+    assert "widening" in _Recorded.log[1], _Recorded.log
+    assert old.rounds[1].iterations > res.rounds[1].iterations
