@@ -47,6 +47,9 @@ HELD_SAT = 1 - 1e-4
 CURRENT_TOL = 1e-6
 #: a round may end this much (relative) above the best one before the pattern reverts
 WORSE_TOL = 1e-6
+#: rad/s: a joint of the frictionless seed slower than this stands in the first friction
+#: pattern (0.57 deg/s; 1e-3 before: more rounds and a higher optimum, docs/performance.md)
+SEED_RATE_TOL = 1e-2
 
 
 @dataclass(frozen=True)
@@ -400,7 +403,7 @@ class FrictionlessSeed:
 
     1. the problem without Coulomb friction and gear-mesh loss (``parameter`` at 0, no modes);
        its motion read as the first friction pattern (:meth:`ChainFrictionModes.seed`: a joint
-       slower than ``rate_tol`` stands);
+       slower than ``rate_tol`` (:data:`SEED_RATE_TOL`) stands);
     2. the problem with that pattern and ``|i|`` smoothed (``smoothing`` at 1);
     3. the problem itself, warm-started in primal and dual variables from step 2, with the
        pattern updated by step 2's multipliers (:meth:`ChainFrictionModes.update`) and the
@@ -414,7 +417,7 @@ class FrictionlessSeed:
     parameter: str
     smoothing: str
     modes: ChainFrictionModes
-    rate_tol: float = 1e-3
+    rate_tol: float = SEED_RATE_TOL
     seed_tol: float | None = None
 
     def run(self, ctx: Any, guess: Any) -> Any:
@@ -450,6 +453,7 @@ __all__ = [
     "FrictionlessSeed",
     "ChainIndex",
     "ChainState",
+    "SEED_RATE_TOL",
     "canonical",
     "chain_mode_bounds",
     "held_points",
