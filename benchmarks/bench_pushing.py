@@ -37,6 +37,12 @@ and CPU time of the command, and its parts (the imports, the stage solves, the r
 ``verify``, the figures), the iterations and objectives; then new / old ratios::
 
     python benchmarks/bench_pushing.py --cycle --compare /path/to/old/checkout --refine on off
+
+``--verify-replay DIR``: the re-simulation ``verify`` runs on a saved pushing result (horizon,
+one-step defects, stability), in a child process with the replay's dynamics interpreted
+(``KAMAMBARE_OCP_COMPILE=0``: the symbolic KKT solve, the code before the compiled replay) and
+one compiled (the numeric solve of the compiled KKT matrix; warm cache), with the figures it
+reports and the ratio.
 """
 
 from __future__ import annotations
@@ -214,6 +220,45 @@ def run_cycles(checkouts: list[tuple[str, Path]], refine: list[str], cycle: str)
                 print(f"{new} / {label} (refine {rf}): {parts}")
 
 
+def replay_child(directory: Path) -> dict:
+    """Time the pushing replay of a saved result as ``verify`` runs it."""
+    from kamambare_ocp.replay.pushing import simulate_pushing
+    from kamambare_ocp.results import StageResult
+    from kamambare_ocp.robot import robot_from_dict
+    from kamambare_ocp.spec import problem_from_dict
+
+    res = StageResult.load(directory)
+    pr, rb = problem_from_dict(res.summary["problem"]), robot_from_dict(res.summary["robot"])
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = simulate_pushing(pr, rb, res.columns)
+    keys = ("landing_error", "max_joint_drift", "max_defect_joint", "max_growth_rate")
+    return {
+        "wall": time.perf_counter() - t0,
+        "cpu": time.process_time() - c0,
+        **{k: out[k] for k in keys},
+    }
+
+
+def run_replays(directory: Path) -> None:
+    """The replay interpreted (old) and compiled (new), one child process each."""
+    print(f"{'replay':<12} {'wall s':>7} {'cpu s':>7} {'landing m':>22} {'joint drift rad':>22}")
+    rows = {}
+    for label, flag in (("interpreted", "0"), ("compiled", "1")):
+        env = dict(os.environ, KAMAMBARE_OCP_COMPILE=flag)
+        cmd = [sys.executable, __file__, "--replay-child", str(directory)]
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+        r = rows[label] = json.loads(out.stdout.strip().splitlines()[-1])
+        print(
+            f"{label:<12} {r['wall']:>7.2f} {r['cpu']:>7.2f} {r['landing_error']!r:>22} "
+            f"{r['max_joint_drift']!r:>22}",
+            flush=True,
+        )
+    a, b = rows["compiled"], rows["interpreted"]
+    print(
+        f"compiled / interpreted: wall {a['wall'] / b['wall']:.2f}x, cpu {a['cpu'] / b['cpu']:.2f}x"
+    )
+
+
 def main() -> None:
     """Print the benchmark table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -233,7 +278,15 @@ def main() -> None:
     ap.add_argument("--compare", type=Path, nargs="*", default=[], help="other checkouts")
     ap.add_argument("--refine", nargs="+", default=["on"], choices=["on", "off"])
     ap.add_argument("--cycle-child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--verify-replay", type=Path, help="time verify's replay of a result")
+    ap.add_argument("--replay-child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.replay_child is not None:
+        print(json.dumps(replay_child(args.replay_child)))
+        return
+    if args.verify_replay is not None:
+        run_replays(args.verify_replay)
+        return
     if args.cycle_child is not None:
         print(json.dumps(cycle_child(args.cycle_child)))
         return
