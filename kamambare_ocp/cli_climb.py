@@ -59,6 +59,14 @@ def cmd_climb(args: argparse.Namespace) -> int:
     if not (s["joins_continuous"] and s["limits_held"] and s["every_phase_resimulated"]):
         _err("the climb's joins, limits or re-simulations did not check out")
         return EXIT_VERIFY_FAILED
+    bad = [e for e in s["stages"] if e["verify_failures"]]
+    if bad:
+        _err(
+            f"the re-simulation of {len(bad)} of {len(s['stages'])} phases fails verify's "
+            f"tolerances ({bad[0]['name']}: {bad[0]['verify_failures'][0]}); written to "
+            f"{s['directory']}"
+        )
+        return EXIT_VERIFY_FAILED
     return EXIT_OK
 
 

@@ -8,6 +8,9 @@ sequential one; otherwise the sequential solve is the result (the fallback).  Ea
 the result is an ordinary stage result directory (``results.save_result``, so ``verify``
 works on it), written under ``<out>/<climb>/`` with ``climb_summary.json`` listing them in
 order; the sequential phases go to ``<out>/<climb>/sequential/`` when the joint optimum won.
+A climb whose joins, limits or re-simulations do not check out goes to ``<climb>.failed``, one
+with a phase whose re-simulation is outside ``verify``'s tolerances to ``<climb>.unverified``
+(``climb_summary.json``: ``verify_failures`` per phase); neither replaces a good climb.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .climb_nlp import JointClimbNLP, phase_solution, problems_with_durations
+from .climb_polish import polish_phases
 from .climb_spec import ClimbSpec, load_climb
 from .errors import InputError
 from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
@@ -30,6 +34,7 @@ from .ocp.strategies import warm
 from .replay import replay
 from .results import (
     FAILED_SUFFIX,
+    UNVERIFIED_SUFFIX,
     StageResult,
     build_checked,
     save_result,
@@ -40,6 +45,7 @@ from .results import (
 from .spec import Problem
 from .stages import make_stage
 from .transcription import Guess, Solution
+from .verification import Tolerances, failures
 
 CLIMB_SUMMARY = "climb_summary.json"
 SEQUENTIAL = "sequential"
@@ -377,6 +383,12 @@ def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, fl
         "voltage_limit_V": pr.limits.voltage_max,
         "verification": v,
         "resimulated": bool(v) and v.get("failed_at") is None,
+        # the re-simulation's checks of ``verify`` at its default tolerances (1 mm, 10 mrad)
+        "verify_failures": (
+            failures({"resimulation": v, "checksum": {"match": True}}, Tolerances())
+            if v
+            else ["not re-simulated"]
+        ),
         "directory": s["name"],
     }
 
@@ -461,50 +473,99 @@ def run_climb(
         "climb": spec.model_dump(mode="json"),
     }
     final, entries, mode = seq, seq_entries, "sequential"
+    seq_total = summary["sequential"]["objective_J"]
     if not all(r.success for r in seq) or len(seq) < len(problems):
         summary.update(success=False, mode="sequential", stages=seq_entries)
         _write_failed(root, summary, seq[-1])
         return summary
     if not sequential:
-        joint = solve_joint(plan, problems, seq, say)
-        sol = joint["solution"]
-        jres = joint["results"]
-        jinfo: dict[str, Any] = {
-            "status": sol.status,
-            "success": sol.success,
-            "iterations": joint["iterations"],
-            "build_time_s": joint["build_time"],
-            "solve_time_s": joint["solve_time"],
-            "objective_J": sol.objective,
-            "rounds": joint["rounds"],
-        }
-        if jres is not None:
-            j_entries = [
-                phase_entry(r, ph.kind, ph.cycle, ph.bounds)
-                for r, ph in zip(jres, plan.phases, strict=True)
-            ]
-            jinfo.update(_totals(j_entries, plan.height))
-            if sol.objective <= summary["sequential"]["objective_J"] * (1 + 1e-9):
-                final, entries, mode = jres, j_entries, "joint"
-        summary["joint"] = jinfo
-        if mode != "joint":
+        jres, j_entries, summary["joint"] = _joint_part(plan, problems, seq, say)
+        no_worse = summary["joint"]["objective_J"] <= seq_total * (1 + 1e-9)
+        if jres is not None and j_entries is not None and no_worse:
+            final, entries, mode = jres, j_entries, "joint"
+        else:
             say("the joint solve is not used: the sequential solve is the result")
+    if spec.polish is not None:
+        final, entries, summary["polish"] = _polish(final, entries, plan, spec.polish, say)
+    summary.update(mode=mode, stages=entries, **_totals(entries, plan.height))
+    root = _conclude(summary, final, root)
+    _write(root, summary, final, seq if mode == "joint" else [], force, render, render_climb)
+    return summary
+
+
+def _joint_part(
+    plan: ClimbPlan, problems: list[Problem], seq: list[StageResult], say: Log
+) -> tuple[list[StageResult] | None, list[dict] | None, dict[str, Any]]:
+    """The joint solve (:func:`solve_joint`): its phase results and entries (None when it
+    failed) and ``climb_summary.json``'s ``joint`` section."""
+    joint = solve_joint(plan, problems, seq, say)
+    sol = joint["solution"]
+    jres = joint["results"]
+    jinfo: dict[str, Any] = {
+        "status": sol.status,
+        "success": sol.success,
+        "iterations": joint["iterations"],
+        "build_time_s": joint["build_time"],
+        "solve_time_s": joint["solve_time"],
+        "objective_J": sol.objective,
+        "rounds": joint["rounds"],
+    }
+    if jres is None:
+        return None, None, jinfo
+    j_entries = [
+        phase_entry(r, ph.kind, ph.cycle, ph.bounds)
+        for r, ph in zip(jres, plan.phases, strict=True)
+    ]
+    jinfo.update(_totals(j_entries, plan.height))
+    return jres, j_entries, jinfo
+
+
+def _polish(
+    final: list[StageResult], entries: list[dict], plan: ClimbPlan, polish: Any, say: Log
+) -> tuple[list[StageResult], list[dict], dict[str, Any]]:
+    """The result's phases polished (:func:`~kamambare_ocp.climb_polish.polish_phases`, on
+    their durations): the polished results and entries, or the unpolished ones when a phase's
+    polish fails; and ``climb_summary.json``'s ``polish`` section."""
+    results, info = polish_phases([r.problem for r in final], polish, say)
+    out: dict[str, Any] = {
+        "settings": polish.model_dump(mode="json"),
+        "phases": info,
+        "solve_time_s": sum(p["solve_time_s"] for p in info),
+        "used": all(r.success for r in results),
+    }
+    if not out["used"]:
+        say("a phase's polish failed: the unpolished phases are the result")
+        return final, entries, out
+    polished = [
+        phase_entry(r, ph.kind, ph.cycle, ph.bounds)
+        for r, ph in zip(results, plan.phases, strict=True)
+    ]
+    return results, polished, out
+
+
+def _conclude(summary: dict[str, Any], final: list[StageResult], root: Path) -> Path:
+    """The checks of the result's phases into ``summary`` (joins, limits, re-simulations,
+    the re-simulations against verify's tolerances) and the directory the climb goes to:
+    ``<climb>``, or ``<climb>.failed`` (a join, limit or re-simulation that does not check
+    out) or ``<climb>.unverified`` (a phase's replay outside verify's tolerances); neither
+    replaces a good climb."""
+    entries = summary["stages"]
     joins = measure_joins(final)
     summary.update(
         success=all(e["success"] for e in entries),
-        mode=mode,
-        stages=entries,
-        **_totals(entries, plan.height),
         joins=joins,
         joins_continuous=joins["max_jump"] <= JOIN_TOL,
         limits_held=_limits_held(entries),
         every_phase_resimulated=all(e["resimulated"] for e in entries),
+        every_phase_verified=all(not e["verify_failures"] for e in entries),
     )
     checked = summary["joins_continuous"] and summary["limits_held"]
     if not (checked and summary["every_phase_resimulated"]):
-        root = root.with_name(root.name + FAILED_SUFFIX)  # never replaces a good climb
-    _write(root, summary, final, seq if mode == "joint" else [], force, render, render_climb)
-    return summary
+        root = root.with_name(root.name + FAILED_SUFFIX)
+    elif not summary["every_phase_verified"]:
+        root = root.with_name(root.name + UNVERIFIED_SUFFIX)
+    summary["directory"] = str(root)
+    return root
 
 
 def _write(

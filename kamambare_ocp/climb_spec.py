@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
@@ -120,6 +120,26 @@ class JointSolve(_Spec):
         return v
 
 
+class Polish(_Spec):
+    """The per-phase polish after the joint (or the sequential) solve: every phase of the result
+    solved again on its own, on a finer mesh, with its optimal duration and its planned end
+    poses (so the joins stay exact), for an open-loop replay that ``verify`` passes
+    (:mod:`kamambare_ocp.climb_polish`).  ``None`` in the climb file: no polish."""
+
+    nodes: int = Field(default=100, ge=2, le=400, description="intervals of every phase")
+    h0: float = Field(
+        default=0.005, gt=0, le=1.0, description="s, first and last interval of a push's mesh"
+    )
+    ratio: float = Field(
+        default=1.5, ge=1.0, le=4.0, description="growth of a push's intervals from its ends"
+    )
+    swing_friction: Literal["coulomb", "smooth"] = Field(
+        default="coulomb",
+        description="friction law of the polished swings and lifts: 'coulomb' (the stand-alone "
+        "swing's friction modes and its mesh refinement) or 'smooth' (the climb's)",
+    )
+
+
 class ClimbSpec(_Spec):
     """A whole climb file."""
 
@@ -137,6 +157,7 @@ class ClimbSpec(_Spec):
     singularity_margin: float | None = Field(default=None, ge=0)
     solver: Solver = Solver()
     joint: JointSolve = JointSolve()
+    polish: Polish | None = None
     threads: int = Field(default=1, ge=1, le=16)
 
     @model_validator(mode="after")
@@ -186,6 +207,7 @@ __all__ = [
     "JointSolve",
     "PhaseLimits",
     "PhaseTiming",
+    "Polish",
     "Stride",
     "Timing",
     "climb_from_dict",

@@ -23,4 +23,5 @@ limits:                   # Table 3
 nodes: 10                 # intervals of every phase (the joint NLP puts all phases on one grid)
 transcription: {method: radau, degree: 3}
 solver: {print_level: 0}
+# polish: {nodes: 100}  # every phase again on its own finer mesh (kamambare_ocp/climb_polish.py)
 threads: 2

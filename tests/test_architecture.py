@@ -62,6 +62,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "results",
             "cycle",
             "climb",
+            "climb_polish",
             "sweep_spec",
             "sweep_table",
             "execution",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -198,14 +199,26 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     assert sum(s["durations_s"]) == pytest.approx(s["total_time_s"], rel=1e-9)
     for e, b in zip(s["durations_s"], (p["duration_bounds_s"] for p in s["stages"]), strict=True):
         assert b[0] - 1e-6 <= e <= b[1] + 1e-6
+    # N = 5: the open-loop replays drift beyond verify's tolerances, so the climb is written as
+    # unverified (never as climb_wall), with the reasons per phase, and verify agrees
+    assert not s["every_phase_verified"]
+    assert all(any("drift" in f for f in e["verify_failures"]) for e in s["stages"])
+    assert not (tmp_path / "climb_wall").exists()
+    root = tmp_path / "climb_wall.unverified"
+    assert s["directory"] == str(root)
     # the saved phases are ordinary stage results: verify works on the climb (every phase)
-    root = tmp_path / "climb_wall"
     saved = json.loads((root / "climb_summary.json").read_text())
     assert [st["name"] for st in saved["stages"]] == ["c1_push", "c1_swing"]
     capsys.readouterr()
-    assert main(["verify", str(root)]) in (0, 4)  # N = 5: the drift may exceed the tolerance
+    assert main(["verify", str(root)]) == 4
     report = json.loads(capsys.readouterr().out)
     assert set(report) == {"c1_push", "c1_swing"}
+
+    def kinds(fails: list[str]) -> set[str]:
+        return {re.sub(r"-?[0-9][0-9.e+-]*", "#", f) for f in fails}
+
+    for e in s["stages"]:  # the summary's replay failures are among verify's own
+        assert kinds(e["verify_failures"]) <= kinds(report[e["name"]]["failures"])
     swing = report["c1_swing"]["poses"]  # the lifted start is the start the problem asks for
     assert swing["start_tip_error_m"] < 1e-9 and swing["gripper_angle_error_rad"] < 1e-12
     # each saved phase joins the next one as the summary says (independent of the solver)
@@ -217,7 +230,7 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
 
 
 def test_joint_keeps_the_holding_grippers_in_their_envelope() -> None:
-    """One cycle at N = 5: the joint optimum of the file's robot, checked against the swing
+    """One cycle at N = 4: the joint optimum of the file's robot, checked against the swing
     with its peel moment limited to 1 % above what its holding grippers need with the legs at
     rest at either end, leaves that envelope on the way (the check of swing_grip_pass), so the
     joint NLP is solved again with the swing's envelope rows; its optimum then keeps every
@@ -237,7 +250,7 @@ def test_joint_keeps_the_holding_grippers_in_their_envelope() -> None:
     from kamambare_ocp.stages.swing_grip import swing_base_wrench_values
 
     spec = load_climb(CLIMB).with_cycles(1)
-    spec = spec.model_copy(update={"nodes": 5, "joint": JointSolve(sign_widths=())})
+    spec = spec.model_copy(update={"nodes": 4, "joint": JointSolve(sign_widths=())})
     plan = plan_climb(spec)
     problems = sequential_phases(plan)
     seq, _ = solve_sequential(problems, lambda _m: None)
@@ -263,6 +276,30 @@ def test_joint_keeps_the_holding_grippers_in_their_envelope() -> None:
     cols = swing.columns(phase_solution(nlp, sol, k, swing))
     for leg in hr.legs:
         assert cols[f"leg{leg}_grip_peel"].max() <= 1 + 1e-6
+
+
+def test_polish_solves_each_phase_alone_on_its_own_mesh() -> None:
+    """One cycle's phases on other durations than planned, polished at 8 intervals (the
+    suite sets KAMAMBARE_OCP_REFINE=0: no refinement): the push on a mesh graded from 0.5 s at
+    both ends, the swing with the stand-alone swing's Coulomb friction modes; both converge on
+    their durations and are re-simulated, and the joins stay exact (the planned end poses are
+    the phases' boundary conditions)."""
+    from kamambare_ocp.climb_nlp import problems_with_durations
+    from kamambare_ocp.climb_polish import graded_mesh, polish_phases
+    from kamambare_ocp.climb_spec import Polish
+    from kamambare_ocp.gait import sequential_phases
+
+    spec = load_climb(CLIMB).with_cycles(1).model_copy(update={"nodes": 5})
+    problems = problems_with_durations(sequential_phases(plan_climb(spec)), [30.0, 70.0])
+    h = np.diff(graded_mesh(8, 30.0, 0.5, 3.0)) * 30.0
+    assert h == pytest.approx([0.5, 1.5, 4.5, 8.5, 8.5, 4.5, 1.5, 0.5])
+    res, info = polish_phases(problems, Polish(nodes=8, h0=0.5, ratio=3.0), lambda _m: None)
+    assert all(r.success for r in res) and [p["intervals"] for p in info] == [8, 8]
+    assert res[0].solution.grid.lengths == pytest.approx(h)
+    assert res[1].solution.stats["friction"] == "coulomb"
+    assert [r.problem.horizon.duration for r in res] == [30.0, 70.0]
+    assert all(e["failed_at"] is None for e in (r.summary["verification"] for r in res))
+    assert measure_joins(res)["max_jump"] < 1e-8
 
 
 def test_shipped_climb() -> None:
