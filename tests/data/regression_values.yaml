@@ -9,7 +9,9 @@ swing_n8_full:                      # problems/leg_on_air.yaml, horizon.nodes 8,
   rel_tol: 1.0e-4
   status: Solve_Succeeded
 pushing_n10:                        # problems/pushing_stage.yaml, nodes 10 (minimal, exact friction)
-  objective_J: 51.27288
+  # 51.27288 until the frictionless seed's standing threshold went from 1e-3 to 1e-2 rad/s
+  # (chain_modes.SEED_RATE_TOL): its first pattern leads to a lower optimum (-0.09 %)
+  objective_J: 51.22720
   rel_tol: 1.0e-4
   status: Solve_Succeeded
 pushing_n10_frictionless:           # nodes 10, gear efficiency 1, no Coulomb friction
