@@ -306,7 +306,8 @@ REPORT_FIGURES = (
     ("landing_error", "landing error", 1e3, "mm"),
     ("max_tip_drift", "gripper drift", 1e3, "mm"),
     ("max_platform_drift", "platform drift", 1e3, "mm"),
-    ("min_tip_height", "lowest gripper", 1e3, "mm"),
+    ("min_tip_height_in_flight", "lowest gripper in flight", 1e3, "mm"),
+    ("contact_depth", "depth at lift-off/touch-down", 1e3, "mm"),
     ("max_joint_drift", "joint drift", 1.0, "rad"),
 )
 

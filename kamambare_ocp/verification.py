@@ -66,7 +66,10 @@ class Tolerances:
         Joint angles against the saved ones, rad (secondary: 10 mrad, ~1.5 mm at the tip of an
         extended leg).
     surface_m
-        Depth below the surface ``z = 0`` counted as penetration, m.
+        Depth below the surface ``z = 0`` counted as penetration, m: of a gripper in flight
+        (its saved height above ``replay.swing.CONTACT_BAND``) or a chain point.  At lift-off
+        and touch-down a gripper's depth (the replay has no contact: it meets the surface early
+        or late) counts against ``position_m``, as its landing error does.
     rest_rate
         Joint rates at both ends (the stages start and end at rest), rad/s.
     voltage_v
@@ -369,10 +372,17 @@ def failures(report: dict[str, Any], tol: Tolerances) -> list[str]:
     for key, what in (("max_tip_drift", "gripper drift"), ("max_platform_drift", "platform drift")):
         over(sim.get(key), tol.position_m, what, "mm", mm)
     over(sim.get("max_joint_drift"), tol.joint_rad, "joint drift", "rad")
-    for key, what in (("min_tip_height", "gripper"), ("min_point_height", "chain point")):
+    tip = "min_tip_height_in_flight" if "contact_depth" in sim else "min_tip_height"
+    for key, what in ((tip, "gripper"), ("min_point_height", "chain point")):
         z = sim.get(key)
         if z is not None and not z >= -tol.surface_m:
             out.append(f"the re-simulated {what} goes {_fmt(-z, mm)} mm into the surface")
+    depth = sim.get("contact_depth")
+    if depth is not None and not depth <= tol.position_m:
+        out.append(
+            f"the re-simulated gripper meets the surface {_fmt(depth, mm)} mm deep at lift-off or "
+            f"touch-down, beyond {_fmt(tol.position_m, mm)} mm"
+        )
     poses = report.get("poses") or {}
     for key, value in poses.items():
         if key.endswith("_m"):

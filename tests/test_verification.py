@@ -14,7 +14,7 @@ import pytest
 
 from kamambare_ocp.cli import main
 from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_VERIFY_FAILED
-from kamambare_ocp.replay.swing import swing_tips, tip_report
+from kamambare_ocp.replay.swing import CONTACT_BAND, swing_tips, tip_report
 from kamambare_ocp.results import StageResult, verify_result
 from kamambare_ocp.robot import robot_from_dict
 from kamambare_ocp.verification import (
@@ -87,12 +87,12 @@ def test_voltage_tampered_by_10_percent_fails(tmp_path: Path, capsys) -> None:  
 
 def test_shipped_swing_passes_on_its_refined_mesh() -> None:
     """Replayed open loop, the shipped swing (refined mesh, transcription.mesh_tolerance) lands
-    within verify's 1 mm of its footholds and stays out of the wall (on the paper's uniform
-    N = 100 grid it landed 16.9 mm off, 6.7 mm inside the wall)."""
+    within verify's 1 mm of its footholds and stays out of the wall in flight (on the paper's
+    uniform N = 100 grid it landed 16.9 mm off, 6.7 mm inside the wall)."""
     rep = verify_result(SWING)
     sim = rep["resimulation"]
     assert sim["landing_error"] < 1e-3 and sim["max_tip_drift"] < 1e-3
-    assert sim["min_tip_height"] >= -1e-5
+    assert sim["min_tip_height_in_flight"] >= -1e-5 and sim["contact_depth"] <= 1e-3
     assert rep["passed"], rep["failures"]
     assert rep["poses"]["end_tip_error_m"] < 1e-6  # the saved motion itself lands
 
@@ -145,30 +145,51 @@ def test_checksum_binds_summary_and_trajectory(tmp_path: Path) -> None:
     assert any("holds no checksum" in f for f in rep["failures"])
 
 
+def _pressed(robot, problem, q: np.ndarray, k: int, depth: float) -> np.ndarray:  # noqa: ANN001
+    """``q`` with point ``k`` of leg 2's gripper moved along its z-gradient to ``-depth``."""
+    q_sim = q.copy()
+    k %= q.shape[1]
+    for _ in range(20):
+        z = swing_tips(robot, problem, q_sim[:, k : k + 1])[2][2, 0]
+        eps = 1e-6
+        qp = q_sim[:, k : k + 1].copy()
+        qp[1] += eps
+        dz = (swing_tips(robot, problem, qp)[2][2, 0] - z) / eps
+        q_sim[1, k] += (-depth - z) / dz
+    return q_sim
+
+
 def test_penetration_detected_on_a_constructed_case() -> None:
-    """A swing whose simulated end pose is pressed 2 mm into the wall: reported and failed."""
+    """A swing whose simulated end pose is pressed 2 mm into the wall meets it 2 mm deep at
+    touch-down: a landing error, failed beyond the 1 mm position tolerance; a point in flight
+    (saved gripper above ``CONTACT_BAND``) pressed 0.1 mm into it fails at any position
+    tolerance (verify's 10 µm into the surface)."""
     res = StageResult.load(SWING)
     problem = res.problem
     robot = robot_from_dict(res.summary["robot"])
     names = [f"leg{s.leg}_theta{j}" for s in problem.leg_on_air.swing for j in range(1, 5)]
     q = np.array([res.columns[k] for k in names])
-    # move the last pose along the tip's z-gradient until it is 2 mm below the surface
-    q_sim = q.copy()
-    for _ in range(20):
-        z = swing_tips(robot, problem, q_sim[:, -1:])[2][2, 0]
-        eps = 1e-6
-        qp = q_sim[:, -1:].copy()
-        qp[1] += eps
-        dz = (swing_tips(robot, problem, qp)[2][2, 0] - z) / eps
-        q_sim[1, -1] += (-0.002 - z) / dz
-    rep = tip_report(robot, problem, res.columns["time"], q_sim, q)
+    t = res.columns["time"]
+    rep = tip_report(robot, problem, t, _pressed(robot, problem, q, -1, 0.002), q)
     assert rep["min_tip_height"] == pytest.approx(-0.002, abs=1e-6)
     assert rep["min_tip_height_time"] == pytest.approx(60.0)
-    out = failures(
-        {"resimulation": rep, "checksum": {"match": True}},
-        Tolerances(position_m=1.0, joint_rad=1.0),
+    assert rep["contact_depth"] == pytest.approx(0.002, abs=1e-6)
+    assert rep["min_tip_height_in_flight"] > 0
+    ok = {"checksum": {"match": True}}
+    out = failures({"resimulation": rep, **ok}, Tolerances())
+    assert out[-1] == (
+        "the re-simulated gripper meets the surface 2 mm deep at lift-off or touch-down, "
+        "beyond 1 mm"
     )
-    assert out == ["the re-simulated gripper goes 2 mm into the surface"]
+    loose = Tolerances(position_m=1.0, joint_rad=1.0)
+    assert failures({"resimulation": rep, **ok}, loose) == []
+    z_saved = swing_tips(robot, problem, q)[2][2]
+    k = int(np.flatnonzero(z_saved > CONTACT_BAND)[0])  # the first point in flight
+    rep = tip_report(robot, problem, t, _pressed(robot, problem, q, k, 1e-4), q)
+    assert rep["min_tip_height_in_flight"] == pytest.approx(-1e-4, abs=1e-8)
+    assert failures({"resimulation": rep, **ok}, loose) == [
+        "the re-simulated gripper goes 0.1 mm into the surface"
+    ]
 
 
 @pytest.mark.parametrize("value", ["nan", "-1", "0", "inf"])

@@ -23,6 +23,10 @@ FRICTION_MODELS = ("coulomb", "smooth")
 #: sign smoothing (rad/s) of the re-simulation of a "coulomb" solution (stiction, see
 #: :func:`simulate_swing`)
 SIM_SIGN_WIDTH = 1e-6
+#: planned gripper height (m) below which the gripper is at the surface: lift-off and touch-down.
+#: The replay has no contact, so its depth into the surface there is how early (or late) the
+#: gripper meets it, a landing error; above it the gripper is in flight.
+CONTACT_BAND = 1e-3
 
 
 def explicit_leg_dynamics(
@@ -213,7 +217,10 @@ def tip_report(  # noqa: ANN001
     ``landing_error`` (largest distance of a simulated tip at the end from its problem's target:
     the foothold, or the tip of ``target_angles`` when given, a lift) and
     ``landing_error_by_leg``, ``min_tip_height`` (lowest simulated tip above the surface z = 0,
-    negative: inside the surface) and ``min_tip_height_time`` (s).
+    negative: inside the surface) and ``min_tip_height_time`` (s); split by the saved tip's
+    height against :data:`CONTACT_BAND`: ``min_tip_height_in_flight`` (None when no point is in
+    flight) and ``contact_depth`` (largest depth into the surface, >= 0, where the saved tip is
+    within the band: lift-off and touch-down).
     """
     sim = swing_tips(robot, problem, q_sim)
     saved = swing_tips(robot, problem, q_saved)
@@ -222,6 +229,9 @@ def tip_report(  # noqa: ANN001
     for sw, target in zip(problem.leg_on_air.swing, _targets(robot, problem), strict=True):
         landing[sw.leg] = float(np.linalg.norm(sim[sw.leg][:, -1] - target))
     z = np.min([sim[leg][2] for leg in sim], axis=0)
+    z_sim = np.stack([sim[leg][2] for leg in sim])
+    contact = np.stack([saved[leg][2] for leg in sim]) < CONTACT_BAND
+    in_flight = np.where(contact, np.inf, z_sim).min()
     return {
         "max_tip_drift": float(drift.max()),
         "final_tip_drift": float(drift[-1]),
@@ -229,6 +239,8 @@ def tip_report(  # noqa: ANN001
         "landing_error_by_leg": {f"leg{k}": v for k, v in landing.items()},
         "min_tip_height": float(z.min()),
         "min_tip_height_time": float(np.asarray(t, float)[int(np.argmin(z))]),
+        "min_tip_height_in_flight": float(in_flight) if np.isfinite(in_flight) else None,
+        "contact_depth": float(max(0.0, -np.where(contact, z_sim, np.inf).min())),
     }
 
 
