@@ -3,7 +3,8 @@
 The paper's swing (``problems/leg_on_air.yaml``, exact Coulomb friction with its active-set
 rounds) on uniform meshes of N = 25 ... 400 intervals, solved from the default guess with the
 refinement off, once with MUMPS's automatic ordering (``old``: main before the swing's
-``MUMPS_OPTIONS``) and once with the swing's options (``new``), in one run.  Columns:
+``MUMPS_OPTIONS``) and once with the swing's options (``new``: ``SwingStage.fast_ordering``),
+in one run.  Columns:
 intervals, Ipopt rounds, iterations (all rounds), objective (J), wall and CPU seconds of the
 solve (``time.process_time``: the machine is shared, CPU time is the steadier measure), CPU
 ms per iteration, and from Ipopt's own timing statistics (CPU s, all rounds): the MUMPS
@@ -73,6 +74,7 @@ def ipopt_cpu(lines: list[str]) -> dict[str, float]:
 
 
 def run(base, N: int, mumps: dict) -> dict:
+    swing.SwingStage.fast_ordering = True  # the variant's options (old: none)
     swing.MUMPS_OPTIONS = {**mumps, "print_timing_statistics": "yes"}
     pr = base.with_overrides(
         horizon={"nodes": N}, transcription={"mesh": [float(v) for v in uniform_mesh(N)]}

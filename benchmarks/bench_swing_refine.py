@@ -5,9 +5,9 @@ problem's uniform N = 100 solve, then :func:`kamambare_ocp.mesh.refine_solve` at
 tolerance (:func:`kamambare_ocp.results.solve_problem`).  Variants:
 
 * ``old``: main before this work: new points of a refined mesh take the nearest source
-  point's friction mode (``prefer_moving=False``) and MUMPS's automatic ordering;
-* ``new``: the defaults (``prefer_moving=True``: new points beside a standing/moving switch
-  move; the swing's ``MUMPS_OPTIONS``);
+  point's friction mode (``prefer_moving=False``), MUMPS's automatic ordering;
+* ``new``: the defaults, ``prefer_moving=True`` (new points beside a standing/moving switch
+  move) and the swing's ``MUMPS_OPTIONS`` (``SwingStage.fast_ordering``);
 * ``new, friction_use 0.95`` (``--margin``): the same with ``margins.friction_use: 0.95``, to
   separate what the replay's landing owes to joints held at the edge of the stiction cone.
 
@@ -71,7 +71,7 @@ def on_mesh(problem, boundaries):
 def solve_default(problem, prefer_moving: bool, options: dict) -> dict:
     """The solve's path (:func:`build_checked`, the first solve, the refinement of
     ``solve_problem``) with the loop variant; the kept stage OCP and its solution."""
-    swing.MUMPS_OPTIONS = options
+    swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = options, True
     mesh.refine_solve.__kwdefaults__["prefer_moving"] = prefer_moving
     try:
         c0, t0 = time.process_time(), time.perf_counter()
@@ -83,23 +83,27 @@ def solve_default(problem, prefer_moving: bool, options: dict) -> dict:
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         mesh.refine_solve.__kwdefaults__["prefer_moving"] = True
-        swing.MUMPS_OPTIONS = dict(NEW_OPTIONS)
+        swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = dict(NEW_OPTIONS), True
     return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu}
 
 
 def reference(problem, new: dict) -> tuple[float, int, float]:
-    """Copper (J), iterations and wall s of the 4x-refined mesh, warm from ``new`` (its
-    solution interpolated, its friction modes carried)."""
+    """Copper (J), iterations and wall s of the 4x-refined mesh (the new ordering), warm from
+    ``new`` (its solution interpolated, its friction modes carried)."""
     src, sol = new["ocp"], new["sol"]
     b = np.asarray(new["mr"]["final_mesh"])
     pieces = [b[:-1] + (b[1:] - b[:-1]) * k / 4 for k in range(4)]
-    fine = on_mesh(problem, np.r_[np.ravel(np.column_stack(pieces)), 1.0])
-    guess = mesh.interpolate_solution(sol, src.grid, fine.grid)
-    modes = src.point_modes(sol)
-    if modes is not None:
-        fine.set_start_modes(mesh.transfer_modes(modes, src.grid, fine.grid, True))
-    t0 = time.perf_counter()
-    ref = fine.solve(guess, options=mesh.RESOLVE_OPTIONS)
+    swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = dict(NEW_OPTIONS), True
+    try:
+        fine = on_mesh(problem, np.r_[np.ravel(np.column_stack(pieces)), 1.0])
+        guess = mesh.interpolate_solution(sol, src.grid, fine.grid)
+        modes = src.point_modes(sol)
+        if modes is not None:
+            fine.set_start_modes(mesh.transfer_modes(modes, src.grid, fine.grid, True))
+        t0 = time.perf_counter()
+        ref = fine.solve(guess, options=mesh.RESOLVE_OPTIONS)
+    finally:
+        swing.SwingStage.fast_ordering = True
     assert ref.success, ref.status
     return fine.energies(ref)["copper"], ref.iterations, time.perf_counter() - t0
 

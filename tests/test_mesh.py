@@ -313,7 +313,7 @@ def test_refined_meshes_start_from_a_feasible_friction_pattern() -> None:
     first pattern on the first refined mesh was infeasible (widened; docs/performance.md)."""
     kw = {"max_intervals": 60, "max_rounds": 6, "measure": "slow"}
     _Recorded.log = []
-    res = refine_solve(_Recorded, uniform_mesh(16), 1e-3, **kw)
+    res = refine_solve(_Recorded, uniform_mesh(16), 1e-3, prefer_moving=True, **kw)
     assert res.converged, (res.reason, [r.error for r in res.rounds])
     assert len(_Recorded.log) == len(res.rounds) >= 3
     assert all("widening" not in rounds for rounds in _Recorded.log), _Recorded.log

@@ -2,7 +2,8 @@
 couples the variables of one interval (its points and the boundary point before it), the
 Hessian of the Lagrangian is block diagonal over the points, and the nonzeros per interval
 do not depend on N.  That is what makes a linear cost per iteration possible (with a fill-
-reducing ordering: the swing's MUMPS options, docs/performance.md)."""
+reducing ordering: the swing's MUMPS options, ``SwingStage.fast_ordering``,
+docs/performance.md)."""
 
 from __future__ import annotations
 
@@ -32,7 +33,10 @@ def _pattern(sp) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
     return np.asarray(rows), np.asarray(cols)
 
 
-def test_swing_kkt_is_banded_and_linear_in_the_mesh() -> None:
+def test_swing_kkt_is_banded_and_linear_in_the_mesh(monkeypatch) -> None:  # noqa: ANN001
+    from kamambare_ocp.stages.swing import SwingStage
+
+    monkeypatch.setattr(SwingStage, "fast_ordering", True)
     counts = {}
     for N in (4, 8, 12):
         st = _swing(N)
@@ -53,7 +57,7 @@ def test_swing_kkt_is_banded_and_linear_in_the_mesh() -> None:
         hr, hc = _pattern(nlp.hess_sparsity)
         assert np.all(hr // nw == hc // nw)  # block diagonal over the points
         counts[N] = (len(r), len(hr))
-        # the swing's solves use the fill-reducing ordering
+        # with fast_ordering the swing's solves use the fill-reducing ordering
         assert all(nlp.options[k] == v for k, v in MUMPS_OPTIONS.items())
     # nonzeros affine in N: the same number per added interval
     (j4, h4), (j8, h8), (j12, h12) = counts[4], counts[8], counts[12]

@@ -75,12 +75,12 @@ QDD_SCALE = 0.01
 I_SCALE = 1.0
 V_SCALE = 5.0
 COST_SCALE = 10.0  # J
-#: MUMPS ordering of the swing's KKT systems with Coulomb friction: approximate minimum degree
-#: without the weighted matching (MUMPS's automatic choice, AMF after a matching, redoes an
-#: analysis that grows like N^2 in every warm-started friction-mode round; docs/performance.md)
+#: MUMPS ordering of the swing's KKT systems with Coulomb friction (when
+#: :attr:`SwingStage.fast_ordering`): approximate minimum degree without the weighted matching
+#: (MUMPS's automatic choice, AMF after a matching, redoes an analysis that grows like N^2 in
+#: every warm-started friction-mode round; docs/performance.md)
 MUMPS_OPTIONS: dict[str, Any] = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0}
-#: Ipopt options of every solve of the swing (over the problem's solver settings); with
-#: Coulomb friction also :data:`MUMPS_OPTIONS` (smooth friction: one solve, one analysis)
+#: Ipopt options of every solve of the swing (over the problem's solver settings)
 SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
 
 
@@ -348,6 +348,8 @@ class SwingStage:
     #: ``transcription.mesh_tolerance`` when the problem leaves it None (docs/performance.md:
     #: the replay of the paper's swing lands within 1 mm of its footholds)
     default_mesh_tolerance = 1e-4
+    #: solve with :data:`MUMPS_OPTIONS` (Coulomb friction; docs/performance.md)
+    fast_ordering: bool = True
 
     def __init__(self, problem: Problem) -> None:
         t0 = time.perf_counter()
@@ -386,7 +388,8 @@ class SwingStage:
         self.dae, self.boundary, self.layout = declare_swing(
             self.model, self.rows, selection, self.bounds, self.grip_rows
         )
-        extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if self.friction == "coulomb" else {})}
+        fast = self.fast_ordering and self.friction == "coulomb"
+        extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if fast else {})}
         opts = solver_options(self.problem, extra)
         return CollocationNLP(
             self.dae,
