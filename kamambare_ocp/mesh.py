@@ -420,9 +420,8 @@ def refine_solve(
     switch_aware, carry_modes, prefer_moving
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
         modes, if it has that method; :func:`switch_times`); start the next NLP from those
-        modes (its ``set_start_modes``, :func:`transfer_modes` with ``prefer_moving``: new
-        points beside a switch between standing and moving get the moving mode; off by
-        default, docs/performance.md).
+        modes (its ``set_start_modes``, :func:`transfer_modes`; ``prefer_moving``: new
+        points beside a standing/moving switch move; docs/performance.md).
     resolve_options
         Solver options of the re-solves (``solve(guess, options=...)`` if it takes them):
         the interpolated solution is close, a cold barrier start would push it away.
