@@ -184,17 +184,13 @@ def stiff_drive(robot: Robot) -> JointDrive:
     return JointDrive(robot.motor, fr)
 
 
-def _driven_torque(drive: JointDrive, i: ca.SX, qd: ca.SX) -> ca.SX:
-    return drive.gear_torque(i) - drive.gear_loss_torque(i, qd) - drive.friction_torque(qd)
-
-
 def single_joint_plant(robot: Robot, link_inertia: float, gravity_torque: float = 0.0) -> Plant:
     """One joint driving a link of inertia ``link_inertia`` (kg m^2) about its axis, with a
     constant load ``gravity_torque`` (N m); ``x = [q, qd, i]``."""
     drv = stiff_drive(robot)
     x, V, td = ca.SX.sym("x", 3), ca.SX.sym("V"), ca.SX.sym("tau_d")
     J = link_inertia + drv.reflected_inertia()
-    qdd = (_driven_torque(drv, x[2], x[1]) - gravity_torque + td) / J
+    qdd = (drv.drive_torque(x[2], x[1]) - gravity_torque + td) / J
     xdot = ca.vertcat(x[1], qdd, drv.current_rate(V, x[2], x[1]))
     f = ca.Function("single_joint", [x, V, td], [xdot])
     return Plant(f, np.array([0]), np.array([1]), np.array([2]), np.array([J]), drv)
@@ -220,7 +216,7 @@ def swing_plant(problem: Problem, robot: Robot) -> Plant:
         dyns.append(d)
         sl = slice(4 * k, 4 * k + 4)
         M = d.mass_matrix(q[sl]) + drv.reflected_inertia() * ca.DM.eye(4)
-        rhs = _driven_torque(drv, i[sl], qd[sl]) + td[sl] - d.bias(q[sl], qd[sl], ca.DM(g_P))
+        rhs = drv.drive_torque(i[sl], qd[sl]) + td[sl] - d.bias(q[sl], qd[sl], ca.DM(g_P))
         qdd.append(ca.solve(M, rhs))
     x = ca.vertcat(q, qd, i)
     xdot = ca.vertcat(qd, ca.vertcat(*qdd), drv.current_rate(V, i, qd))
@@ -236,6 +232,7 @@ def pushing_plant(problem: Problem, robot: Robot, q_path: np.ndarray) -> tuple[P
     from .replay.pushing import (
         BAUMGARTE,
         SHEET_TOL,
+        chain_joint_torques,
         constraint_functions,
         project_state,
         simulation_chain,
@@ -251,18 +248,12 @@ def pushing_plant(problem: Problem, robot: Robot, q_path: np.ndarray) -> tuple[P
     nd = len(st.driven)
     q, qd = ca.SX.sym("q", 8), ca.SX.sym("qd", 8)
     i, V, td = ca.SX.sym("i", nd), ca.SX.sym("V", nd), ca.SX.sym("tau_d", nd)
-    tau = []
-    for k in range(8):
-        if k in st.passive:
-            tau.append(-drv.friction_torque(qd[k]))
-        else:
-            r = int(np.where(st.driven == k)[0][0])
-            tau.append(_driven_torque(drv, i[r], qd[k]) + td[r])
+    tau = chain_joint_torques(st, i, qd, drive=drv, extra=td)
     G = Gf(q)
     a = BAUMGARTE
     rhs_c = -ca.jacobian(G @ qd, q) @ qd - 2 * a * G @ qd - a**2 * gf(q)
     K = ca.blockcat([[cc.mass_matrix(q), G.T], [G, ca.SX.zeros(6, 6)]])
-    qdd = ca.solve(K, ca.vertcat(ca.vertcat(*tau) - cc.bias(q, qd), rhs_c))[:8]
+    qdd = ca.solve(K, ca.vertcat(tau - cc.bias(q, qd), rhs_c))[:8]
     qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
     x = ca.vertcat(q, qd, i)
     f = ca.Function(

@@ -88,6 +88,12 @@ class JointDrive:
         """``n^2 J_m`` seen at the joint, kg m^2."""
         return self.motor.gear_ratio**2 * self.motor.rotor_inertia
 
+    def drive_torque(self, i: ca.SX, qd: ca.SX) -> ca.SX:
+        """Torque delivered to the link without the rotor's inertia (which a simulation puts
+        into the mass matrix as armature): ``n k_t i - tau_gear - tau_friction``, smoothed sign,
+        N m."""
+        return self.gear_torque(i) - self.gear_loss_torque(i, qd) - self.friction_torque(qd)
+
     def link_torque(
         self,
         i: ca.SX,
@@ -108,12 +114,7 @@ class JointDrive:
         """
         plain = sign is None and current_abs is None
         if plain and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
-            return (
-                self.gear_torque(i)
-                - self.gear_loss_torque(i, qd)
-                - self.friction_torque(qd)
-                - self.reflected_inertia() * qdd
-            )
+            return self.drive_torque(i, qd) - self.reflected_inertia() * qdd
         m, f = self.motor, self.friction
         sg = smooth_sign(qd, f.sign_width) if sign is None else sign
         nk = m.gear_ratio * m.torque_constant

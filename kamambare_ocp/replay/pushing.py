@@ -62,6 +62,7 @@ from scipy.linalg import expm, null_space
 
 from ..closed_chain import ClosedChain
 from ..compiled import choose_flags, compile_enabled, compile_functions
+from ..motor import JointDrive
 from ..ocp.registry import register_replay
 from ..robot import Robot
 from ..spatial import position, rotation, rotation_log
@@ -126,20 +127,26 @@ def simulation_chain(st: PushingSetup) -> ClosedChain:
     )
 
 
-def _joint_torques(st: PushingSetup, i: ca.SX, qd: ca.SX) -> ca.SX:
-    """Torques on the links from the motors (driven joints) and the joint friction."""
-    drv = st.drive
+def chain_joint_torques(
+    st: PushingSetup,
+    i: ca.SX,
+    qd: ca.SX,
+    drive: JointDrive | None = None,
+    extra: ca.SX | None = None,
+) -> ca.SX:
+    """``(8,)`` torques on the links (N m) from the motors of the driven joints
+    (:meth:`JointDrive.drive_torque`, plus ``extra[r]`` on driven joint r when given) and the
+    friction of the passive ones; the rotors' inertia is the chain's armature.  ``drive``:
+    default the setup's."""
+    drv = st.drive if drive is None else drive
     tau = []
     for k in range(8):
         if k in st.passive:
             tau.append(-drv.friction_torque(qd[k]))
         else:
             r = int(np.where(st.driven == k)[0][0])
-            tau.append(
-                drv.gear_torque(i[r])
-                - drv.gear_loss_torque(i[r], qd[k])
-                - drv.friction_torque(qd[k])
-            )
+            t = drv.drive_torque(i[r], qd[k])
+            tau.append(t if extra is None else t + extra[r])
     return ca.vertcat(*tau)
 
 
@@ -161,7 +168,7 @@ def closed_chain_kkt(
     q, qd = x[:8], x[8:16]
     qd_d = ca.vertcat(*[qd[int(k)] for k in st.driven])
     i = x[16:] if full else drv.quasi_static_current(V, qd_d)
-    tau = _joint_torques(st, i, qd)
+    tau = chain_joint_torques(st, i, qd)
     G = Gf(q)
     Gqd = G @ qd
     rhs_c = -ca.jacobian(Gqd, q) @ qd
