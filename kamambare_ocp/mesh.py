@@ -52,10 +52,20 @@ from .transcription import (
     interpolate_guess,
     lagrange_basis,
     make_grid,
+    quadrature_weights,
 )
 
 #: Ipopt options of a re-solve on a refined mesh from the interpolated solution
 RESOLVE_OPTIONS: dict[str, Any] = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: Ipopt options of a re-solve from the interpolated solution and multipliers
+#: (:func:`interpolate_duals`)
+DUAL_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-9,
+    "warm_start_bound_push": 1e-10,
+    "warm_start_mult_bound_push": 1e-10,
+    "warm_start_slack_bound_push": 1e-10,
+}
 
 
 def estimate_order(method: str, degree: int) -> int:
@@ -262,14 +272,16 @@ def interpolate_solution(sol: Solution | Guess, source: Grid, target: Grid) -> G
     algebraic variables and controls through its collocation points only (the start point's
     values belong to the previous interval: through them a jump at a node, of a friction
     sign or a voltage, would swing the polynomial over the whole interval), and a target
-    point on a boundary takes the left interval's values (its last collocation point).
+    point on a boundary takes the left interval's values (its last collocation point); the
+    first point keeps the source's first values (extrapolated to it, a friction sign could
+    leave [-1, 1]).
     Other schemes: :func:`~kamambare_ocp.transcription.interpolate_guess`.
     """
     if source.method != "radau":
         return interpolate_guess(sol, source, target)
     ts = target.t * (source.duration / target.duration)
     b, hk, m = source.boundaries, source.lengths, source.per_interval
-    k = np.clip(np.searchsorted(b, ts, side="left") - 1, 0, source.intervals - 1)
+    k = _interval_of(source, ts)
     s = (ts - b[k]) / hk[k]
     out = []
     for arr, pts in ((sol.x, np.arange(m + 1)), (sol.z, np.arange(1, m + 1)), (sol.u, None)):
@@ -279,8 +291,97 @@ def interpolate_solution(sol: Solution | Guess, source: Grid, target: Grid) -> G
             sel = k == kk
             B = lagrange_basis(source.tau[pts], s[sel])
             res[:, sel] = arr[:, kk * m + pts] @ B.T
+        res[:, ts <= b[0]] = arr[:, :1]  # the start point: its own values (no extrapolation)
         out.append(res)
     return Guess(*out)
+
+
+def interpolate_duals(
+    sol: Solution, source: Any, target: Any
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The multipliers of ``sol`` (solved on the NLP ``source``) moved onto the NLP ``target``
+    (both :class:`~kamambare_ocp.transcription.CollocationNLP`, Radau, the same rows per
+    point): ``(lam_x, lam_g)``, or None when the two do not match.
+
+    A multiplier of a per-point row or bound approximates a density times the point's
+    quadrature weight ``w_p`` (the Lagrangian's sum over points is a quadrature of the
+    continuous one); a defect's multiplier is ``B_i dscale_c`` times the costate (``B_i``
+    the Radau weight on [0, 1], ``dscale_c`` the row scale); a node row's, the density times
+    the mean length of the node's two intervals.  The densities are interpolated linearly in
+    time over the points after the first and multiplied by the target's weights; the first
+    point (weight 0: its multipliers are no density) and the boundary rows keep theirs.
+    """
+    if sol.lam_x is None or sol.lam_g is None:
+        return None
+    gs, gt = source.grid, target.grid
+    if gs.method != "radau" or gt.method != "radau" or gs.degree != gt.degree:
+        return None
+    sizes_s, sizes_t = _row_sizes(source), _row_sizes(target)
+    if sizes_s != sizes_t or len(sol.lam_g) != source.rows.size:
+        return None
+    nw, nx, n_alg, n_path, n_node, _ = sizes_s
+    ts, tt = gs.t, gt.t * (gs.duration / gt.duration)
+    ws, wt = quadrature_weights(gs), quadrature_weights(gt)
+    i0, i1, a = _linear_weights(ts[1:], tt[1:])
+
+    def later(v: np.ndarray, s_: Any, t_: Any) -> np.ndarray:
+        """(n, Ps - 1) multipliers of the points after the first -> (n, Pt - 1)."""
+        d = v / (ws[1:] * s_)
+        return (d[:, i0] * (1 - a) + d[:, i1] * a) * (wt[1:] * t_)
+
+    def points(lam: np.ndarray, n: int) -> np.ndarray:
+        v = lam.reshape((n, gs.points), order="F")
+        return np.column_stack([v[:, :1], later(v[:, 1:], 1.0, 1.0)]).ravel("F")
+
+    rs, lg = source.rows, sol.lam_g
+    hs = gs.lengths[np.arange(gs.points - 1) // gs.per_interval]
+    ht = gt.lengths[np.arange(gt.points - 1) // gt.per_interval]
+    defects = lg[: rs.alg].reshape((nx, gs.points - 1), order="F")
+    parts = [
+        later(defects, source.defect_scale / hs, target.defect_scale / ht).ravel("F"),
+        points(lg[rs.alg : rs.path], n_alg),
+        points(lg[rs.path : rs.node], n_path),
+    ]
+    if n_node:
+        nodes = lg[rs.node : rs.initial].reshape((n_node, gs.intervals + 1), order="F")
+        j0, j1, b = _linear_weights(gs.boundaries, gt.boundaries * (gs.duration / gt.duration))
+        d = nodes / _node_weights(gs)
+        parts.append(((d[:, j0] * (1 - b) + d[:, j1] * b) * _node_weights(gt)).ravel("F"))
+    parts.append(lg[rs.initial : rs.size])
+    lam_g = np.concatenate(parts)
+    if len(lam_g) != target.rows.size:
+        return None
+    return points(sol.lam_x, nw), lam_g
+
+
+def _node_weights(g: Grid) -> np.ndarray:
+    """(N + 1,) the mean length of each node's two intervals (one at the ends), s."""
+    h = g.lengths
+    return 0.5 * (np.r_[0.0, h] + np.r_[h, 0.0])
+
+
+def _row_sizes(nlp: Any) -> tuple[int, ...]:
+    """(nw, nx, alg rows per point, path rows per point, rows per node, boundary rows)."""
+    r, d, g = nlp.rows, nlp.dae, nlp.grid
+    P = g.points
+    return (
+        d.nx + d.nz + d.nu,
+        d.nx,
+        (r.path - r.alg) // P,
+        (r.node - r.path) // P,
+        (r.initial - r.node) // (g.intervals + 1),
+        r.size - r.initial,
+    )
+
+
+def _linear_weights(ts: np.ndarray, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices ``i0, i1`` into ``ts`` (sorted) and weights ``a`` of linear interpolation at
+    ``tt`` (constant outside ``ts``)."""
+    i1 = np.clip(np.searchsorted(ts, tt, side="left"), 1, len(ts) - 1)
+    i0 = i1 - 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.clip((tt - ts[i0]) / (ts[i1] - ts[i0]), 0.0, 1.0)
+    return i0, i1, np.nan_to_num(a)
 
 
 def transfer_modes(
@@ -293,15 +394,17 @@ def transfer_modes(
     point belongs to; the target's first point takes the source's first mode).
 
     ``prefer_moving``: a target point between two source points of which one is stuck (0)
-    and the other moving (+-1) takes the moving mode.  A moving mode allows the joint to stand
-    (its rate bound is one-sided), a stuck one forbids motion: where a refined mesh puts new
-    points around a switch, the moving mode keeps the pattern feasible and the active set
+    and the other moving (+-1) takes the moving mode (a kept point too: the moving windows
+    grow by a point, measured to find the better optimum, docs/performance.md).  A
+    moving mode allows the joint to stand (its rate bound is one-sided), a stuck one forbids
+    motion: where a refined mesh puts new points around a switch, the moving mode keeps the
+    pattern feasible and the active set
     (:func:`~kamambare_ocp.ocp.friction_modes.update_modes`) sticks the points that stand.
     """
     M = np.asarray(modes)
     tt = target.t * (source.duration / target.duration)
-    b, m = source.boundaries, source.per_interval
-    k = np.clip(np.searchsorted(b, tt, side="left") - 1, 0, source.intervals - 1)
+    m = source.per_interval
+    k = _interval_of(source, tt)
     cand = k[:, None] * m + np.arange(1, m + 1)[None, :]  # (P', m) the interval's points
     near = cand[np.arange(len(tt)), np.argmin(np.abs(source.t[cand] - tt[:, None]), axis=1)]
     out = M[:, near]
@@ -311,6 +414,19 @@ def transfer_modes(
         out = np.where(ml == 0, mr, np.where(mr == 0, ml, out))
     out[:, 0] = M[:, 0]
     return out
+
+
+#: two times closer than this fraction of the duration are the same point (a mesh given as
+#: fractions moves a kept node by ~1e-16 of the duration)
+SAME_TIME = 1e-12
+
+
+def _interval_of(source: Grid, t: np.ndarray) -> np.ndarray:
+    """(len(t),) the source interval of each time: the left one on a boundary (within
+    :data:`SAME_TIME`)."""
+    b = source.boundaries
+    k = np.searchsorted(b, t - SAME_TIME * source.duration, side="left") - 1
+    return np.clip(k, 0, source.intervals - 1)
 
 
 class Refinable(Protocol):
@@ -400,6 +516,7 @@ def refine_solve(
     carry_modes: bool = True,
     prefer_moving: bool = True,
     resolve_options: dict[str, Any] | None = RESOLVE_OPTIONS,
+    warm_duals: bool = True,
     log: Callable[[str], None] | None = None,
     **rule: Any,
 ) -> RefinementResult:
@@ -440,10 +557,10 @@ def refine_solve(
     mesh = np.asarray(mesh, float)
     rule.setdefault("max_length", float(np.diff(mesh).max()))
     result: RefinementResult | None = None
-    upd, modes = MeshUpdate(mesh, np.ones(len(mesh) - 1, dtype=int), 0), None
+    upd, modes, prev = MeshUpdate(mesh, np.ones(len(mesh) - 1, dtype=int), 0), None, None
     for _ in range(max_rounds):
         nlp, sol, rec, est = _round(
-            make_nlp, upd, guess, first, measure, max_intervals, resolve_options, modes
+            make_nlp, upd, guess, first, measure, max_intervals, resolve_options, modes, prev
         )
         first = None
         result = result or RefinementResult(sol, nlp)
@@ -463,6 +580,7 @@ def refine_solve(
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
         guess, modes = _carried(nlp, sol, _grid_like(g, upd.mesh), carry_modes, prefer_moving)
+        prev = (nlp, sol) if warm_duals else None
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
     return result
@@ -511,9 +629,12 @@ def _round(
     max_intervals: int,
     options: dict[str, Any] | None = None,
     modes: np.ndarray | None = None,
+    prev: tuple[Any, Solution] | None = None,
 ) -> tuple[Any, Solution, RefinementRound, np.ndarray]:
     """One round: build on ``upd.mesh`` and solve from ``guess`` (or take ``first``); its
-    record and per-interval estimate."""
+    record and per-interval estimate.  ``prev``: the previous round's NLP and solution, whose
+    multipliers start the solve (:func:`interpolate_duals`, :data:`DUAL_OPTIONS`) when they
+    fit the new NLP."""
     t0 = time.perf_counter()
     if first is not None:
         nlp, sol = first
@@ -522,6 +643,11 @@ def _round(
         nlp = make_nlp(upd.mesh)
         if modes is not None and hasattr(nlp, "set_start_modes"):
             nlp.set_start_modes(modes)
+        duals = None if prev is None or guess is None else _moved_duals(prev, nlp)
+        if duals is not None:
+            assert guess is not None
+            guess = Guess(guess.x, guess.z, guess.u, *duals)
+            options = {**(options or {}), **DUAL_OPTIONS}
         t1 = time.perf_counter()
         takes = options is not None and "options" in inspect.signature(nlp.solve).parameters
         sol = nlp.solve(guess, options=options) if takes else nlp.solve(guess)
@@ -541,6 +667,14 @@ def _round(
         upd.cuts,
     )
     return nlp, sol, rec, est
+
+
+def _moved_duals(prev: tuple[Any, Solution], nlp: Any) -> tuple[np.ndarray, ...] | None:
+    """The previous round's multipliers on ``nlp`` (a stage's ``nlp`` or the NLP itself)."""
+    src, tgt = (getattr(o, "nlp", o) for o in (prev[0], nlp))
+    if not (hasattr(src, "rows") and hasattr(tgt, "rows")):
+        return None
+    return interpolate_duals(prev[1], src, tgt)
 
 
 def _point_modes(nlp: Any, sol: Solution) -> np.ndarray | None:
@@ -602,6 +736,8 @@ __all__ = [
     "RefinementResult",
     "RefinementRound",
     "estimate_order",
+    "DUAL_OPTIONS",
+    "interpolate_duals",
     "interpolate_solution",
     "interval_errors",
     "refine_mesh",

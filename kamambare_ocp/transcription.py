@@ -942,6 +942,9 @@ class CollocationNLP:
             parallel = 1  # the thread map is slower than one thread on compiled functions
         graph = _NLPGraph(dae, grid, point_fns, cost_scale, parallel)
         self.lbg, self.ubg = graph.constraints(dae)
+        #: where each group of rows starts in ``g``, and the defects' row scales (nx, ncol):
+        #: what moves multipliers onto another mesh (:func:`kamambare_ocp.mesh.interpolate_duals`)
+        self.rows, self.defect_scale = graph.rows, graph.sch.dscale
         self._fns = {
             "f": (graph.W, graph.objective),
             "jac_g": graph.constraint_jacobian(),

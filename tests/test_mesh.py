@@ -129,6 +129,43 @@ def test_refinement_resolves_a_fast_burst() -> None:
     assert info["final_mesh"][0] == 0.0 and info["final_mesh"][-1] == 1.0
 
 
+def test_multipliers_move_onto_another_mesh() -> None:
+    """:func:`interpolate_duals`: on the same mesh the multipliers come back exactly; on a
+    refined nonuniform mesh they agree with the refined solve's own (the densities scale with
+    the quadrature weights and the defects' row scales), and a re-solve started from them and
+    the interpolated solution converges to the refined optimum (the swing's iterations:
+    benchmarks/bench_swing_refine.py)."""
+    from kamambare_ocp.mesh import (
+        DUAL_OPTIONS,
+        RESOLVE_OPTIONS,
+        interpolate_duals,
+        interpolate_solution,
+    )
+
+    fine_at_burst = np.r_[
+        np.linspace(0, 0.4, 9), np.linspace(0.42, 0.58, 33), np.linspace(0.6, 1, 9)
+    ]
+    coarse = _BurstOCP(fine_at_burst)  # resolves the burst: its costate is accurate
+    sol = coarse.solve(None)
+    same = interpolate_duals(sol, coarse.nlp, coarse.nlp)
+    assert same is not None
+    np.testing.assert_allclose(same[0], sol.lam_x, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(same[1], sol.lam_g, rtol=1e-12, atol=1e-14)
+    b = coarse.grid.mesh
+    fine = _BurstOCP(np.r_[np.ravel(np.column_stack([b[:-1], 0.5 * (b[:-1] + b[1:])])), 1.0])
+    ref = fine.solve(None)
+    lam_x, lam_g = interpolate_duals(sol, coarse.nlp, fine.nlp)
+    nd = fine.nlp.rows.alg  # the defects' multipliers (the costate times weight and scale)
+    err = np.linalg.norm(lam_g[:nd] - ref.lam_g[:nd]) / np.linalg.norm(ref.lam_g[:nd])
+    assert err < 0.01, err  # (without the weights and row scales: O(1))
+    g = interpolate_solution(sol, coarse.grid, fine.grid)
+    primal = fine.nlp.solve(g, RESOLVE_OPTIONS)
+    warm = fine.nlp.solve(Guess(g.x, g.z, g.u, lam_x, lam_g), DUAL_OPTIONS)
+    assert warm.success and primal.success
+    assert warm.objective == pytest.approx(ref.objective, rel=1e-8)
+    assert warm.iterations <= primal.iterations, (warm.iterations, primal.iterations)
+
+
 def test_refinement_stops_at_the_bound() -> None:
     res = refine_solve(_BurstOCP, uniform_mesh(10), 1e-12, max_intervals=24, max_rounds=6)
     assert not res.converged and "cannot grow" in res.reason
@@ -263,7 +300,14 @@ def test_interpolation_and_modes_onto_a_refined_mesh() -> None:
     z[0, 0] = 99.0  # the first point's algebraic value enters no collocation equation
     out = interpolate_solution(Guess(cubic[None], z, z), src, dst)
     np.testing.assert_allclose(out.x[0], 1 + dst.t - 0.3 * dst.t**2 + 0.1 * dst.t**3, atol=1e-12)
-    np.testing.assert_allclose(out.z[0], 2 - dst.t + 0.5 * dst.t**2, atol=1e-12)
+    np.testing.assert_allclose(out.z[0, 1:], (2 - dst.t + 0.5 * dst.t**2)[1:], atol=1e-12)
+    assert out.z[0, 0] == 99.0  # the first point keeps its own value (no extrapolation)
+    # a mesh given as fractions moves a kept node by ~1e-16: still the left interval's value
+    nudged = make_grid("radau", 3, 5, 2.0, src.mesh + np.r_[0, 1e-16, 0, 0, 0, 0])
+    jump = z.copy()
+    jump[0, 4:] += 5.0  # a jump at the node t = 0.2 (interval 1 starts at point 3)
+    again = interpolate_solution(Guess(cubic[None], jump, jump), src, nudged)
+    np.testing.assert_allclose(again.z[0, 3], jump[0, 3], atol=1e-9)
     M = np.zeros((1, src.points), dtype=int)
     M[0, 5:] = 1  # moving from point 5 on (t = 0.2 + ... inside interval 1)
     M2 = transfer_modes(M, src, dst)
