@@ -533,18 +533,16 @@ def refine_solve(
         Tolerance on every interval's ``measure`` (:func:`interval_errors`); bounds on the
         mesh size and on the number of solves.
     first
-        An NLP already solved on ``mesh`` and its solution: the first round (no rebuild).
+        An NLP solved on ``mesh`` and its solution: the first round.
     switch_aware, carry_modes, prefer_moving
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
         modes, if it has that method; :func:`switch_times`); start the next NLP from those
-        modes (its ``set_start_modes``, :func:`transfer_modes`; ``prefer_moving``: new
-        points beside a standing/moving switch move; docs/performance.md).
-    resolve_options
-        Solver options of the re-solves (``solve(guess, options=...)`` if it takes them):
-        the interpolated solution is close, a cold barrier start would push it away.
+        modes (``set_start_modes``, :func:`transfer_modes`, ``prefer_moving``).
+    resolve_options, warm_duals
+        Solver options of the re-solves (``solve(guess, options=...)`` if it takes them);
+        ``warm_duals``: also the multipliers (:func:`interpolate_duals`, :data:`DUAL_OPTIONS`).
     rule
-        Passed to :func:`refine_mesh` (default ``max_length``: the first mesh's longest
-        interval, so a quiet phase is never coarser than it started).
+        To :func:`refine_mesh` (default ``max_length``: the first mesh's longest interval).
 
     Returns
     -------
