@@ -34,7 +34,9 @@ with ``PYTHONPATH`` pointing at each checkout.
 checkout (this one and each ``--compare`` checkout, through ``PYTHONPATH``), optionally with the
 swing's mesh refinement off (``--refine off``: ``KAMAMBARE_OCP_REFINE=0``); one row each: wall
 and CPU time of the command, and its parts (the imports, the stage solves, the re-simulations of
-``verify``, the figures), the iterations and objectives; then new / old ratios::
+``verify``, the figures; with code that runs these two on worker processes while the next
+stage solves, the time spent waiting for the workers instead), the iterations and objectives;
+then new / old ratios::
 
     python benchmarks/bench_pushing.py --cycle --compare /path/to/old/checkout --refine on off
 
@@ -135,7 +137,7 @@ def run_case(
 
 
 # ------------------------------------------------------------------------------ the trot cycle
-CYCLE_PARTS = ("solve", "resimulate", "figures")
+CYCLE_PARTS = ("solve", "resimulate", "figures", "wait")  # wait: for the workers
 
 
 def _timed(module: object, name: str, acc: dict[str, float], key: str) -> None:
@@ -159,8 +161,11 @@ def cycle_child(cycle_file: Path) -> dict:
     t_import = time.perf_counter() - T_START
     acc: dict[str, float] = {}
     _timed(results, "solve_problem", acc, "solve")
-    _timed(verification, "resimulate", acc, "resimulate")
-    _timed(plots, "render_result", acc, "figures")
+    if hasattr(results, "PendingSave"):  # re-simulations and figures run on workers
+        _timed(results.PendingSave, "finish", acc, "wait")
+    else:
+        _timed(verification, "resimulate", acc, "resimulate")
+        _timed(plots, "render_result", acc, "figures")
     c0, t0 = time.process_time(), time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
         code = cli.main(["cycle", str(cycle_file), "--out", out, "--force", "--quiet"])
@@ -184,7 +189,7 @@ def run_cycles(checkouts: list[tuple[str, Path]], refine: list[str], cycle: str)
     """One child process per checkout and refinement setting; the table and the ratios."""
     head = (
         f"{'code':<6} {'refine':<6} {'wall s':>7} {'cpu s':>7} {'import':>7} {'solve':>7} "
-        f"{'resim':>7} {'figures':>7} {'other':>7}  exit  stages"
+        f"{'resim':>7} {'figures':>7} {'wait':>7} {'other':>7}  exit  stages"
     )
     print(head)
     print("-" * len(head))
@@ -205,7 +210,8 @@ def run_cycles(checkouts: list[tuple[str, Path]], refine: list[str], cycle: str)
             other = r["wall"] - r["import"] - sum(r[k] for k in CYCLE_PARTS)
             print(
                 f"{label:<6} {rf:<6} {r['wall']:>7.1f} {r['cpu']:>7.1f} {r['import']:>7.2f} "
-                f"{r['solve']:>7.1f} {r['resimulate']:>7.1f} {r['figures']:>7.1f} {other:>7.1f}"
+                f"{r['solve']:>7.1f} {r['resimulate']:>7.1f} {r['figures']:>7.1f} "
+                f"{r['wait']:>7.1f} {other:>7.1f}"
                 f"  {r['exit']:>4}  {r['stages']}",
                 flush=True,
             )

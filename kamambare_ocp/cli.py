@@ -173,10 +173,36 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from .results import build_checked
 
     built = [build_checked(pr) for pr in problems]  # reachability and limits, before any solve
-    worst = EXIT_OK
-    for pr, b in zip(problems, built, strict=True):
-        worst = max(worst, _solve_one(pr, b, out, args))
+    render = _stage_render(args)
+    worst, pending = EXIT_OK, []
+    with _save_workers(args, render, len(problems)) as workers:
+        try:
+            for pr, b in zip(problems, built, strict=True):
+                pending.append(_solve_start(pr, b, out, args, render, workers))
+                if len(pending) > 1:  # the previous result finishes while this one solved
+                    worst = max(worst, _solve_end(*pending[-2]))
+            worst = max(worst, _solve_end(*pending[-1]))
+        finally:
+            for saving, lock in pending:
+                saving.discard()
+                lock.close()
     return worst
+
+
+def _save_workers(args: argparse.Namespace, render: Any, count: int) -> Any:
+    """With several problems, workers verify and draw each result while the next one solves
+    (not with ``--animate``, which draws in place)."""
+    from contextlib import nullcontext
+
+    if (
+        count < 2
+        or getattr(args, "animate", False)
+        or (render is None and getattr(args, "no_verify", False))
+    ):
+        return nullcontext(None)
+    from .workers import Workers
+
+    return Workers(2, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
 
 
 def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:
@@ -187,14 +213,20 @@ def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:
     return problem.with_overrides(**ov) if ov else problem
 
 
-def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) -> int:
+def _solve_start(
+    problem: Any, built: Any, out: Path, args: argparse.Namespace, render: Any, workers: Any
+) -> tuple[Any, Any]:
+    """Solve one problem under the lock of its name and begin saving it; returns the pending
+    save and the lock (held until the save is finished)."""
+    from contextlib import ExitStack
+
     from .atomic import name_lock, prepare_out
-    from .results import save_result, solve_problem
+    from .results import begin_save, solve_problem
 
     log = _logger(args)
-    tolerance = _tolerances(args)
-    render = _stage_render(args)
-    with name_lock(prepare_out(out), problem.name):
+    lock = ExitStack()
+    try:
+        lock.enter_context(name_lock(prepare_out(out), problem.name))
         if args.workers is not None or args.scheduler is not None:
             from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
 
@@ -203,9 +235,28 @@ def _solve_one(problem: Any, built: Any, out: Path, args: argparse.Namespace) ->
             )
         else:
             result = solve_problem(problem, verify=False, log=log, built=built)
-        path = save_result(
-            result, out, force=args.force, render=render, tolerance=tolerance, log=log
+        saving = begin_save(
+            result,
+            out,
+            force=args.force,
+            render=render,
+            tolerance=_tolerances(args),
+            log=log,
+            workers=workers,
         )
+    except BaseException:
+        lock.close()
+        raise
+    return saving, lock
+
+
+def _solve_end(saving: Any, lock: Any) -> int:
+    """Finish a pending save, print the result's lines; returns its exit code."""
+    try:
+        path = saving.finish()
+    finally:
+        lock.close()
+    result = saving.result
     print("\n".join(_solve_lines(result.summary, path)))
     s = result.summary
     if not result.success:

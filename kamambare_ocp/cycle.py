@@ -15,8 +15,9 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from contextlib import ExitStack, nullcontext
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -27,6 +28,10 @@ from .robot import format_validation_error
 from .spec import Problem, load_problem, read_yaml
 from .strict import Name
 from .verification import Tolerances
+from .workers import Workers
+
+if TYPE_CHECKING:
+    from .results import PendingSave
 
 JOIN_TOL = 1e-6  # m, rad
 SUMMARY_NAME = "cycle_summary.json"
@@ -147,7 +152,7 @@ def run_cycle(
     (:func:`kamambare_ocp.results.save_result`).  The cycle stops at the first stage that fails
     or fails the verification.
     """
-    from .results import build_checked, result_directory, save_result, solve_problem
+    from .results import begin_save, build_checked, solve_problem
 
     spec, problems = load_cycle(path)
     if overrides:
@@ -158,23 +163,49 @@ def run_cycle(
             raise InputError(str(root / name), "a result already exists; use --force to replace it")
     built = [build_checked(pr) for pr in problems]
     atomic.prepare_out(root)
-    with atomic.name_lock(root, SUMMARY_NAME):
-        stages, energies, ok = [], {}, True
-        for pr, b in zip(problems, built, strict=True):
-            with atomic.name_lock(root, pr.name):
+    save = {"force": force, "render": render, "tolerance": tolerance, "log": log}
+    with atomic.name_lock(root, SUMMARY_NAME), _workers(render, tolerance) as workers:
+        pending, locks = [], ExitStack()
+        try:
+            for pr, b in zip(problems, built, strict=True):
+                locks.enter_context(atomic.name_lock(root, pr.name))
                 res = solve_problem(pr, verify=False, log=log, built=b)
-                where = save_result(
-                    res, root, force=force, render=render, tolerance=tolerance, log=log
-                )
-            stages.append(_stage_entry(pr, res.summary, where))
-            for k, v in res.summary["energies_J"].items():
-                energies[k] = energies.get(k, 0.0) + float(v)
-            if result_directory(res, root).name != pr.name:
-                ok = False
-                break
+                pending.append(begin_save(res, root, workers=workers, **save))
+                if not res.success:
+                    break
+            stages, energies, ok = _finish_stages(problems, pending)
+        finally:
+            for p in pending:
+                p.discard()
+            locks.close()
         summary = _cycle_summary(spec, problems, stages, energies, ok)
         atomic.write_text(root / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None) -> Any:
+    """Two workers that verify and draw each stage while the next one solves (none when there
+    is nothing to verify or draw)."""
+    if render is None and tolerance is None:
+        return nullcontext(None)
+    return Workers(2, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
+
+
+def _finish_stages(
+    problems: list[Problem], pending: list[PendingSave]
+) -> tuple[list[dict[str, Any]], dict[str, float], bool]:
+    """Swap the stages' directories into place in order, up to the first that failed or
+    failed the verification (the stages after it are dropped, as if never solved)."""
+    stages: list[dict[str, Any]] = []
+    energies: dict[str, float] = {}
+    for pr, p in zip(problems, pending, strict=False):
+        where = p.finish()
+        stages.append(_stage_entry(pr, p.result.summary, where))
+        for k, v in p.result.summary["energies_J"].items():
+            energies[k] = energies.get(k, 0.0) + float(v)
+        if where.name != pr.name:
+            return stages, energies, False
+    return stages, energies, len(pending) == len(problems)
 
 
 def _stage_entry(pr: Problem, s: dict[str, Any], where: Path) -> dict[str, Any]:

@@ -13,9 +13,12 @@ import io
 import json
 import math
 import os
+import pickle
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, wait
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +44,7 @@ from .verification import (
     flat_report,
     verify_columns,
 )
+from .workers import Workers
 
 SUMMARY = "summary.json"
 TRAJECTORY = "trajectory.csv"
@@ -552,35 +556,138 @@ def save_result(
     A failed solve goes to ``<name>.failed``.  Neither ever replaces a good result; a good
     result removes a stale ``<name>.failed`` / ``<name>.unverified``.  An interrupt
     (:mod:`kamambare_ocp.interrupts`) before the swap leaves everything as it was.
+    Returns the directory written.  :func:`begin_save` does the same in two steps.
+    """
+    pending = begin_save(result, out_dir, force=force, render=render, tolerance=tolerance, log=log)
+    return pending.finish()
+
+
+def _verify_files(directory: Path, tolerance: Tolerances) -> dict[str, Any]:
+    """Verify the result written in ``directory`` and record the verdict there
+    (:func:`_accept`); returns its summary as it now stands."""
+    result = StageResult.load(directory)
+    if result.success:
+        _accept(result, directory, tolerance)
+    return result.summary
+
+
+def _render_files(directory: Path, render: Callable[[StageResult, Path], Any]) -> None:
+    """Draw the figures of the result written in ``directory`` into it."""
+    render(StageResult.load(directory), directory)
+
+
+@dataclass
+class PendingSave:
+    """A result written to its temporary directory, not yet swapped into place.
+
+    It holds the lock of the result's name until :meth:`finish` or :meth:`discard`.
+    ``verifying`` and ``drawing`` are the verification and the figures running on workers
+    (:class:`~kamambare_ocp.workers.Workers`), None when done in place.
+    """
+
+    result: StageResult
+    out: Path
+    tmp: Path
+    verifying: Future | None
+    drawing: Future | None
+    say: Callable[[str], None]
+    lock: ExitStack
+
+    def finish(self) -> Path:
+        """Wait for the workers, then swap the directory into place; returns where it went."""
+        try:
+            if self.drawing is not None:
+                self.drawing.result()
+            if self.verifying is not None:
+                summary = self.verifying.result()
+                self.result.summary.clear()
+                self.result.summary.update(summary)
+            final = result_directory(self.result, self.out)
+            interrupts.check("saving the result")
+            with interrupts.deferred():
+                atomic.replace_dir(self.tmp, final)
+                _remove_outdated(self.out, self.result.summary["name"], final, self.say)
+            return final
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Drop the temporary directory (once its jobs ended) and release the lock."""
+        jobs = [j for j in (self.verifying, self.drawing) if j is not None and not j.cancel()]
+        wait(jobs)
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        self.lock.close()
+
+
+def _remove_outdated(out: Path, name: str, final: Path, say: Callable[[str], None]) -> None:
+    """A good ``<name>`` removes an older ``<name>.failed`` / ``<name>.unverified``."""
+    if final.name != name:
+        return
+    for stale in (FAILED_SUFFIX, UNVERIFIED_SUFFIX):
+        if (out / (name + stale)).exists():
+            shutil.rmtree(out / (name + stale), ignore_errors=True)
+            say(f"removed {out / (name + stale)}, older than this result")
+
+
+def _pickles(obj: Any) -> bool:
+    """Whether ``obj`` can go to a worker process (a closure cannot: it is run in place)."""
+    try:
+        pickle.dumps(obj)
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return False
+    return True
+
+
+def begin_save(
+    result: StageResult,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    render: Callable[[StageResult, Path], Any] | None = None,
+    tolerance: Tolerances | None = None,
+    log: Callable[[str], None] | None = None,
+    workers: Workers | None = None,
+) -> PendingSave:
+    """The first step of :func:`save_result`: lock the name, write the files into a temporary
+    directory and verify and draw them there -- on ``workers`` when given and ``render`` pickles
+    (a module-level function; a closure is run in place), so that the caller can solve the next
+    problem meanwhile.
+    :meth:`PendingSave.finish` swaps the directory into place.
     """
     say = log or (lambda _m: None)
     out = atomic.prepare_out(Path(out_dir))
     name = result.summary["name"]
     atomic.inside(out, name)
-    with atomic.name_lock(out, name):
+    lock = ExitStack()
+    lock.enter_context(atomic.name_lock(out, name))
+    tmp = None
+    try:
         atomic.clean_stale(out, name, say)
         if result.success and (out / name).exists() and not force:
             raise InputError(str(out / name), "a result already exists; use --force to replace it")
         tmp = atomic.make_temp_dir(out, name)
-        try:
-            result.write(tmp)
-            if tolerance is not None and result.success:
+        result.write(tmp)
+        verifying = drawing = None
+        if tolerance is not None and result.success:
+            if workers is None:
                 _accept(result, tmp, tolerance)
-            if render is not None:
+            else:
+                verifying = workers.submit(_verify_files, tmp, tolerance)
+        if render is not None:
+            if workers is None or not _pickles(render):
+                if verifying is not None:  # figures drawn in place see the final summary
+                    result.summary.clear()
+                    result.summary.update(verifying.result())
                 render(result, tmp)
-            final = result_directory(result, out)
-            interrupts.check("saving the result")
-            with interrupts.deferred():
-                atomic.replace_dir(tmp, final)
-                if final.name == name:
-                    for stale in (FAILED_SUFFIX, UNVERIFIED_SUFFIX):
-                        if (out / (name + stale)).exists():
-                            shutil.rmtree(out / (name + stale), ignore_errors=True)
-                            say(f"removed {out / (name + stale)}, older than this result")
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
-    return final
+            else:
+                drawing = workers.submit(_render_files, tmp, render)
+        return PendingSave(result, out, tmp, verifying, drawing, say, lock)
+    except BaseException:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        lock.close()
+        raise
 
 
 def verify_result(directory: str | Path, tol: Tolerances | None = None) -> dict[str, Any]:
@@ -603,6 +710,8 @@ __all__ = [
     "jsonable",
     "result_directory",
     "column_unit",
+    "PendingSave",
+    "begin_save",
     "save_result",
     "solve_problem",
     "summarize",

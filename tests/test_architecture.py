@@ -30,6 +30,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "linear_solvers",
             "interrupts",
             "atomic",
+            "workers",
         ),
     ),
     (
