@@ -182,6 +182,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
                 if len(pending) > 1:  # the previous result finishes while this one solved
                     worst = max(worst, _solve_end(*pending[-2]))
             worst = max(worst, _solve_end(*pending[-1]))
+        except BaseException:  # the results solved before the stop are kept, as they were
+            for saving, lock in pending:
+                if saving.open:
+                    _keep(saving, lock)
+            raise
         finally:
             for saving, lock in pending:
                 saving.discard()
@@ -250,10 +255,18 @@ def _solve_start(
     return saving, lock
 
 
-def _solve_end(saving: Any, lock: Any) -> int:
+def _keep(saving: Any, lock: Any) -> None:
+    """Finish a save whose solve ended before an interrupt or an error stopped the command."""
+    try:
+        _solve_end(saving, lock, interruptible=False)
+    except Exception as exc:  # noqa: BLE001 - the exception that stopped the command is raised
+        _err(f"{saving.result.summary['name']} was not saved: {exc}")
+
+
+def _solve_end(saving: Any, lock: Any, *, interruptible: bool = True) -> int:
     """Finish a pending save, print the result's lines; returns its exit code."""
     try:
-        path = saving.finish()
+        path = saving.finish(interruptible=interruptible)
     finally:
         lock.close()
     result = saving.result

@@ -152,7 +152,7 @@ def run_cycle(
     (:func:`kamambare_ocp.results.save_result`).  The cycle stops at the first stage that fails
     or fails the verification.
     """
-    from .results import begin_save, build_checked, solve_problem
+    from .results import begin_save, build_checked, keep_pending, solve_problem
 
     spec, problems = load_cycle(path)
     if overrides:
@@ -174,6 +174,9 @@ def run_cycle(
                 if not res.success:
                     break
             stages, energies, ok = _finish_stages(problems, pending)
+        except BaseException:  # the stages solved before the stop are kept, as they were
+            keep_pending(pending, log or (lambda _m: None), chained=True)
+            raise
         finally:
             for p in pending:
                 p.discard()

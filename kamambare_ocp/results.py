@@ -592,9 +592,16 @@ class PendingSave:
     drawing: Future | None
     say: Callable[[str], None]
     lock: ExitStack
+    closed: bool = False
+    landed: Path | None = None  # where :meth:`finish` put it
 
-    def finish(self) -> Path:
-        """Wait for the workers, then swap the directory into place; returns where it went."""
+    def finish(self, *, interruptible: bool = True) -> Path:
+        """Wait for the workers, then swap the directory into place; returns where it went.
+
+        ``interruptible=False``: swap even though an interrupt arrived (it came while a later
+        problem was being solved, after this one's solve had ended: the result is kept, as it
+        would have been had it been saved before the later solve began).
+        """
         try:
             if self.drawing is not None:
                 self.drawing.result()
@@ -603,21 +610,31 @@ class PendingSave:
                 self.result.summary.clear()
                 self.result.summary.update(summary)
             final = result_directory(self.result, self.out)
-            interrupts.check("saving the result")
+            if interruptible:
+                interrupts.check("saving the result")
             with interrupts.deferred():
                 atomic.replace_dir(self.tmp, final)
                 _remove_outdated(self.out, self.result.summary["name"], final, self.say)
+            self.landed = final
             return final
         finally:
             self.discard()
 
+    @property
+    def open(self) -> bool:
+        """Neither finished nor discarded yet."""
+        return not self.closed
+
     def discard(self) -> None:
         """Drop the temporary directory (once its jobs ended) and release the lock."""
+        if self.closed:
+            return
         jobs = [j for j in (self.verifying, self.drawing) if j is not None and not j.cancel()]
         wait(jobs)
         if self.tmp.exists():
             shutil.rmtree(self.tmp, ignore_errors=True)
         self.lock.close()
+        self.closed = True
 
 
 def _remove_outdated(out: Path, name: str, final: Path, say: Callable[[str], None]) -> None:
@@ -628,6 +645,29 @@ def _remove_outdated(out: Path, name: str, final: Path, say: Callable[[str], Non
         if (out / (name + stale)).exists():
             shutil.rmtree(out / (name + stale), ignore_errors=True)
             say(f"removed {out / (name + stale)}, older than this result")
+
+
+def keep_pending(
+    pending: list[PendingSave], say: Callable[[str], None], *, chained: bool = False
+) -> list[Path]:
+    """Swap in every pending save that is still open, whatever interrupt or error stopped the
+    caller (call it while that exception propagates); a save that fails is dropped.
+    ``chained``: the saves are the stages of one cycle, in order, kept only up to the first
+    one that did not land under its own name (failed, unverified or dropped).  Returns the
+    directories written."""
+    kept: list[Path] = []
+    for p in pending:
+        if p.open:
+            try:
+                kept.append(p.finish(interruptible=False))
+                say(f"kept {kept[-1]}, solved before the stop")
+            except Exception as exc:  # noqa: BLE001 - the original exception is reported
+                say(f"dropped {p.result.summary['name']}: {exc.__class__.__name__}: {exc}")
+        if chained and (p.landed is None or p.landed.name != p.result.summary["name"]):
+            for rest in pending:
+                rest.discard()
+            break
+    return kept
 
 
 def _pickles(obj: Any) -> bool:
@@ -712,6 +752,7 @@ __all__ = [
     "column_unit",
     "PendingSave",
     "begin_save",
+    "keep_pending",
     "save_result",
     "solve_problem",
     "summarize",

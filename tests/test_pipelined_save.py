@@ -11,19 +11,34 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
 from pathlib import Path
 
 import pytest
+from acceptance import LOOSE as LOOSE_ARGS
 
 from kamambare_ocp.cycle import _finish_stages
 from kamambare_ocp.plots import render_result
-from kamambare_ocp.results import StageResult, begin_save, save_result, solve_problem
+from kamambare_ocp.results import (
+    StageResult,
+    begin_save,
+    save_result,
+    solve_problem,
+    verify_result,
+)
 from kamambare_ocp.spec import load_problem
-from kamambare_ocp.verification import Tolerances
+from kamambare_ocp.verification import Tolerances, failures
 from kamambare_ocp.workers import Workers
 
 ROOT = Path(__file__).resolve().parents[1]
 LOOSE = Tolerances(position_m=10.0, joint_rad=10.0, surface_m=10.0)
+#: an Ipopt iteration line: "  12  4.0688e+00 1.23e-03 ..."
+ITER = re.compile(r"^\s*\d+r?\s+[-+]?\d\.\d+e[-+]\d+\s")
 
 
 @pytest.fixture(scope="module")
@@ -120,3 +135,47 @@ def test_a_cycle_keeps_the_stages_up_to_the_first_unverified(
     assert [s.finished for s in stubs] == [True, True, False] and energies["copper"] == 2.0
     stubs = [_Stub("pushing_stage"), _Stub("leg_on_air")]
     assert _finish_stages(problems[:2], stubs)[2] is True
+
+
+def test_an_interrupt_during_the_next_solve_keeps_the_solved_one(tmp_path: Path) -> None:
+    """``solve A B``: SIGINT while B iterates exits 130 and keeps A, which had been solved (its
+    verification and figures on the workers), as saving it before B began would have; nothing
+    of B and no temporary directory is left."""
+    two = tmp_path / "leg_two.yaml"
+    text = (ROOT / "problems" / "leg_on_air.yaml").read_text()
+    two.write_text(re.sub(r"(?m)^name: .*$", "name: leg_two", text))
+    out = tmp_path / "out"
+    leg = str(ROOT / "problems" / "leg_on_air.yaml")
+    argv = ["solve", leg, str(two), "--nodes", "30", "--out", str(out), *LOOSE_ARGS]
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "kamambare_ocp.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    timer = threading.Timer(120, proc.kill)  # a hung child fails the test, never the suite
+    timer.start()
+    solves, seen = 0, 0
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        solves += line.startswith("[kamambare-ocp] built ")  # logged as each solve begins
+        if solves == 2 and ITER.match(line):
+            seen += 1
+            if seen == 5:
+                proc.send_signal(signal.SIGINT)
+                break
+    output = proc.communicate()[0]
+    timer.cancel()
+    assert seen == 5, "the second solve never iterated"
+    assert proc.returncode == 130, output
+    assert "Traceback" not in output
+    assert output.strip().splitlines()[-1].startswith("kamambare-ocp: error: interrupted")
+    assert f"written        {out / 'leg_on_air'}" in output
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["leg_on_air"]
+    assert not [p for p in out.iterdir() if p.name.startswith((".tmp-", ".old-"))]
+    assert "currents.png" in _files(out / "leg_on_air")
+    assert failures(verify_result(out / "leg_on_air", LOOSE), LOOSE) == []
