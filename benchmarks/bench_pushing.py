@@ -40,6 +40,16 @@ then new / old ratios::
 
     python benchmarks/bench_pushing.py --cycle --compare /path/to/old/checkout --refine on off
 
+``--paper``: the paper case as ``kamambare-ocp solve problems/pushing_stage.yaml`` reads it
+(the file's own N and mesh), in a child process per checkout (this one and each ``--compare``
+checkout, through ``PYTHONPATH``, each with its own problem file), ``--repeat`` solves each,
+then new / old ratios::
+
+    python benchmarks/bench_pushing.py --paper --repeat 2 --replay --compare /work/main
+
+``--ipopt KEY=VALUE ...``: extra Ipopt options over the stage's (``SOLVE_OPTIONS``), e.g.
+``--nodes 100 --ipopt mumps_pivot_order=0 mumps_permuting_scaling=0``.
+
 ``--verify-replay DIR``: the re-simulation ``verify`` runs on a saved pushing result (horizon,
 one-step defects, stability), in a child process with the replay's dynamics interpreted
 (``KAMAMBARE_OCP_COMPILE=0``: the symbolic KKT solve, the code before the compiled replay) and
@@ -61,6 +71,7 @@ from pathlib import Path
 T_START = time.perf_counter()  # before the package is imported (the cycle's import time)
 
 from kamambare_ocp.spec import load_problem  # noqa: E402
+from kamambare_ocp.stages import pushing as pushing_module  # noqa: E402
 from kamambare_ocp.stages.pushing import PushingStage  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,8 +83,18 @@ SCHEMES = {
 SMOOTH = {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}}
 
 
+def _option_value(text: str) -> object:
+    """An Ipopt option's value from the command line: int, float or string."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def run_case(
-    nodes: int,
+    nodes: int | None,
     scheme: str,
     drive: str,
     max_iter: int,
@@ -86,6 +107,8 @@ def run_case(
 ) -> dict:
     """Build and solve one case; returns the measured numbers."""
     method, degree = SCHEMES[scheme]
+    problem = load_problem(problem_file or ROOT / "problems" / "pushing_stage.yaml")
+    nodes = problem.horizon.nodes if nodes is None else nodes  # None: the file's own mesh
     ov = {
         "horizon": {"nodes": nodes},
         "transcription": {"method": method, "degree": degree},
@@ -93,7 +116,6 @@ def run_case(
     }
     if drive == "smooth":
         ov["robot"] = SMOOTH
-    problem = load_problem(problem_file or ROOT / "problems" / "pushing_stage.yaml")
     if nodes != problem.horizon.nodes and getattr(problem.transcription, "mesh", None):
         ov["transcription"]["mesh"] = None  # the file's mesh is for its own N: uniform
     problem = problem.with_overrides(**ov)
@@ -265,6 +287,59 @@ def run_replays(directory: Path) -> None:
     )
 
 
+# ------------------------------------------------------------------------------ the paper case
+def paper_child(problem_file: Path, repeat: int, replay: bool) -> list[dict]:
+    """The problem file as ``solve`` reads it (its own N and mesh), ``repeat`` solves."""
+    return [
+        run_case(None, "radau", "full", 1000, 900.0, "minimal", None, None, problem_file, replay)
+        for _ in range(repeat)
+    ]
+
+
+def run_paper(checkouts: list[tuple[str, Path]], repeat: int, replay: bool) -> None:
+    """The paper case of each checkout (its own problems/pushing_stage.yaml and code) in a
+    child process; one row per solve, then new / old ratios of the mean times."""
+    head = (
+        f"{'code':<6} {'N':>4} {'build s':>8} {'solve s':>8} {'ms/it':>6} {'iter':>5} "
+        f"{'rounds':<26} {'J':>12} {'land mm':>8}  status"
+    )
+    print(head)
+    print("-" * len(head))
+    mean = {}
+    for label, root in checkouts:
+        env = dict(os.environ, PYTHONPATH=str(root))
+        cmd = [
+            sys.executable,
+            __file__,
+            "--paper-child",
+            str(root / "problems" / "pushing_stage.yaml"),
+        ]
+        cmd += ["--repeat", str(repeat)] + (["--replay"] if replay else [])
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+        lines = out.stdout.strip().splitlines()
+        if out.returncode != 0 or not lines:
+            print(f"{label:<6} failed: {(out.stderr.strip().splitlines() or [''])[-1]}")
+            continue
+        rows = json.loads(lines[-1])
+        for r in rows:
+            print(
+                f"{label:<6} {r['N']:>4} {r['build']:>8.2f} {r['solve']:>8.2f} "
+                f"{1e3 * r['solve'] / max(r['iter'], 1):>6.1f} {r['iter']:>5} {r['rounds']:<26} "
+                f"{r['J']:>12.7f} {r['land']:>8.3f}  {r['status']}",
+                flush=True,
+            )
+        mean[label] = {k: sum(r[k] for r in rows) / len(rows) for k in ("solve", "build", "iter")}
+    new = checkouts[0][0]
+    for label, _ in checkouts[1:]:
+        a, b = mean.get(new), mean.get(label)
+        if a and b:
+            print(
+                f"{new} / {label}: solve {a['solve']:.2f} s / {b['solve']:.2f} s = "
+                f"{a['solve'] / b['solve']:.2f}x, iterations {a['iter']:.0f} / {b['iter']:.0f}, "
+                f"build {a['build']:.2f} s / {b['build']:.2f} s"
+            )
+
+
 def main() -> None:
     """Print the benchmark table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -286,7 +361,22 @@ def main() -> None:
     ap.add_argument("--cycle-child", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--verify-replay", type=Path, help="time verify's replay of a result")
     ap.add_argument("--replay-child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--paper", action="store_true", help="the paper case per checkout")
+    ap.add_argument(
+        "--ipopt", nargs="+", default=[], metavar="KEY=VALUE", help="extra Ipopt options"
+    )
+    ap.add_argument("--paper-child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    for kv in args.ipopt:  # over the stage's own options (e.g. mumps_pivot_order=0)
+        key, val = kv.split("=", 1)
+        pushing_module.SOLVE_OPTIONS[key] = _option_value(val)
+    if args.paper_child is not None:
+        print(json.dumps(paper_child(args.paper_child, args.repeat, args.replay)))
+        return
+    if args.paper:
+        outs = [("new", ROOT)] + [(f"old{k or ''}", p) for k, p in enumerate(args.compare)]
+        run_paper(outs, args.repeat, args.replay)
+        return
     if args.replay_child is not None:
         print(json.dumps(replay_child(args.replay_child)))
         return

@@ -105,8 +105,9 @@ def _err(msg: str) -> None:
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     ov: dict[str, Any] = {}
-    if args.nodes is not None:
+    if args.nodes is not None:  # N equal intervals (a file's mesh is for its own N)
         ov.setdefault("horizon", {})["nodes"] = args.nodes
+        ov.setdefault("transcription", {})["mesh"] = None
     if args.transcription is not None:
         ov.setdefault("transcription", {})["method"] = args.transcription
     if args.degree is not None:
@@ -425,7 +426,8 @@ def _stage_options(s: argparse.ArgumentParser, what: str) -> None:
     s.add_argument(
         "--nodes",
         type=_int_in(2, MAX_NODES),
-        help=f"number of collocation intervals N{what} (2 .. {MAX_NODES})",
+        help=f"number of equal collocation intervals N{what} (2 .. {MAX_NODES}; replaces a "
+        "file's transcription.mesh)",
     )
     s.add_argument("--transcription", choices=["radau", "hermite_simpson", "trapezoidal"])
     s.add_argument("--degree", type=_int_in(1, 9), help="Radau collocation degree (1 .. 9)")

@@ -120,4 +120,46 @@ def swing_footholds(
     return start, target
 
 
-__all__ = ["P0", "P1", "STEP", "PushingGeometry", "pushing_geometry", "swing_footholds"]
+#: s: where the pushing stage's optimum on the paper's uniform N = 100 grid moves (some joint
+#: rate above 1e-4 rad/s: 0-2.8 s and from 35.86 s, rounded out to its 0.4 s grid) and how its
+#: mesh grows over the hold between (docs/performance.md, "The pushing stage's mesh")
+PUSHING_MOVING = ((0.0, 2.8), (35.6, 40.0))
+
+
+def hold_mesh(
+    duration: float,
+    moving: tuple[tuple[float, float], tuple[float, float]] = PUSHING_MOVING,
+    h: float = 0.4,
+    growth: float = 2.0,
+    h_max: float = 4.0,
+) -> list[float]:
+    """Interval boundaries (fractions of ``duration``, s) of width ``h`` over the two windows
+    of ``moving`` (s; the first from 0, the second to the end) and, over the hold between them,
+    widths growing by ``growth`` from ``h`` at both sides up to ``h_max`` and equal widths of at
+    most ``h_max`` in the middle; rounded to 12 decimals."""
+    (a0, a), (b, b1) = moving
+    if a0 != 0.0 or b1 != duration or not 0 < a < b < duration:
+        raise ValueError("the moving windows must start at 0, end at the duration and not meet")
+    left = list(np.linspace(0.0, a, round(a / h) + 1))
+    right = list(np.linspace(b, duration, round((duration - b) / h) + 1))
+    w = h * growth
+    while w < h_max and right[0] - left[-1] > 2 * w + h_max:
+        left.append(left[-1] + w)
+        right.insert(0, right[0] - w)
+        w *= growth
+    n = math.ceil((right[0] - left[-1]) / h_max - 1e-9)
+    mid = np.linspace(left[-1], right[0], n + 1)
+    t = np.r_[left[:-1], mid, right[1:]]
+    return [round(float(v) / duration, 12) for v in t]  # decimals a problem file can hold
+
+
+__all__ = [
+    "P0",
+    "P1",
+    "PUSHING_MOVING",
+    "STEP",
+    "PushingGeometry",
+    "hold_mesh",
+    "pushing_geometry",
+    "swing_footholds",
+]

@@ -49,7 +49,7 @@ class Transcription(_Spec):
     degree: Integer = Field(
         default=3, ge=1, le=9, description="collocation points per interval (radau)"
     )
-    mesh: tuple[float, ...] | None = Field(
+    mesh: tuple[Number, ...] | None = Field(
         default=None,
         description="interval boundaries as fractions of the duration, from 0 to 1, "
         "horizon.nodes + 1 of them (None: equal intervals)",

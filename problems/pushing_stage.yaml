@@ -1,7 +1,7 @@
 # "Pushing stage" -- the paper's case (Potts & da Cruz 2011, section 5, Table 3, column
-# "Movement of the Platform"): N = 100, t_f = 40 s, I_max = 3.5 A, V_max = 12 V; legs 1 and 3
-# cling, legs 2 and 4 are in the air and locked (condition 2), the hip joints theta1 of the
-# clinging legs are passive (condition 3).  Frame {O} sits at leg 1's foothold A_1.
+# "Movement of the Platform"): N = 100 (here 30 intervals, below), t_f = 40 s, I_max = 3.5 A,
+# V_max = 12 V; legs 1 and 3 cling, legs 2 and 4 are in the air and locked (condition 2), the
+# hip joints theta1 of the clinging legs are passive (condition 3).  Frame {O} sits at leg 1's foothold A_1.
 #
 # The paper gives P(0) and P(1) but neither leg 3's foothold nor the platform's orientation; they
 # are derived in kamambare_ocp/paper_example.py (pushing_geometry) and the rest in
@@ -31,10 +31,19 @@ stage: pushing_stage
 description: Energy-optimal push of the platform 0.39 m along the climbing direction on legs 1 and 3.
 horizon:
   duration: 40.0   # s, Table 3 (average speed 0.39 m / 40 s = 0.00975 m/s, section 5)
-  nodes: 100       # N, Table 3
+  nodes: 30        # Table 3: N = 100 (0.4 s); here 0.4 s only where the platform moves (mesh)
 transcription:
   method: radau    # L-stable and stiffly accurate: index-2 closure (GGL form) and stiff motors
   degree: 3
+  # The optimum on Table 3's uniform N = 100 grid moves in 0-2.8 s and 35.6-40 s and holds the
+  # chain still between (every joint rate below 1e-4 rad/s).  The mesh keeps the paper's 0.4 s
+  # intervals over those windows and widens by 2 up to at most 4 s over the hold: 30 intervals
+  # (kamambare_ocp/paper_example.py, hold_mesh; docs/performance.md, "The pushing stage's mesh":
+  # the same copper loss to 0.05 % of a uniform N = 200 solve, the replay lands 0.75 mm from P(1)).
+  # --nodes N: N equal intervals instead.
+  mesh: [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.09, 0.13, 0.21, 0.3, 0.39, 0.48, 0.57,
+         0.66, 0.75, 0.83, 0.87, 0.89, 0.9, 0.91, 0.92, 0.93, 0.94, 0.95, 0.96, 0.97, 0.98, 0.99,
+         1.0]
 electrical_model: full
 objective: copper  # copper loss, integral of R i^2 over the six driven motors
 limits:

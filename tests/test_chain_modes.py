@@ -94,7 +94,9 @@ def test_chain_mode_bounds():
 @pytest.fixture(scope="module")
 def problem():
     return load_problem(PROBLEM).with_overrides(
-        horizon={"nodes": 10}, solver={"print_level": 0, "max_iter": 400}
+        horizon={"nodes": 10},
+        transcription={"mesh": None},
+        solver={"print_level": 0, "max_iter": 400},
     )
 
 

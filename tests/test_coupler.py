@@ -111,7 +111,7 @@ def test_minimal_dae_matches_kkt_forward_dynamics(setup):
     the KKT forward dynamics of the full closed chain with the same joint torques (the
     smoothed friction law: the exact one leaves the friction signs to the modes)."""
     problem = load_problem(PROBLEM).with_overrides(
-        horizon={"nodes": 3}, strategy={"friction": "smooth"}
+        horizon={"nodes": 3}, transcription={"mesh": None}, strategy={"friction": "smooth"}
     )
     ocp = PushingStage(problem)
     assert ocp.coordinates == "minimal"

@@ -32,6 +32,7 @@ SWING = ROOT / "problems" / "leg_on_air.yaml"
 SMOOTH = {
     "robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}},
     "solver": {"print_level": 0, "max_iter": 600},
+    "transcription": {"mesh": None},  # equal intervals at the small N (the file's mesh: N = 30)
 }
 #: an envelope below the optimum's 25 N m of peel moment; at rest the chain needs 7.97 N m
 TIGHT = {"peel_moment": 10.0, "safety_factor": 1.0}
@@ -136,6 +137,7 @@ def test_envelope_that_cannot_hold_at_rest_is_refused(tmp_path: Path, capsys) ->
     assert "leg 1 gripper" in str(exc.value) or "leg 3 gripper" in str(exc.value)
     d = yaml.safe_load(PUSH.read_text())
     d["horizon"]["nodes"] = 4
+    d["transcription"].pop("mesh", None)
     d["robot"] = {"grip": {"shear_adhesion": 10.0, "friction": 0.0, "safety_factor": 1.0}}
     f = tmp_path / "p.yaml"
     f.write_text(yaml.safe_dump(d))
@@ -177,7 +179,9 @@ def test_swing_with_margins_solves_within_them() -> None:
 
 
 def test_friction_use_needs_coulomb_friction() -> None:
-    p = load_problem(PUSH).with_overrides(horizon={"nodes": 4}, margins={"friction_use": 0.5})
+    p = load_problem(PUSH).with_overrides(
+        horizon={"nodes": 4}, transcription={"mesh": None}, margins={"friction_use": 0.5}
+    )
     with pytest.raises(InputError) as exc:  # smooth friction has no stiction to limit
         make_stage(p.with_overrides(strategy={"friction": "smooth"}))
     assert exc.value.field == "margins.friction_use"

@@ -143,6 +143,7 @@ def test_friction_mode_rounds_build_no_nlp() -> None:
 def test_pushing_continuation_builds_one_nlp() -> None:
     p = load_problem(ROOT / "problems" / "pushing_stage.yaml").with_overrides(
         horizon={"nodes": 4},
+        transcription={"mesh": None},
         solver={"print_level": 0, "max_iter": 300},
         strategy={"friction": "smooth"},
     )

@@ -21,7 +21,7 @@ import pytest
 
 from kamambare_ocp.closed_chain import TREE_ORDER
 from kamambare_ocp.errors import UnreachableError
-from kamambare_ocp.paper_example import P0, P1, pushing_geometry
+from kamambare_ocp.paper_example import P0, P1, hold_mesh, pushing_geometry
 from kamambare_ocp.replay import replay as simulate_columns
 from kamambare_ocp.replay.pushing import simulate_pushing
 from kamambare_ocp.spec import load_problem
@@ -39,8 +39,9 @@ PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml
 SMALL = {
     "robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}},
     "solver": {"print_level": 0, "max_iter": 400},
+    "transcription": {"mesh": None},  # equal intervals at the small N (the file's mesh: N = 30)
 }
-FULL = {"solver": {"print_level": 0, "max_iter": 400}}
+FULL = {"solver": {"print_level": 0, "max_iter": 400}, "transcription": {"mesh": None}}
 
 
 @pytest.fixture(scope="module")
@@ -54,10 +55,33 @@ def geometry(robot):
 
 
 # ------------------------------------------------------------------------------ problem file
+def test_yaml_mesh_is_its_derivation(problem):
+    """Table 3's 0.4 s intervals (N = 100) over the windows where the N = 100 optimum moves,
+    0-2.8 s and 35.6-40 s; over the hold between, widths doubling from 0.4 s to at most 4 s."""
+    assert problem.horizon.nodes == 30
+    assert problem.transcription.mesh == tuple(hold_mesh(40.0))  # the same decimals
+    h = 40.0 * np.diff(problem.transcription.mesh)
+    t = 40.0 * np.asarray(problem.transcription.mesh[:-1])
+    moving = (t < 2.8 - 1e-9) | (t >= 35.6 - 1e-9)
+    np.testing.assert_allclose(h[moving], 0.4, atol=1e-10)
+    assert h.max() <= 4.0 + 1e-10 and h.sum() == pytest.approx(40.0, abs=1e-10)
+    assert np.all(h[1:] / h[:-1] <= 2 + 1e-9) and np.all(h[:-1] / h[1:] <= 2 + 1e-9)
+    with pytest.raises(ValueError):
+        hold_mesh(40.0, ((0.0, 30.0), (20.0, 40.0)))
+
+
+def test_nodes_option_gives_equal_intervals(problem):
+    """``--nodes N`` replaces the file's mesh (made for its own N) by N equal intervals."""
+    from kamambare_ocp.cli import _overrides, build_parser
+
+    args = build_parser().parse_args(["solve", str(PROBLEM), "--nodes", "12"])
+    p = problem.with_overrides(**_overrides(args))
+    assert p.horizon.nodes == 12 and p.transcription.mesh is None
+
+
 def test_yaml_is_the_papers_case(problem):
     """Table 3 "Movement of the Platform" and section 5."""
     assert problem.stage == "pushing_stage"
-    assert problem.horizon.nodes == 100
     assert problem.horizon.duration == 40.0
     assert problem.limits.current_max == 3.5
     assert problem.limits.voltage_max == 12.0

@@ -30,7 +30,10 @@ from kamambare_ocp.stages.pushing import PushingStage, pushing_columns, setup_pu
 from kamambare_ocp.transcription import make_grid
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
-SMOOTH = {"robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}}}
+SMOOTH = {
+    "robot": {"motor": {"gear_efficiency": 1.0}, "friction": {"coulomb": 0.0}},
+    "transcription": {"mesh": None},  # equal intervals at the small N (the file's mesh: N = 30)
+}
 #: near the parallel-leg configuration of the paper-case optimum (t = 30 s) and its motion there
 Q_PARALLEL = np.array(
     [1.472972, 0.716974, -0.716974, -0.089953, 1.472977, 0.716974, -0.716974, -0.316876]
@@ -189,7 +192,7 @@ def test_compiled_replay_dynamics(model, rng, tmp_path, monkeypatch):
 def test_voltage_segments_interpolate_the_samples(problem):
     """Collocation segments pass through the voltages at the collocation points (Radau), linear
     segments through both end points."""
-    p = problem.with_overrides(horizon={"nodes": 4})
+    p = problem.with_overrides(horizon={"nodes": 4}, transcription={"mesh": None})
     tr = p.transcription
     ocp_t = make_grid(tr.method, tr.degree, 4, p.horizon.duration).t
     V = np.vstack([np.sin(ocp_t), ocp_t**2])

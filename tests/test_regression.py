@@ -24,7 +24,7 @@ def _case(name: str) -> Problem:
         return p.with_overrides(horizon={"nodes": 8}, electrical_model="full", **QUIET)
     p = load_problem(ROOT / "problems" / "pushing_stage.yaml")
     extra = FRICTIONLESS if name.endswith("frictionless") else {}
-    return p.with_overrides(horizon={"nodes": 10}, **QUIET, **extra)
+    return p.with_overrides(horizon={"nodes": 10}, transcription={"mesh": None}, **QUIET, **extra)
 
 
 @pytest.mark.parametrize("name", sorted(VALUES))
