@@ -130,9 +130,10 @@ def _logger(args: argparse.Namespace) -> Any:
 
 
 def _render() -> Any:
-    from .plots import render_result
+    """``plots.render_result``, imported where the figures are drawn (a worker, or here)."""
+    from .workers import ByName
 
-    return render_result
+    return ByName("kamambare_ocp.plots", "render_result")
 
 
 def _stage_render(args: argparse.Namespace) -> Any:

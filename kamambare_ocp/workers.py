@@ -8,24 +8,36 @@ so an interrupt reaches the caller alone, which then discards what is pending
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import signal
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
 
 def _ignore_interrupts(modules: tuple[str, ...]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import importlib
-
     for m in modules:  # import while the caller's first solve runs, not at the first job
         importlib.import_module(m)
 
 
 def _ready() -> None:
     """A job that does nothing: submitting one per worker starts them all at once."""
+
+
+@dataclass(frozen=True)
+class ByName:
+    """A module-level function by its module and name, imported at the first call: it pickles
+    without importing the module (the caller of a job that draws never imports the plots)."""
+
+    module: str
+    name: str
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(self.module), self.name)(*args, **kwargs)
 
 
 class Workers:
@@ -69,4 +81,4 @@ class Workers:
         self.close()
 
 
-__all__ = ["Workers"]
+__all__ = ["ByName", "Workers"]
