@@ -402,12 +402,15 @@ def _refine_mesh(
 
     def on_mesh(mesh: np.ndarray) -> Stage:
         fractions = [float(v) for v in mesh]
-        new = make_stage(
-            problem.with_overrides(
-                horizon={"nodes": len(mesh) - 1}, transcription={"mesh": fractions}
+        if hasattr(last[0], "on_mesh"):  # the stage reuses its model and rows (the swing)
+            new = last[0].on_mesh(mesh)
+        else:
+            new = make_stage(
+                problem.with_overrides(
+                    horizon={"nodes": len(mesh) - 1}, transcription={"mesh": fractions}
+                )
             )
-        )
-        _carry_selection(last[0], new)
+            _carry_selection(last[0], new)
         last[0] = new
         return new
 

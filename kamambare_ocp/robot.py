@@ -7,6 +7,7 @@ field (see :func:`load_robot`).  All quantities are SI.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -232,8 +233,15 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
 
 
 def default_robot_dict() -> dict[str, Any]:
-    """The shipped description as a plain dictionary."""
+    """The shipped description as a plain dictionary (a copy: the caller may change it)."""
     text = resources.files("kamambare_ocp").joinpath("data/kamambare_i.yaml").read_text()
+    return copy.deepcopy(_parsed_yaml(text))
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_yaml(text: str) -> dict[str, Any]:
+    """``text`` parsed (once per text: every problem validation and stage build reads the
+    shipped robot file)."""
     return load_yaml(text)
 
 

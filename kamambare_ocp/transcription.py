@@ -897,6 +897,9 @@ class CollocationNLP:
         Compile the per-point functions to C, cached on disk (:mod:`kamambare_ocp.compiled`);
         None: the ``KAMAMBARE_OCP_COMPILE`` switch (default on).  Falls back to the
         uncompiled functions without a compiler; :attr:`compiled` says which ran.
+    like
+        An NLP of the same ``dae`` and ``boundary`` (the same objects) on another grid: its
+        per-point functions are reused (no code generation, no cache look-up).
 
     Construction
     ------------
@@ -927,6 +930,7 @@ class CollocationNLP:
         *,
         parallel: int = 1,
         compile: bool | None = None,
+        like: CollocationNLP | None = None,
     ) -> None:
         t0 = time.perf_counter()
         CollocationNLP.constructions += 1
@@ -935,9 +939,14 @@ class CollocationNLP:
         self._nw = dae.nx + dae.nz + dae.nu
         self._w_scale = np.r_[dae.x_scale, dae.z_scale, dae.u_scale].astype(float)
         self.p_value = np.array(dae.p_default, float).reshape(dae.np)
-        point_fns = _point_functions(dae, boundary)
-        fns, self.compiled = _compiled(point_fns.functions(), compile)
-        point_fns = point_fns.replaced(fns)
+        if like is not None and like.dae is dae and like.boundary is boundary:
+            point_fns, self.compiled = like.point_functions, like.compiled  # the same DAE
+        else:
+            point_fns = _point_functions(dae, boundary)
+            fns, self.compiled = _compiled(point_fns.functions(), compile)
+            point_fns = point_fns.replaced(fns)
+        #: the per-point functions (compiled when :attr:`compiled`), shared by an NLP ``like`` it
+        self.point_functions = point_fns
         if self.compiled:
             parallel = 1  # the thread map is slower than one thread on compiled functions
         graph = _NLPGraph(dae, grid, point_fns, cost_scale, parallel)

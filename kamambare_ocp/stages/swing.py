@@ -21,6 +21,7 @@ armature ``L i' = V - R i - k_e n qd`` (``full``) or ``i = (V - k_e n qd) / R``
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -388,18 +389,41 @@ class SwingStage:
         self.dae, self.boundary, self.layout = declare_swing(
             self.model, self.rows, selection, self.bounds, self.grip_rows
         )
+        return self._nlp_on_grid()
+
+    def _nlp_on_grid(self, like: CollocationNLP | None = None) -> CollocationNLP:
+        """The NLP of the declared DAE on :attr:`grid` (``like``: an NLP of the same DAE whose
+        per-point functions it reuses)."""
         fast = self.fast_ordering and self.friction == "coulomb"
         extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if fast else {})}
-        opts = solver_options(self.problem, extra)
         return CollocationNLP(
             self.dae,
             self.boundary,
             self.grid,
             cost_scale=COST_SCALE,
-            solver_options=opts,
+            solver_options=solver_options(self.problem, extra),
             parallel=self.problem.strategy.threads,
             compile=self.problem.solver.compile,
+            like=like,
         )
+
+    def on_mesh(self, mesh: np.ndarray) -> SwingStage:
+        """This stage on another mesh ((N + 1,) boundary fractions; mesh refinement): the
+        model, rows, declared DAE (the rows the last solve ended with) and its compiled
+        per-point functions are reused; the grid, the guess and the NLP are new."""
+        t0 = time.perf_counter()
+        fr = [float(v) for v in mesh]
+        new = copy.copy(self)
+        new.problem = self.problem.with_overrides(
+            horizon={"nodes": len(fr) - 1}, transcription={"mesh": fr}
+        )
+        tr = new.problem.transcription
+        new.grid = make_grid(tr.method, tr.degree, len(fr) - 1, new.problem.horizon.duration, fr)
+        new.guesser = self.guesser.on_grid(new.grid)
+        new.modes = new.start_modes = None
+        new.nlp = new._nlp_on_grid(like=self.nlp)
+        new.build_time = time.perf_counter() - t0
+        return new
 
     # ------------------------------------------------------------------ interface
     @property

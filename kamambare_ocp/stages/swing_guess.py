@@ -8,11 +8,16 @@ on the straight foothold chord with the tibia normal to the surface, timed by on
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
+from ..atomic import write_text
+from ..compiled import cache_dir
 from ..stance import tibia_normal_ik
 from ..transcription import Grid, Guess
 from .common import quintic, smooth_bump
@@ -20,6 +25,8 @@ from .common import quintic, smooth_bump
 if TYPE_CHECKING:
     from .swing_rows import SwingRows
 
+#: Ipopt options of the rest-pose NLP (part of its cache key)
+REST_OPTIONS: dict[str, Any] = {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-10}
 #: peak rate of a guess move as a fraction of the no-load speed at V_max (docs/decisions.md)
 GUESS_SPEED_FRACTION = 1.0
 
@@ -36,6 +43,12 @@ class SwingGuess:
             raise ValueError(f"strategy.guess {strategy!r} is not a swing guess")
         self._cache: Guess | None = None
         self._rest: np.ndarray | None = None
+
+    def on_grid(self, grid: Grid) -> SwingGuess:
+        """The same guesses on another grid (the rest pose carried over)."""
+        out = SwingGuess(self.model, self.rows, grid, self.strategy)
+        out._rest = self._rest
+        return out
 
     @property
     def setup(self) -> Any:
@@ -125,29 +138,19 @@ class SwingGuess:
         md, st = self.model, self.setup
         mi = md.moving_index()
         g, glb, gub = self.rows.geometry_rows()
-        g = ca.substitute(g, md.s, 0.5)
-        solver = ca.nlpsol(
-            "rest",
-            "ipopt",
-            {"x": md.q, "f": self._holding_cost(), "g": g},
-            {
-                "print_time": False,
-                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-10},
-            },
-        )
+        nlp = {"x": md.q, "f": self._holding_cost(), "g": ca.substitute(g, md.s, 0.5)}
         jl = np.array(st.robot.joint_limits.as_list() * len(st.legs))[mi]
         q0, qf = (v[mi] for v in self._ends())
         mid = self.reference_motion(np.array([0.5 * self.grid.duration]))["q"][mi, 0]
         rng = np.random.default_rng(12345)
-        best = (np.inf, mid)
-        for s0 in [mid, q0, qf] + [rng.uniform(jl[:, 0], jl[:, 1]) for _ in range(seeds)]:
-            r = solver(x0=s0, lbx=jl[:, 0], ubx=jl[:, 1], lbg=glb, ubg=gub)
-            gv = np.array(r["g"]).ravel()
-            viol = max(np.max(glb - gv, initial=0), np.max(gv - gub, initial=0))
-            if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0] - 1e-12:
-                best = (float(r["f"]), np.array(r["x"]).ravel())
+        starts = [mid, q0, qf] + [rng.uniform(jl[:, 0], jl[:, 1]) for _ in range(seeds)]
+        key = rest_pose_key(nlp, jl, glb, gub, starts)
+        best = _cached_rest(key)
+        if best is None or len(best) != len(mi):
+            best = _solve_rest(nlp, jl, glb, gub, starts)
+            _store_rest(key, best)
         out = md.held(1)[:, 0]
-        out[mi] = best[1]
+        out[mi] = best
         if seeds == 0:
             self._rest = out.copy()
         return out
@@ -246,4 +249,72 @@ class SwingGuess:
         return g
 
 
-__all__ = ["GUESS_SPEED_FRACTION", "SwingGuess"]
+def _solve_rest(
+    nlp: dict[str, Any], jl: np.ndarray, glb: Any, gub: Any, starts: list[np.ndarray]
+) -> np.ndarray:
+    """The best feasible local minimum of the rest-pose NLP from each start (the first start
+    when none succeeds)."""
+    solver = ca.nlpsol(
+        "rest",
+        "ipopt",
+        nlp,
+        {
+            "print_time": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-10},
+        },
+    )
+    best = (np.inf, starts[0])
+    for s0 in starts:
+        r = solver(x0=s0, lbx=jl[:, 0], ubx=jl[:, 1], lbg=glb, ubg=gub)
+        gv = np.array(r["g"]).ravel()
+        viol = max(np.max(glb - gv, initial=0), np.max(gv - gub, initial=0))
+        if solver.stats()["success"] and viol < 1e-6 and float(r["f"]) < best[0] - 1e-12:
+            best = (float(r["f"]), np.array(r["x"]).ravel())
+    return np.asarray(best[1], float)
+
+
+def rest_pose_key(nlp: dict[str, Any], *arrays: Any) -> str:
+    """A digest of the rest-pose NLP (its serialized functions, CasADi's version) and of its
+    bounds and starts: equal keys solve the same NLP from the same points."""
+    f = ca.Function("rest_pose", [nlp["x"]], [nlp["f"], nlp["g"]])
+    h = hashlib.sha256(f.serialize().encode())
+    h.update(f"{ca.__version__} {sorted(REST_OPTIONS.items())}".encode())
+    for a in arrays:
+        h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+        h.update(b"|")
+    return h.hexdigest()
+
+
+#: rest poses of this process by key (a second stage of the same problem skips the disk)
+_REST: dict[str, np.ndarray] = {}
+
+
+def _rest_file(key: str) -> Path:
+    return cache_dir() / "rest_pose" / f"{key}.json"
+
+
+def _cached_rest(key: str) -> np.ndarray | None:
+    """The rest pose stored under ``key`` (this process, then the disk cache), or None."""
+    if key in _REST:
+        return _REST[key].copy()
+    try:
+        q = np.array([float.fromhex(v) for v in json.loads(_rest_file(key).read_text())])
+    except (OSError, ValueError, TypeError):
+        return None
+    _REST[key] = q
+    return q.copy()
+
+
+def _store_rest(key: str, q: np.ndarray) -> None:
+    """Keep ``q`` under ``key`` (bit-exact hex floats; the disk copy written atomically; a
+    cache that cannot be written is skipped)."""
+    _REST[key] = np.asarray(q, float).copy()
+    try:
+        path = _rest_file(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text(path, json.dumps([float(v).hex() for v in q]))
+    except OSError:
+        pass
+
+
+__all__ = ["GUESS_SPEED_FRACTION", "SwingGuess", "rest_pose_key"]
