@@ -4,21 +4,25 @@
 problem's uniform N = 100 solve, then :func:`kamambare_ocp.mesh.refine_solve` at the stage's
 tolerance (:func:`kamambare_ocp.results.solve_problem`).  Variants:
 
-* ``old``: main before this work: new points of a refined mesh take the nearest source
-  point's friction mode (``prefer_moving=False``), MUMPS's automatic ordering;
-* ``new``: the defaults, ``prefer_moving=True`` (new points beside a standing/moving switch
-  move) and the swing's ``MUMPS_OPTIONS`` (``SwingStage.fast_ordering``);
+* ``old``: main at 6512011: re-solves from the interpolated primal point only, the first
+  mesh's longest interval as the longest merged one, pairs merged, every round a stage built
+  from scratch (``make_stage``: model, rows, rest pose, screening, code generation);
+* ``new``: the defaults: the interpolated multipliers too (``mesh.interpolate_duals``,
+  ``DUAL_OPTIONS``), runs of quiet intervals merged up to a tenth of the duration
+  (``SwingStage.mesh_rule``), the stage moved onto each mesh (``SwingStage.on_mesh``), the
+  rest pose cached;
 * ``new, friction_use 0.95`` (``--margin``): the same with ``margins.friction_use: 0.95``, to
   separate what the replay's landing owes to joints held at the edge of the stiction cone.
 
-Columns: rounds, intervals of the kept mesh, Ipopt iterations (all rounds), wall and CPU
-seconds (``time.process_time``) of the solve and refinement, copper loss (J) and its
-difference from the reference (%), the refinement's estimate, and the replay
+Columns: rounds, intervals of the kept mesh, Ipopt iterations (all rounds), the first
+build's and the refinement rounds' build seconds, wall and CPU seconds
+(``time.process_time``) of build, solve and refinement, copper loss (J) and its difference
+from its reference (%), the refinement's estimate, and the replay
 (:func:`kamambare_ocp.replay.swing.simulate_swing`, the saved voltages through CVODES): the
 landing error and the lowest gripper height (mm; negative: inside the surface; ``verify``
 allows 0.01 mm), with the replay's stiction smoothing ``SIM_SIGN_WIDTH`` (1e-6 rad/s) and
-with 1e-8 rad/s.  The reference: the new mesh with every interval cut into 4, solved
-warm-started from the new solution (its friction modes carried), the same local optimum.
+with 1e-8 rad/s.  The reference of a run: its mesh with every interval cut into 4, solved
+warm-started from its solution (its friction modes carried), the same local optimum.
 
 Usage::
 
@@ -41,13 +45,12 @@ import numpy as np
 import kamambare_ocp.mesh as mesh
 import kamambare_ocp.replay.swing as replay
 import kamambare_ocp.stages.swing as swing
+import kamambare_ocp.stages.swing_guess as guess_mod
 from kamambare_ocp.results import _refine_mesh, build_checked, mesh_tolerance
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
 
 ROOT = Path(__file__).resolve().parents[1]
-NEW_OPTIONS = dict(swing.MUMPS_OPTIONS)
-OLD_OPTIONS: dict = {}  # MUMPS's automatic ordering
 
 
 def landing(ocp, sol, width: float) -> tuple[float, float]:
@@ -68,42 +71,45 @@ def on_mesh(problem, boundaries):
     )
 
 
-def solve_default(problem, prefer_moving: bool, options: dict) -> dict:
+def solve_default(problem, old: bool) -> dict:
     """The solve's path (:func:`build_checked`, the first solve, the refinement of
-    ``solve_problem``) with the loop variant; the kept stage OCP and its solution."""
-    swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = options, True
-    mesh.refine_solve.__kwdefaults__["prefer_moving"] = prefer_moving
+    ``solve_problem``) with the loop of main before (``old``) or the defaults; the kept stage
+    OCP and its solution, wall and CPU seconds, the first build's seconds."""
+    saved = (swing.SwingStage.mesh_rule, swing.SwingStage.on_mesh, guess_mod._cached_rest)
+    if old:
+        swing.SwingStage.mesh_rule = {}
+        del swing.SwingStage.on_mesh
+        guess_mod._cached_rest = lambda key: None
+        mesh.refine_solve.__kwdefaults__["warm_duals"] = False
     try:
         c0, t0 = time.process_time(), time.perf_counter()
-        ocp, _ = build_checked(problem)
+        ocp, build = build_checked(problem)
         sol = ocp.solve(ocp.initial_guess())
         ocp, sol, mr = _refine_mesh(
             problem, ocp, sol, lambda _m: None, mesh_tolerance(problem, ocp)
         )
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
-        mesh.refine_solve.__kwdefaults__["prefer_moving"] = True
-        swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = dict(NEW_OPTIONS), True
-    return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu}
+        swing.SwingStage.mesh_rule = saved[0]
+        swing.SwingStage.on_mesh = saved[1]
+        guess_mod._cached_rest = saved[2]
+        mesh.refine_solve.__kwdefaults__["warm_duals"] = True
+    return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu, "build": build}
 
 
 def reference(problem, new: dict) -> tuple[float, int, float]:
-    """Copper (J), iterations and wall s of the 4x-refined mesh (the new ordering), warm from
-    ``new`` (its solution interpolated, its friction modes carried)."""
+    """Copper (J), iterations and wall s of the 4x-refined mesh of a run, warm from it (its
+    solution interpolated, its friction modes carried)."""
     src, sol = new["ocp"], new["sol"]
     b = np.asarray(new["mr"]["final_mesh"])
     pieces = [b[:-1] + (b[1:] - b[:-1]) * k / 4 for k in range(4)]
-    swing.MUMPS_OPTIONS, swing.SwingStage.fast_ordering = dict(NEW_OPTIONS), True
-    try:
-        fine = on_mesh(problem, np.r_[np.ravel(np.column_stack(pieces)), 1.0])
-        guess = mesh.interpolate_solution(sol, src.grid, fine.grid)
-        modes = src.point_modes(sol)
-        if modes is not None:
-            fine.set_start_modes(mesh.transfer_modes(modes, src.grid, fine.grid, True))
-        t0 = time.perf_counter()
-        ref = fine.solve(guess, options=mesh.RESOLVE_OPTIONS)
-    finally:
-        swing.SwingStage.fast_ordering = True
+    fine = on_mesh(problem, np.r_[np.ravel(np.column_stack(pieces)), 1.0])
+    guess = mesh.interpolate_solution(sol, src.grid, fine.grid)
+    modes = src.point_modes(sol)
+    if modes is not None:
+        fine.set_start_modes(mesh.transfer_modes(modes, src.grid, fine.grid, True))
+    t0 = time.perf_counter()
+    ref = fine.solve(guess, options=mesh.RESOLVE_OPTIONS)
     assert ref.success, ref.status
     return fine.energies(ref)["copper"], ref.iterations, time.perf_counter() - t0
 
@@ -116,6 +122,7 @@ def show(name: str, r: dict, ref: float | None) -> None:
     mr = r["mr"]
     print(
         f"{name:24s} {len(mr['rounds']):6d} {r['sol'].grid.intervals:4d} {mr['iterations']:5d} "
+        f"{r['build']:7.2f} {sum(x['build_time_s'] for x in mr['rounds'][1:]):7.2f} "
         f"{r['wall']:7.1f} {r['cpu']:7.1f} {cu:9.5f} {d:>8s} {mr['error']:8.1e} "
         f"{1e3 * l6:7.3f} {1e3 * z6:8.3f} {1e3 * l8:7.3f} {1e3 * z8:8.3f}",
         flush=True,
@@ -132,24 +139,28 @@ def main(argv: list[str] | None = None) -> None:
     base = load_problem(ROOT / "problems" / "leg_on_air.yaml").with_overrides(
         solver={"print_level": 0}
     )
-    runs = {"new (default)": solve_default(base, True, NEW_OPTIONS)}
+    runs = {}
     if "old" not in args.skip:
-        runs["old (main before)"] = solve_default(base, False, OLD_OPTIONS)
+        runs["old (main 6512011)"] = solve_default(base, True)
+    runs["new (default)"] = solve_default(base, False)
     if args.margin:
         p95 = base.with_overrides(margins={"friction_use": 0.95})
-        runs["new, friction_use 0.95"] = solve_default(p95, True, NEW_OPTIONS)
-    ref = None
+        runs["new, friction_use 0.95"] = solve_default(p95, False)
+    refs = {}
     if "reference" not in args.skip:
-        cu, it, wall = reference(base, runs["new (default)"])
-        ref = cu
-        print(f"reference: 4x the new mesh, warm: copper {cu:.6f} J, {it} iterations, {wall:.1f} s")
+        for name, r in runs.items():
+            cu, it, wall = reference(base, r)
+            refs[name] = cu
+            print(f"reference of {name}: 4x its mesh, warm: copper {cu:.6f} J, {it} iterations, "
+                  f"{wall:.1f} s")  # fmt: skip
     print(
-        f"{'case':24s} {'rounds':>6s} {'N':>4s} {'iter':>5s} {'wall s':>7s} {'cpu s':>7s} "
+        f"{'case':24s} {'rounds':>6s} {'N':>4s} {'iter':>5s} {'build1':>7s} {'builds':>7s} "
+        f"{'wall s':>7s} {'cpu s':>7s} "
         f"{'copper J':>9s} {'d %':>8s} {'estimate':>8s} {'land':>7s} {'min z':>8s} "
         f"{'land w8':>7s} {'min z w8':>8s}   (mm)"
     )
     for name, r in runs.items():
-        show(name, r, ref)
+        show(name, r, refs.get(name))
 
 
 if __name__ == "__main__":

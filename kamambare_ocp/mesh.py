@@ -107,6 +107,7 @@ def refine_mesh(
     merge: float = 0.05,
     max_length: float = 1.0,
     switches: np.ndarray | None = None,
+    merge_runs: bool = False,
 ) -> MeshUpdate:
     """The next mesh from per-interval error estimates.
 
@@ -156,8 +157,11 @@ def refine_mesh(
         else:
             cuts[i] = np.zeros(0)
     on_node = np.array([bool(np.any(np.isclose(sw, v, rtol=0, atol=1e-12))) for v in b])
-    tiny = (want == 1) & (e * 2.0**order < merge * tol)
-    pieces, merged = _merge_pairs(want, tiny, b, on_node, max_length)
+    if merge_runs:
+        pieces, merged = _merge_runs(want, e, b, on_node, max_length, order, merge * tol)
+    else:
+        tiny = (want == 1) & (e * 2.0**order < merge * tol)
+        pieces, merged = _merge_pairs(want, tiny, b, on_node, max_length)
     granted = _ration(pieces, e, max_intervals)
     for i in np.flatnonzero(granted != pieces):
         cuts[i] = np.zeros(0)  # fewer pieces than cuts: equal pieces
@@ -192,6 +196,37 @@ def _cuts_inside(b: np.ndarray, sw: np.ndarray, margin: float = 0.05) -> list[np
                 keep.append(float(v))
         out.append(np.array(keep))
     return out
+
+
+def _merge_runs(
+    want: np.ndarray,
+    e: np.ndarray,
+    b: np.ndarray,
+    on_node: np.ndarray,
+    max_length: float,
+    order: int,
+    bound: float,
+) -> tuple[np.ndarray, int]:
+    """Runs of unsplit neighbours merged into one interval (``pieces = 0``: merged into the
+    right neighbour) while the merged interval's predicted estimate, ``max e_j (L / h_j)^p``
+    for the merged length ``L``, stays below ``bound`` and ``L <= max_length``; never across a
+    boundary in ``on_node``.  Returns the pieces and the number of intervals merged away."""
+    pieces, merged, j, N = want.copy(), 0, 0, len(want)
+    h = np.diff(b)
+    while j < N:
+        k = j
+        while (
+            k + 1 < N
+            and want[j : k + 2].max() == 1
+            and not on_node[k + 1]
+            and b[k + 2] - b[j] <= max_length * (1 + 1e-9)
+            and np.max(e[j : k + 2] * ((b[k + 2] - b[j]) / h[j : k + 2]) ** order) < bound
+        ):
+            k += 1
+        pieces[j:k] = 0  # j ... k - 1 into k
+        merged += k - j
+        j = k + 1
+    return pieces, merged
 
 
 def _merge_pairs(
@@ -235,15 +270,15 @@ def _ration(pieces: np.ndarray, e: np.ndarray, max_intervals: int) -> np.ndarray
 def _assemble(b: np.ndarray, pieces: np.ndarray, cuts: list[np.ndarray]) -> np.ndarray:
     """The new boundaries: every interval in ``pieces[i]`` pieces (at ``cuts[i]`` if given,
     else equal; 0: merged with its right neighbour)."""
-    new = [0.0]
+    new, lo = [0.0], b[0]
     for i in range(len(pieces)):
         if pieces[i] == 0:
-            continue
-        lo = b[i] if i == 0 or pieces[i - 1] != 0 else b[i - 1]
+            continue  # merged: the run starts at ``lo``
         if cuts[i].size:
             new.extend([*cuts[i], b[i + 1]])
         else:
             new.extend(lo + (b[i + 1] - lo) * np.arange(1, pieces[i] + 1) / pieces[i])
+        lo = b[i + 1]
     out = np.array(new)
     out[-1] = 1.0
     return out

@@ -422,6 +422,7 @@ def _refine_mesh(
         measure=tr.mesh_error,
         first=(ocp, sol),
         log=say,
+        **getattr(ocp, "mesh_rule", {}),  # the stage's own refinement rule (the swing's merges)
     )
     say(f"mesh refinement: {res.reason}, {res.solution.grid.intervals} intervals")
     return res.nlp, res.solution, {**res.as_dict(), "tolerance": tol, "measure": tr.mesh_error}

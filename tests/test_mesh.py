@@ -129,6 +129,29 @@ def test_refinement_resolves_a_fast_burst() -> None:
     assert info["final_mesh"][0] == 0.0 and info["final_mesh"][-1] == 1.0
 
 
+def test_runs_of_quiet_intervals_merge_up_to_the_longest_allowed() -> None:
+    """``merge_runs``: a run of quiet intervals becomes one interval while its predicted
+    estimate ``max e_j (L / h_j)^p`` stays below ``merge tol`` and ``L <= max_length``; a bad
+    interval is split as before, and no run crosses a switch."""
+    b = np.linspace(0.0, 1.0, 21)  # h = 0.05
+    e = np.full(20, 1e-9)
+    e[0] = 1.0  # split
+    e[10] = 1e-7  # quiet, but (0.1 / 0.05)^3 * 1e-7 = 8e-7 > merge tol = 5e-7 for a pair
+    upd = refine_mesh(b, e, 1e-5, 3, merge_runs=True, max_length=0.2)
+    new = upd.mesh
+    assert np.all(np.diff(new) <= 0.2 + 1e-12)
+    assert np.isclose(new[1], 0.05 / 4)  # the bad interval in 4 pieces
+    assert np.any(np.isclose(new, 0.5)) and np.any(np.isclose(new, 0.55))  # 10 kept alone
+    assert len(new) - 1 < 12 and upd.merged >= 12
+    # runs stop at a switch
+    sw = np.array([0.8])
+    again = refine_mesh(b, e, 1e-5, 3, merge_runs=True, max_length=0.2, switches=sw)
+    assert np.any(np.isclose(again.mesh, 0.8))
+    # the pair rule of before merges at most two
+    pairs = refine_mesh(b, e, 1e-5, 3, max_length=0.2)
+    assert np.diff(pairs.mesh).max() <= 0.1 + 1e-12
+
+
 def test_multipliers_move_onto_another_mesh() -> None:
     """:func:`interpolate_duals`: on the same mesh the multipliers come back exactly; on a
     refined nonuniform mesh they agree with the refined solve's own (the densities scale with

@@ -351,6 +351,10 @@ class SwingStage:
     default_mesh_tolerance = 1e-4
     #: solve with :data:`MUMPS_OPTIONS` (Coulomb friction; docs/performance.md)
     fast_ordering: bool = True
+    #: :func:`kamambare_ocp.mesh.refine_mesh` options of the refinement: runs of quiet
+    #: intervals merge up to a tenth of the duration (the hold between the bursts;
+    #: docs/performance.md)
+    mesh_rule: dict[str, Any] = {"max_length": 0.1, "merge_runs": True}
 
     def __init__(self, problem: Problem) -> None:
         t0 = time.perf_counter()
