@@ -50,8 +50,10 @@ then new / old ratios::
 ``--ipopt KEY=VALUE ...``: extra Ipopt options over the stage's (``SOLVE_OPTIONS``), e.g.
 ``--nodes 100 --ipopt mumps_pivot_order=0 mumps_permuting_scaling=0``.
 
-``--verify-replay DIR``: the re-simulation ``verify`` runs on a saved pushing result (horizon,
-one-step defects, stability), in a child process with the replay's dynamics interpreted
+``--verify-replay DIR [DIR ...]``: with several directories, the compiled replay of each and
+the ratios to the first (e.g. the new and the old shipped result); with one, the
+re-simulation ``verify`` runs on a saved pushing result (horizon, one-step defects,
+stability), in a child process with the replay's dynamics interpreted
 (``KAMAMBARE_OCP_COMPILE=0``: the symbolic KKT solve, the code before the compiled replay) and
 one compiled (the numeric solve of the compiled KKT matrix; warm cache), with the figures it
 reports and the ratio.
@@ -340,6 +342,27 @@ def run_paper(checkouts: list[tuple[str, Path]], repeat: int, replay: bool) -> N
             )
 
 
+def run_result_replays(directories: list[Path]) -> None:
+    """Verify's replay (compiled, warm cache) of several results, one child process each (e.g.
+    the new and the old shipped result), with ratios to the first."""
+    print(f"{'result':<40} {'points':>6} {'wall s':>7} {'cpu s':>7} {'landing m':>22}")
+    rows = []
+    for d in directories:
+        cmd = [sys.executable, __file__, "--replay-child", str(d)]
+        env = dict(os.environ, KAMAMBARE_OCP_COMPILE="1")
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        pts = json.loads((d / "summary.json").read_text())["transcription"]["points"]
+        rows.append(r)
+        print(
+            f"{str(d):<40} {pts:>6} {r['wall']:>7.2f} {r['cpu']:>7.2f} {r['landing_error']!r:>22}"
+        )
+    for d, r in zip(directories[1:], rows[1:], strict=True):
+        a = rows[0]
+        wall, cpu = a["wall"] / r["wall"], a["cpu"] / r["cpu"]
+        print(f"{directories[0]} / {d}: wall {wall:.2f}x, cpu {cpu:.2f}x")
+
+
 def main() -> None:
     """Print the benchmark table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -359,7 +382,7 @@ def main() -> None:
     ap.add_argument("--compare", type=Path, nargs="*", default=[], help="other checkouts")
     ap.add_argument("--refine", nargs="+", default=["on"], choices=["on", "off"])
     ap.add_argument("--cycle-child", type=Path, help=argparse.SUPPRESS)
-    ap.add_argument("--verify-replay", type=Path, help="time verify's replay of a result")
+    ap.add_argument("--verify-replay", type=Path, nargs="+", help="time verify's replay of results")
     ap.add_argument("--replay-child", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--paper", action="store_true", help="the paper case per checkout")
     ap.add_argument(
@@ -380,8 +403,11 @@ def main() -> None:
     if args.replay_child is not None:
         print(json.dumps(replay_child(args.replay_child)))
         return
+    if args.verify_replay is not None and len(args.verify_replay) > 1:
+        run_result_replays(args.verify_replay)
+        return
     if args.verify_replay is not None:
-        run_replays(args.verify_replay)
+        run_replays(args.verify_replay[0])
         return
     if args.cycle_child is not None:
         print(json.dumps(cycle_child(args.cycle_child)))
