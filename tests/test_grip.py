@@ -85,6 +85,8 @@ def test_reported_wrench_equals_closed_chain_forward_dynamics(case, request) -> 
     res = request.getfixturevalue(case)
     rounds = [r["strategy"] for r in res.summary["solver_rounds"]]
     assert any(r.startswith("grip_rows/") for r in rounds) == (case == "pushed_tight")
+    # the iterations count both passes, as the rounds list them
+    assert sum(r["iterations"] for r in res.summary["solver_rounds"]) == res.summary["iterations"]
     p = res.problem
     ocp = make_stage(p)
     cols = res.columns

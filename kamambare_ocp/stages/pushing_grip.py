@@ -11,6 +11,7 @@ the NLP is rebuilt with the rows and re-solved (a screening of the rows, verifie
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from ..ocp.strategies import SolveContext, run_plan
@@ -50,7 +51,8 @@ def grip_pass(stage: Any, sol: Solution, plan_of: Any, interrupted: Any = None) 
     solve again with the stage's plan from its initial guess (``plan_of(guess) -> Plan``; a
     warm start from the optimum without the rows was measured worse: N = 10, peel <= 10 N m,
     721 iterations to 171.3 J against 199 to 159.7 J).  The rounds of both passes are in
-    ``stats["rounds"]``; ``stats["grip_rows"]`` says whether the rows were needed."""
+    ``stats["rounds"]`` and in ``iterations`` and ``solve_time``; ``stats["grip_rows"]`` says
+    whether the rows were needed."""
     if not stage.robot.grip.enforce or getattr(stage, "grip_rows", False):
         sol.stats["grip_rows"] = bool(getattr(stage, "grip_rows", False))
         return sol
@@ -66,9 +68,11 @@ def grip_pass(stage: Any, sol: Solution, plan_of: Any, interrupted: Any = None) 
     if interrupted is not None:
         ctx.interrupted = interrupted
     sol2 = run_plan(ctx, plan, g0)
-    sol2.stats["rounds"] = first + [
-        {**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]
-    ]
+    rounds = first + [{**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]]
+    # the iterations and the solve time of both passes, as the rounds list them
+    total = sum(int(r["iterations"]) for r in rounds)
+    sol2 = replace(sol2, iterations=total, solve_time=sol.solve_time + sol2.solve_time)
+    sol2.stats["rounds"] = rounds
     sol2.stats["grip_rows"] = True
     sol2.stats["grip_use_without_rows"] = worst
     stage.grip_plan = plan
