@@ -47,6 +47,12 @@ then new / old ratios::
 
     python benchmarks/bench_pushing.py --paper --repeat 2 --replay --compare /work/main
 
+``--build``: the pushing stage's build (``build_checked``, warm compile cache) per checkout,
+three child processes each, alternating, ``--repeat`` builds per process; median, fastest,
+ratio::
+
+    python benchmarks/bench_pushing.py --build --repeat 3 --compare /path/to/old/checkout
+
 ``--ipopt KEY=VALUE ...``: extra Ipopt options over the stage's (``SOLVE_OPTIONS``), e.g.
 ``--nodes 100 --ipopt mumps_pivot_order=0 mumps_permuting_scaling=0``.
 
@@ -342,6 +348,43 @@ def run_paper(checkouts: list[tuple[str, Path]], repeat: int, replay: bool) -> N
             )
 
 
+def build_child(problem_file: Path, repeat: int) -> dict:
+    """``repeat`` builds of the problem as ``solve`` builds it (warm compile cache), s."""
+    from kamambare_ocp.results import build_checked
+
+    problem = load_problem(problem_file)
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        build_checked(problem)
+        times.append(time.perf_counter() - t0)
+    return {"times": times}
+
+
+def run_builds(checkouts: list[tuple[str, Path]], repeat: int, rounds: int = 3) -> None:
+    """The pushing stage's build per checkout, ``rounds`` child processes each, alternating
+    (the load hits both alike), ``repeat`` builds per child (the first one of a process pays
+    the imports' lazy parts); median and fastest of all builds, and the ratio."""
+    import statistics
+
+    times: dict[str, list[float]] = {label: [] for label, _ in checkouts}
+    for _ in range(rounds):
+        for label, root in checkouts:
+            env = dict(os.environ, PYTHONPATH=str(root))
+            f = root / "problems" / "pushing_stage.yaml"
+            cmd = [sys.executable, __file__, "--build-child", str(f), "--repeat", str(repeat)]
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+            times[label] += json.loads(out.stdout.strip().splitlines()[-1])["times"]
+    print(f"{'code':<6} {'builds':>6} {'median s':>9} {'fastest s':>9}")
+    med = {}
+    for label, ts in times.items():
+        med[label] = statistics.median(ts)
+        print(f"{label:<6} {len(ts):>6} {med[label]:>9.3f} {min(ts):>9.3f}")
+    new = checkouts[0][0]
+    for label, _ in checkouts[1:]:
+        print(f"{new} / {label}: median {med[new] / med[label]:.2f}x")
+
+
 def run_result_replays(directories: list[Path]) -> None:
     """Verify's replay (compiled, warm cache) of several results, one child process each (e.g.
     the new and the old shipped result), with ratios to the first."""
@@ -389,10 +432,19 @@ def main() -> None:
         "--ipopt", nargs="+", default=[], metavar="KEY=VALUE", help="extra Ipopt options"
     )
     ap.add_argument("--paper-child", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--build", action="store_true", help="the build per checkout")
+    ap.add_argument("--build-child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     for kv in args.ipopt:  # over the stage's own options (e.g. mumps_pivot_order=0)
         key, val = kv.split("=", 1)
         pushing_module.SOLVE_OPTIONS[key] = _option_value(val)
+    if args.build_child is not None:
+        print(json.dumps(build_child(args.build_child, args.repeat)))
+        return
+    if args.build:
+        outs = [("new", ROOT)] + [(f"old{k or ''}", p) for k, p in enumerate(args.compare)]
+        run_builds(outs, args.repeat)
+        return
     if args.paper_child is not None:
         print(json.dumps(paper_child(args.paper_child, args.repeat, args.replay)))
         return

@@ -4,7 +4,9 @@
 compiles it into a shared library with the C compiler and loads the functions back with
 ``casadi.external``.  The library is cached in a user directory under a key that hashes the
 generated code, the compiler (its path and ``--version``), the flags and the CasADi version, so a
-cached library is never stale: different code is a different file.  Concurrent writers are safe:
+cached library is never stale: different code is a different file.  An index (``index/`` in
+the cache) maps a digest of the functions' serialisation to the library, so a warm build finds
+it without generating the code (:func:`function_digest`).  Concurrent writers are safe:
 each compiles into its own temporary file in the cache directory and renames it into place
 (atomic on one file system); a reader only ever sees a complete library.
 
@@ -54,6 +56,8 @@ O1_MAX_INSTRUCTIONS = 100_000
 ENV_SWITCH = "KAMAMBARE_OCP_COMPILE"
 ENV_CACHE = "KAMAMBARE_OCP_CACHE"
 ENV_FLAGS = "KAMAMBARE_OCP_CFLAGS"
+#: subdirectory of the cache: ``<function_digest>`` -> the library's file name
+INDEX_DIR = "index"
 
 
 @dataclass
@@ -126,6 +130,54 @@ def library_key(code: str, cc_identity: str, flags: Sequence[str]) -> str:
     return h.hexdigest()[:32]
 
 
+def function_digest(
+    functions: Sequence[ca.Function], name: str, cc_identity: str, flags: Sequence[str]
+) -> str | None:
+    """SHA-256 of the functions' serialisation (complete: it rebuilds them, so equal digests
+    mean equal generated code), the library name, the compiler, the flags and the CasADi
+    version: the key of the index that finds a cached library without generating its code
+    (about 3x cheaper); None if a function does not serialise."""
+    h = hashlib.sha256()
+    try:
+        parts = [name, cc_identity, " ".join(flags), ca.__version__]
+        parts += [f.serialize() for f in functions]
+    except RuntimeError:
+        return None
+    for part in parts:
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:32]
+
+
+def _indexed_library(digest: str | None) -> Path | None:
+    """The cached library the index records for ``digest``, if it is there."""
+    if digest is None:
+        return None
+    try:
+        lib = (cache_dir() / INDEX_DIR / digest).read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    target = cache_dir() / lib
+    ok = lib.endswith(".so") and "/" not in lib and target.is_file()
+    return target if ok else None
+
+
+def _record_index(digest: str | None, target: Path) -> None:
+    """Record ``digest -> target`` in the index (atomic; a failure only costs a code
+    generation next time)."""
+    if digest is None:
+        return
+    d = cache_dir() / INDEX_DIR
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(target.name)
+        os.replace(tmp, d / digest)
+    except OSError:
+        return
+
+
 def choose_flags(f: ca.Function) -> tuple[str, ...]:
     """Compiler flags for ``f``: ``$KAMAMBARE_OCP_CFLAGS`` if set, else by its size."""
     env = os.environ.get(ENV_FLAGS)
@@ -144,6 +196,8 @@ class _Job:
     proc: subprocess.Popen | None = None
     src: str = ""
     so: str = ""
+    digest: str | None = None
+    indexed: bool = False
 
 
 def _start_build(code: str, target: Path, cc: str, flags: Sequence[str]) -> _Job:
@@ -211,10 +265,15 @@ def compile_functions(
     jobs = []
     try:
         for fl, idx in groups.items():
-            code = generate_code([out[i] for i in idx], name)
-            target = cache_dir() / f"{name}-{library_key(code, ident, fl)}.so"
-            job = _Job(idx, target) if target.exists() else _start_build(code, target, cc, fl)
-            job.indices = idx
+            digest = function_digest([out[i] for i in idx], name, ident, fl)
+            target = _indexed_library(digest)
+            if target is not None:
+                job = _Job(idx, target, indexed=True)
+            else:
+                code = generate_code([out[i] for i in idx], name)
+                target = cache_dir() / f"{name}-{library_key(code, ident, fl)}.so"
+                job = _Job(idx, target) if target.exists() else _start_build(code, target, cc, fl)
+            job.indices, job.digest = idx, digest
             jobs.append(job)
     except OSError as exc:
         STATS.failures += 1
@@ -230,6 +289,8 @@ def compile_functions(
                 _finish_build(job)
                 STATS.compiled += 1
             loaded = [ca.external(out[i].name(), str(job.target)) for i in job.indices]
+            if not job.indexed:
+                _record_index(job.digest, job.target)
         except (OSError, RuntimeError) as exc:
             STATS.failures += 1
             LOG.warning("compiling %s failed (%s): using uncompiled functions", name, exc)
@@ -247,6 +308,7 @@ __all__ = [
     "ENV_CACHE",
     "ENV_FLAGS",
     "ENV_SWITCH",
+    "INDEX_DIR",
     "FAST_FLAGS",
     "LARGE_FLAGS",
     "O1_MAX_INSTRUCTIONS",
@@ -256,6 +318,7 @@ __all__ = [
     "choose_flags",
     "compile_enabled",
     "compile_functions",
+    "function_digest",
     "generate_code",
     "library_key",
 ]

@@ -66,7 +66,7 @@ def test_compiled_equals_interpreted_and_second_build_hits_the_cache(cache) -> N
     n_libs = compiled.STATS.compiled - before[0]
     assert nlp_c.compiled and n_libs >= 1
     assert compiled.STATS.cache_hits == before[1]
-    libs = sorted(p.name for p in cache.iterdir())
+    libs = sorted(p.name for p in cache.iterdir() if p.name != compiled.INDEX_DIR)
     assert len(libs) == n_libs and all(n.endswith(".so") for n in libs)  # no temporaries
     sol_c = _solve(nlp_c)
     sol_i = _solve(_build(compile=False))
@@ -81,7 +81,7 @@ def test_compiled_equals_interpreted_and_second_build_hits_the_cache(cache) -> N
     assert nlp_2.compiled
     assert compiled.STATS.compiled == mid[0]
     assert compiled.STATS.cache_hits == mid[1] + n_libs
-    assert sorted(p.name for p in cache.iterdir()) == libs
+    assert sorted(p.name for p in cache.iterdir() if p.name != compiled.INDEX_DIR) == libs
     assert _solve(nlp_2).objective == sol_i.objective
     # another grid, the same point functions (time enters as an input): the same libraries
     nlp_3 = _build(N=12)
@@ -98,7 +98,34 @@ def test_different_code_is_a_different_library(cache) -> None:
     (g2,) = compiled.compile_functions([f2], "t")
     assert g1.is_a("External") and g2.is_a("External")
     assert float(g1(0.5)) == float(f1(0.5)) and float(g2(0.5)) == float(f2(0.5))
-    assert len(list(cache.iterdir())) == 2
+    assert len([p for p in cache.iterdir() if p.name != compiled.INDEX_DIR]) == 2
+
+
+def test_the_index_finds_a_cached_library_without_generating_code(cache, monkeypatch) -> None:
+    """A second compile of the same function finds its library through the index of its
+    serialisation's digest, with no code generation; an entry whose library is gone, or another
+    function, generates the code again."""
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [ca.cos(x) * x])
+    (g1,) = compiled.compile_functions([f], "ix")
+    entries = list((cache / compiled.INDEX_DIR).iterdir())
+    assert len(entries) == 1 and (cache / entries[0].read_text()).is_file()
+    generate = compiled.generate_code
+    calls = []
+    monkeypatch.setattr(compiled, "generate_code", lambda *a: calls.append(a) or generate(*a))
+    hits = compiled.STATS.cache_hits
+    (g2,) = compiled.compile_functions([f], "ix")
+    assert not calls and compiled.STATS.cache_hits == hits + 1
+    assert g2.is_a("External") and float(g2(0.3)) == float(f(0.3))
+    (cache / entries[0].read_text()).unlink()  # the library gone: the entry is not trusted
+    (g3,) = compiled.compile_functions([f], "ix")
+    assert len(calls) == 1 and float(g3(0.3)) == float(f(0.3))
+    h = ca.Function("f", [x], [ca.cos(x) * x + 1.0])
+    assert compiled.function_digest([h], "ix", "cc", ()) != compiled.function_digest(
+        [f], "ix", "cc", ()
+    )
 
 
 @pytest.mark.parametrize("cc", ["/nonexistent", "true"])
