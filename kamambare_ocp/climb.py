@@ -10,7 +10,9 @@ works on it), written under ``<out>/<climb>/`` with ``climb_summary.json`` listi
 order; the sequential phases go to ``<out>/<climb>/sequential/`` when the joint optimum won.
 A climb whose joins, limits or re-simulations do not check out goes to ``<climb>.failed``, one
 with a phase whose re-simulation is outside ``verify``'s tolerances to ``<climb>.unverified``
-(``climb_summary.json``: ``verify_failures`` per phase); neither replaces a good climb.
+(``climb_summary.json``: ``verify_failures`` per phase); neither replaces a good climb.  An
+open-loop unstable push is verified in closed loop instead, and labelled so (``verified_by``,
+:mod:`kamambare_ocp.climb_closed_loop`).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .climb_closed_loop import CLOSED_LOOP, phase_verification
 from .climb_nlp import JointClimbNLP, phase_solution, problems_with_durations
 from .climb_polish import polish_phases
 from .climb_spec import ClimbSpec, load_climb
@@ -45,7 +48,7 @@ from .results import (
 from .spec import Problem
 from .stages import make_stage
 from .transcription import Guess, Solution
-from .verification import Tolerances, failures
+from .verification import Tolerances
 
 CLIMB_SUMMARY = "climb_summary.json"
 SEQUENTIAL = "sequential"
@@ -383,14 +386,27 @@ def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, fl
         "voltage_limit_V": pr.limits.voltage_max,
         "verification": v,
         "resimulated": bool(v) and v.get("failed_at") is None,
-        # the re-simulation's checks of ``verify`` at its default tolerances (1 mm, 10 mrad)
-        "verify_failures": (
-            failures({"resimulation": v, "checksum": {"match": True}}, Tolerances())
-            if v
-            else ["not re-simulated"]
-        ),
+        **_replay_checks(res, v),
         "directory": s["name"],
     }
+
+
+def _replay_checks(res: StageResult, v: dict[str, Any]) -> dict[str, Any]:
+    """The re-simulation's checks of ``verify`` at its default tolerances (1 mm, 10 mrad):
+    ``verify_failures``, ``verified_by`` and, for an open-loop unstable push, its closed-loop
+    execution (:mod:`kamambare_ocp.climb_closed_loop`)."""
+    if not v:
+        return {"verify_failures": ["not re-simulated"], "verified_by": None}
+    report = {"resimulation": v, "checksum": {"match": True}}
+    pv = phase_verification(report, res.summary, res.columns, Tolerances())
+    out = {
+        "verify_failures": pv["failures"],
+        "verified_by": pv["verified_by"],
+        "open_loop_failures": pv["open_loop_failures"],
+    }
+    if "closed_loop" in pv:
+        out["closed_loop"] = pv["closed_loop"]
+    return out
 
 
 def _totals(entries: list[dict], height: float) -> dict[str, Any]:
@@ -558,6 +574,9 @@ def _conclude(summary: dict[str, Any], final: list[StageResult], root: Path) -> 
         limits_held=_limits_held(entries),
         every_phase_resimulated=all(e["resimulated"] for e in entries),
         every_phase_verified=all(not e["verify_failures"] for e in entries),
+        phases_verified_in_closed_loop=[
+            e["name"] for e in entries if e.get("verified_by") == CLOSED_LOOP
+        ],
     )
     checked = summary["joins_continuous"] and summary["limits_held"]
     if not (checked and summary["every_phase_resimulated"]):
@@ -603,12 +622,18 @@ def is_climb(directory: str | Path) -> bool:
 
 def verify_climb(directory: str | Path, tol: Any = None) -> dict[str, Any]:
     """Verify every phase of a saved climb (:func:`results.verify_result`, tolerances
-    ``tol``); the reports by phase name."""
+    ``tol``; an open-loop unstable push in closed loop, labelled ``verified_by``:
+    :func:`~kamambare_ocp.climb_closed_loop.phase_verification`); the reports by phase name."""
     d = Path(directory)
     summary = json.loads((d / CLIMB_SUMMARY).read_text())
+    tol = tol or Tolerances()
     out = {}
     for st in summary["stages"]:
-        out[st["name"]] = verify_result(d / st["directory"], tol)
+        rep = verify_result(d / st["directory"], tol)
+        res = StageResult.load(d / st["directory"])
+        pv = phase_verification(rep, res.summary, res.columns, tol)
+        rep.update(pv, passed=not pv["failures"])
+        out[st["name"]] = rep
     return out
 
 

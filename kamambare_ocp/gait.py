@@ -107,10 +107,13 @@ def _tip(robot: Robot, leg: int, pose: PlanarPose, q: np.ndarray) -> np.ndarray:
 
 def _common(spec: ClimbSpec, kind: str, duration: float) -> dict[str, Any]:
     lim = spec.limits.push if kind == "push" else spec.limits.swing
+    tr = spec.transcription.model_dump()
+    if tr.get("mesh_tolerance") is None:  # every phase on the joint NLP's grid: no refinement
+        tr["mesh_tolerance"] = "off"  # (the polish refines, climb_polish.polish_problem)
     out: dict[str, Any] = {
         "robot": spec.robot,
         "horizon": {"duration": duration, "nodes": spec.nodes},
-        "transcription": spec.transcription.model_dump(),
+        "transcription": tr,
         "electrical_model": "full",
         "objective": "copper",
         "limits": lim.model_dump(),

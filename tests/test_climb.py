@@ -54,6 +54,8 @@ def test_planner_reproduces_the_paper_cycle(plan2) -> None:
         assert s.start_angles == ps.locked[s.leg]
     assert lg.platform.position == pytest.approx(ps.target)
     assert lg.platform.yaw_deg == ps.target_yaw_deg
+    # every phase stays on the joint NLP's grid: no stage's own mesh refinement (the polish's)
+    assert {ph.problem.transcription.mesh_tolerance for ph in plan2.phases} == {"off"}
 
 
 def test_planner_against_hand_derivation(plan2) -> None:
@@ -179,7 +181,7 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     """One cycle at N = 5: every phase converges, the joins hold, the limits hold, every phase
     is re-simulated, and the joint optimum is no worse than its sequential initial guess."""
     said: list[str] = []
-    s = run_climb(CLIMB, tmp_path, cycles=1, nodes=5, log=said.append)
+    s = run_climb(_write(tmp_path, polish=None), tmp_path, cycles=1, nodes=5, log=said.append)
     # the sequential swing solves first with the friction sign widened (then the robot's)
     assert any(m.startswith("  c1_swing: width 0.01 rad/s: Solve_Succeeded") for m in said)
     assert s["success"] and s["mode"] == "joint"
@@ -324,3 +326,46 @@ def test_shipped_climb() -> None:
     assert measure_joins(res)["max_jump"] <= 1e-8  # from the saved trajectories themselves
     assert sum(r.summary["objective"] for r in res) == pytest.approx(s["objective_J"], rel=1e-9)
     assert [p.name for p in load_scene(root).phases] == names
+
+
+def test_closed_loop_verification_only_for_open_loop_unstable_pushes(monkeypatch) -> None:
+    """A push whose open-loop replay fails is verified in closed loop only when its one-step
+    defects are within verify's tolerances and its flow amplifies at least 10 times; every
+    other failure (a stable drift, large defects, a swing, a failed pose or checksum, a failed
+    closed loop) stays a failure, and the open-loop failures are always reported."""
+    from kamambare_ocp import climb_closed_loop as ccl
+    from kamambare_ocp.verification import Tolerances
+
+    calls: list[int] = []
+    cl_fails: list[str] = []
+
+    def fake(summary, columns, tol):  # noqa: ANN001, ANN202
+        calls.append(1)
+        return {"max_tracking_error_rad": 4e-4, "landing_error_m": 2e-7, "failures": cl_fails}
+
+    monkeypatch.setattr(ccl, "closed_loop_report", fake)
+    tol, push = Tolerances(), {"stage": "pushing_stage"}
+    sim = {"failed_at": None, "max_joint_drift": 2.1, "landing_error": 0.44}
+    sim.update(max_defect_joint=2e-3, max_defect_platform=3e-4, max_amplification=167.0)
+    ok = {"checksum": {"match": True}}
+
+    def check(s: dict, summary: dict = push, report: dict = ok) -> dict:
+        return ccl.phase_verification({**report, "resimulation": s}, summary, {}, tol)
+
+    v = check(sim)
+    assert v["verified_by"] == ccl.CLOSED_LOOP and v["failures"] == [] and len(calls) == 1
+    assert any("joint drift" in f for f in v["open_loop_failures"])
+    for bad in ({"max_amplification": 1.5}, {"max_defect_joint": 0.02},
+                {"max_defect_platform": 2e-3}, {"failed_at": 3.0}):  # fmt: skip
+        assert check({**sim, **bad})["verified_by"] is None and len(calls) == 1
+    assert check(sim, {"stage": "leg_on_air"})["failures"] and len(calls) == 1
+    assert check(sim, report={"checksum": {"match": False, "reason": "x"}})["failures"]
+    assert len(calls) == 1
+    cl_fails.append("closed-loop landing error 2 mm exceeds 1 mm")
+    v = check(sim)
+    assert (
+        v["verified_by"] is None and "closed-loop landing error 2 mm exceeds 1 mm" in v["failures"]
+    )
+    assert any("joint drift" in f for f in v["failures"])
+    clean = {**sim, "max_joint_drift": 1e-3, "landing_error": 1e-4}
+    assert check(clean)["verified_by"] == ccl.OPEN_LOOP and len(calls) == 2

@@ -1,0 +1,123 @@
+"""Verification of a climb's open-loop unstable pushes in closed loop, reported as such.
+
+``verify`` replays a phase's voltages open loop through an independent integrator and asks
+that the replay stay within its tolerances (1 mm, 10 mrad).  That test cannot pass for a
+motion whose open-loop chain is unstable: the replay's drift is its one-step defects times the
+amplification of the linearised flow (``replay.pushing``: ``max_amplification``), whatever the
+mesh (docs/performance.md, "c2_push_b").  Such a phase is verified here, and only such a phase:
+
+* its open-loop replay ran to the end, and its **one-step defects** (each interval re-simulated
+  from the saved state at its start) are within verify's tolerances: the saved motion obeys
+  the dynamics locally;
+* its open-loop chain **amplifies errors at least** :data:`UNSTABLE_AMPLIFICATION` times
+  (``max_amplification``): the drift over the whole phase comes from the instability;
+* every other check of verify passes (poses, electrical equation, energies, checksum); and
+* its **closed-loop execution** (:func:`kamambare_ocp.execution.execute_columns`: the full
+  plant with inductance and stick-slip, every driven joint under the paper's independent
+  joint control tracking the saved trajectory, the passive hips free; none of the OCP's
+  equations) runs to the end within the current limit, tracks every driven joint within
+  verify's joint tolerance at every sample and lands the platform within its position
+  tolerance.
+
+The open-loop failures are kept and reported next to the closed-loop figures
+(``open_loop_failures``, ``verified_by``); the tolerances are verify's own, not loosened.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .verification import Tolerances, failures
+
+#: least amplification of the open-loop linearised flow (max over the phase) that makes a
+#: phase open-loop unstable for this check (the stable pushes of the climb: 1.1-1.5)
+UNSTABLE_AMPLIFICATION = 10.0
+OPEN_LOOP = "open loop"
+CLOSED_LOOP = "closed loop (open-loop unstable)"
+
+
+def open_loop_unstable(sim: dict[str, Any], tol: Tolerances) -> bool:
+    """Whether a push's open-loop replay report ``sim`` qualifies for the closed-loop check
+    (module docstring): it ran to the end, its one-step defects are within ``tol`` and its
+    flow amplifies at least :data:`UNSTABLE_AMPLIFICATION` times."""
+    amp = sim.get("max_amplification")
+    dj, dp = sim.get("max_defect_joint"), sim.get("max_defect_platform")
+    if sim.get("failed_at") is not None or amp is None or dj is None or dp is None:
+        return False
+    return bool(amp >= UNSTABLE_AMPLIFICATION and dj <= tol.joint_rad and dp <= tol.position_m)
+
+
+def closed_loop_report(
+    summary: dict[str, Any], columns: dict[str, np.ndarray], tol: Tolerances
+) -> dict[str, Any]:
+    """The nominal closed-loop execution of a saved phase and its failures against ``tol``."""
+    from .execution import execute_columns
+
+    r = execute_columns(summary, columns).report
+    out = {
+        k: r[k]
+        for k in (
+            "failed_at",
+            "simulated_until_s",
+            "max_tracking_error_rad",
+            "landing_error_m",
+            "max_abs_current_A",
+            "current_limit_A",
+            "within_current_limit",
+        )
+    }
+    fails = []
+    if r["failed_at"] is not None:
+        fails.append(f"the closed-loop execution stopped at t = {r['failed_at']:.3g} s")
+    if not r["within_current_limit"]:
+        fails.append(f"closed-loop current {r['max_abs_current_A']:.3g} A exceeds the limit")
+    if not r["max_tracking_error_rad"] <= tol.joint_rad:
+        fails.append(
+            f"closed-loop tracking error {r['max_tracking_error_rad']:.3g} rad exceeds "
+            f"{tol.joint_rad:.3g} rad"
+        )
+    if not r["landing_error_m"] <= tol.position_m:
+        fails.append(
+            f"closed-loop landing error {1e3 * r['landing_error_m']:.3g} mm exceeds "
+            f"{1e3 * tol.position_m:.3g} mm"
+        )
+    out["failures"] = fails
+    return out
+
+
+def phase_verification(
+    report: dict[str, Any],
+    summary: dict[str, Any],
+    columns: dict[str, np.ndarray],
+    tol: Tolerances,
+) -> dict[str, Any]:
+    """How a phase is verified, from its verify ``report`` (``resimulation``, ``poses``, ...):
+    ``verified_by`` (:data:`OPEN_LOOP`, :data:`CLOSED_LOOP` or ``None``), ``failures`` (what
+    still fails), ``open_loop_failures`` (the open-loop replay's own) and, when it was run,
+    ``closed_loop`` (:func:`closed_loop_report`)."""
+    sim = report.get("resimulation") or {}
+    open_fails = failures({"resimulation": sim, "checksum": {"match": True}}, tol)
+    other = failures({**report, "resimulation": {}}, tol)
+    out: dict[str, Any] = {"open_loop_failures": open_fails}
+    if not open_fails:
+        return {**out, "verified_by": None if other else OPEN_LOOP, "failures": other}
+    if other or summary.get("stage") != "pushing_stage" or not open_loop_unstable(sim, tol):
+        return {**out, "verified_by": None, "failures": open_fails + other}
+    cl = closed_loop_report(summary, columns, tol)
+    out["closed_loop"] = cl
+    out["open_loop_amplification"] = sim["max_amplification"]
+    out["verified_by"] = None if cl["failures"] else CLOSED_LOOP
+    out["failures"] = open_fails + cl["failures"] if cl["failures"] else []
+    return out
+
+
+__all__ = [
+    "CLOSED_LOOP",
+    "OPEN_LOOP",
+    "UNSTABLE_AMPLIFICATION",
+    "closed_loop_report",
+    "open_loop_unstable",
+    "phase_verification",
+]
