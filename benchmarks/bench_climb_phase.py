@@ -22,6 +22,8 @@ Usage::
     python benchmarks/bench_climb_phase.py --phase c2_push_b --nodes 60
     python benchmarks/bench_climb_phase.py --phase c2_push_b --nodes 60 --mesh graded
     python benchmarks/bench_climb_phase.py --phase c2_swing --nodes 100 --friction coulomb
+    python benchmarks/bench_climb_phase.py --phase c2_push_b --nodes 100 --mesh graded \
+        --save /tmp/phase        # then: kamambare-ocp execute /tmp/phase/c2_push_b
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from kamambare_ocp.climb_polish import graded_mesh
 from kamambare_ocp.climb_spec import load_climb
 from kamambare_ocp.gait import plan_climb, sequential_phases
 from kamambare_ocp.replay import replay
-from kamambare_ocp.results import solve_problem
+from kamambare_ocp.results import save_result, solve_problem
 from kamambare_ocp.spec import Problem
 from kamambare_ocp.verification import Tolerances, failures
 
@@ -80,6 +82,7 @@ def main() -> None:
     ap.add_argument("--ratio", type=float, default=1.5, help="growth of the graded intervals")
     ap.add_argument("--friction", choices=("smooth", "coulomb"), default="smooth")
     ap.add_argument("--refine", action="store_true", help="the stage's default refinement")
+    ap.add_argument("--save", help="also save the result under this directory (for execute)")
     args = ap.parse_args()
     pr = phase_problem(args)
     t0 = time.perf_counter()
@@ -91,6 +94,8 @@ def main() -> None:
         out = replay(res.problem, res.problem.resolved_robot(), res.columns)
         sim = {k: v for k, v in out.items() if not isinstance(v, np.ndarray)}
     fails = failures({"resimulation": sim, "checksum": {"match": True}}, Tolerances())
+    if args.save and res.success:
+        save_result(res, args.save, force=True)
     drift_m = sim.get("max_platform_drift", sim.get("max_tip_drift"))
     print(
         "| phase | T s | N | mesh | friction | refine | status | iter | solve s | J | defect "

@@ -22,6 +22,7 @@ limits:                   # Table 3
   swing: {current_max: 2.8, voltage_max: 12.0}
 nodes: 10                 # intervals of every phase (the joint NLP puts all phases on one grid)
 transcription: {method: radau, degree: 3}
-solver: {print_level: 0}
-# polish: {nodes: 100}  # every phase again on its own finer mesh (kamambare_ocp/climb_polish.py)
+solver: {print_level: 0, max_iter: 3000}  # the joint solve's second step took 1000+ iterations
+polish: {nodes: 100}      # every phase of the result again on its own finer mesh, for verify's
+                          # open-loop replay (kamambare_ocp/climb_polish.py)
 threads: 2
