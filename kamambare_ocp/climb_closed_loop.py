@@ -32,7 +32,7 @@ import numpy as np
 from .verification import Tolerances, failures
 
 #: least amplification of the open-loop linearised flow (max over the phase) that makes a
-#: phase open-loop unstable for this check (the stable pushes of the climb: 1.1-1.5)
+#: phase open-loop unstable for this check (the stable pushes of the shipped climb: 1.1-1.8)
 UNSTABLE_AMPLIFICATION = 10.0
 OPEN_LOOP = "open loop"
 CLOSED_LOOP = "closed loop (open-loop unstable)"

@@ -326,6 +326,34 @@ def test_shipped_climb() -> None:
     assert measure_joins(res)["max_jump"] <= 1e-8  # from the saved trajectories themselves
     assert sum(r.summary["objective"] for r in res) == pytest.approx(s["objective_J"], rel=1e-9)
     assert [p.name for p in load_scene(root).phases] == names
+    # polished; every phase passes verify's open-loop replay but the unstable half of push 2,
+    # which passes in closed loop (labelled so)
+    from kamambare_ocp.climb_closed_loop import CLOSED_LOOP, OPEN_LOOP
+
+    assert s["polish"]["used"] and s["every_phase_verified"]
+    assert s["phases_verified_in_closed_loop"] == ["c2_push_b"]
+    by = {e["name"]: e["verified_by"] for e in s["stages"]}
+    assert by.pop("c2_push_b") == CLOSED_LOOP and set(by.values()) == {OPEN_LOOP}
+
+
+def test_shipped_climb_unstable_push_verified_in_closed_loop() -> None:
+    """verify's own check of the shipped c2_push_b: its open-loop replay fails (unstable: the
+    flow amplifies more than 10 times, the one-step defects within tolerance), its closed-loop
+    execution tracks within 10 mrad and lands within 1 mm."""
+    from kamambare_ocp.climb_closed_loop import CLOSED_LOOP, phase_verification
+    from kamambare_ocp.results import StageResult, verify_result
+    from kamambare_ocp.verification import Tolerances
+
+    d = ROOT / "results" / "climb_wall" / "c2_push_b"
+    rep = verify_result(d)
+    assert rep["failures"] and rep["resimulation"]["max_amplification"] > 10
+    res = StageResult.load(d)
+    v = phase_verification(rep, res.summary, res.columns, Tolerances())
+    assert v["verified_by"] == CLOSED_LOOP and v["failures"] == []
+    assert v["open_loop_failures"] == rep["failures"]
+    cl = v["closed_loop"]
+    assert cl["failed_at"] is None and cl["within_current_limit"]
+    assert cl["max_tracking_error_rad"] <= 1e-2 and cl["landing_error_m"] <= 1e-3
 
 
 def test_closed_loop_verification_only_for_open_loop_unstable_pushes(monkeypatch) -> None:
