@@ -241,6 +241,8 @@ def test_swing_reports_and_limits_the_holding_grippers() -> None:
     assert res.success and res.summary["grip"]["holds"]
     assert set(res.summary["grip"]["grippers"]) == {"leg1", "leg3"}
     assert any(r["strategy"].startswith("grip_rows/") for r in res.summary["solver_rounds"])
+    # the iterations count both passes, as the rounds list them
+    assert sum(r["iterations"] for r in res.summary["solver_rounds"]) == res.summary["iterations"]
     for k in (1, 3):
         assert res.columns[f"leg{k}_grip_peel"].max() <= 1 + 1e-6
     assert res.objective > 5.0536 * (1 + 1e-4)

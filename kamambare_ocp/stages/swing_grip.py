@@ -22,6 +22,7 @@ rank; the same condition as ``rank J_c = 6`` of the pushing stage).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import casadi as ca
@@ -161,7 +162,8 @@ def swing_grip_pass(stage: Any, sol: Any, interrupted: Any = None) -> Any:
     rebuild the NLP with the rows (``stage.grip_rows``) and solve again with the stage's plan
     from its initial guess.  Without the rows the NLP is about 1.5 times faster per
     iteration (N = 30: 4.7 s against 7.3 s); an optimum that keeps within the envelope is
-    also the optimum with the rows.  The rounds of both passes are in ``stats["rounds"]``."""
+    also the optimum with the rows.  The rounds of both passes are in ``stats["rounds"]`` and in
+    ``iterations`` and ``solve_time``."""
     hr = stage.holding
     if hr is None or not hr.grip.enforce or stage.grip_rows or not sol.success:
         return sol
@@ -178,9 +180,11 @@ def swing_grip_pass(stage: Any, sol: Any, interrupted: Any = None) -> Any:
         ctx.interrupted = interrupted
     sol2 = run_plan(ctx, stage.plan(), g0)
     stage.nlp = ctx.nlp
-    sol2.stats["rounds"] = first + [
-        {**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]
-    ]
+    rounds = first + [{**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]]
+    # the iterations and the solve time of both passes, as the rounds list them
+    total = sum(int(r["iterations"]) for r in rounds)
+    sol2 = replace(sol2, iterations=total, solve_time=sol.solve_time + sol2.solve_time)
+    sol2.stats["rounds"] = rounds
     sol2.stats["grip_use_without_rows"] = worst
     return sol2
 
