@@ -157,3 +157,16 @@ def baseline_report(
         "max_abs_voltage": v_max,
         "within_limits": bool(i_max <= lim.current_max + tol and v_max <= lim.voltage_max + tol),
     }
+
+
+def with_grip_pass(sol: Any, sol2: Any, worst: float) -> Any:
+    """The optimum ``sol2`` of the pass with the grip envelope's rows, carrying the rounds,
+    the iterations and the solve time of both passes (``sol``: the pass without the rows) and
+    the worst envelope use without them in its stats."""
+    first = list(sol.stats.get("rounds", []))
+    rounds = first + [{**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]]
+    total = sum(int(r["iterations"]) for r in rounds)
+    out = dataclasses.replace(sol2, iterations=total, solve_time=sol.solve_time + sol2.solve_time)
+    out.stats["rounds"] = rounds
+    out.stats["grip_use_without_rows"] = worst
+    return out

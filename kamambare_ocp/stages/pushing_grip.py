@@ -11,11 +11,11 @@ the NLP is rebuilt with the rows and re-solved (a screening of the rows, verifie
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 from ..ocp.strategies import SolveContext, run_plan
 from ..transcription import Solution
+from .common import with_grip_pass
 from .pushing_model import declare_full, declare_minimal
 
 #: relative tolerance of the envelope check of an optimum without the rows
@@ -60,7 +60,6 @@ def grip_pass(stage: Any, sol: Solution, plan_of: Any, interrupted: Any = None) 
     sol.stats["grip_rows"] = False
     if ok:
         return sol
-    first = list(sol.stats.get("rounds", []))
     build_grip_nlp(stage)
     g0 = stage.initial_guess()
     plan = plan_of(g0)
@@ -68,13 +67,8 @@ def grip_pass(stage: Any, sol: Solution, plan_of: Any, interrupted: Any = None) 
     if interrupted is not None:
         ctx.interrupted = interrupted
     sol2 = run_plan(ctx, plan, g0)
-    rounds = first + [{**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]]
-    # the iterations and the solve time of both passes, as the rounds list them
-    total = sum(int(r["iterations"]) for r in rounds)
-    sol2 = replace(sol2, iterations=total, solve_time=sol.solve_time + sol2.solve_time)
-    sol2.stats["rounds"] = rounds
+    sol2 = with_grip_pass(sol, sol2, worst)  # the rounds of both passes
     sol2.stats["grip_rows"] = True
-    sol2.stats["grip_use_without_rows"] = worst
     stage.grip_plan = plan
     return sol2
 

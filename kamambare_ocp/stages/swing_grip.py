@@ -22,7 +22,6 @@ rank; the same condition as ``rank J_c = 6`` of the pushing stage).
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import casadi as ca
@@ -32,6 +31,7 @@ from ..dynamics import LegDynamics, rnea
 from ..grip import envelope_rows, envelope_use, refuse_envelope
 from ..kinematics import LegKinematics
 from ..ocp.strategies import SolveContext, run_plan
+from .common import with_grip_pass
 
 WRENCH_KEYS = ("fx", "fy", "fz", "mx", "my", "mz")
 
@@ -171,7 +171,6 @@ def swing_grip_pass(stage: Any, sol: Any, interrupted: Any = None) -> Any:
     worst = max(float(v.max()) for k, v in cols.items() if k.endswith("_grip_use"))
     if worst <= (1 + 1e-6) / hr.grip.safety_factor:
         return sol
-    first = list(sol.stats.get("rounds", []))
     stage.grip_rows = True
     stage.nlp = stage.build_nlp(stage.selection)
     g0 = stage.initial_guess()
@@ -180,12 +179,7 @@ def swing_grip_pass(stage: Any, sol: Any, interrupted: Any = None) -> Any:
         ctx.interrupted = interrupted
     sol2 = run_plan(ctx, stage.plan(), g0)
     stage.nlp = ctx.nlp
-    rounds = first + [{**r, "strategy": f"grip_rows/{r['strategy']}"} for r in sol2.stats["rounds"]]
-    # the iterations and the solve time of both passes, as the rounds list them
-    total = sum(int(r["iterations"]) for r in rounds)
-    sol2 = replace(sol2, iterations=total, solve_time=sol.solve_time + sol2.solve_time)
-    sol2.stats["rounds"] = rounds
-    sol2.stats["grip_use_without_rows"] = worst
+    sol2 = with_grip_pass(sol, sol2, worst)  # the rounds of both passes
     return sol2
 
 
