@@ -207,9 +207,9 @@ def _save_workers(args: argparse.Namespace, render: Any, count: int) -> Any:
         or (render is None and getattr(args, "no_verify", False))
     ):
         return nullcontext(None)
-    from .workers import Workers
+    from .results import save_workers
 
-    return Workers(2, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
+    return save_workers()
 
 
 def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:

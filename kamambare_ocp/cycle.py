@@ -28,7 +28,6 @@ from .robot import format_validation_error
 from .spec import Problem, load_problem, read_yaml
 from .strict import Name
 from .verification import Tolerances
-from .workers import Workers
 
 if TYPE_CHECKING:
     from .results import PendingSave
@@ -189,9 +188,11 @@ def run_cycle(
 def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None) -> Any:
     """Two workers that verify and draw each stage while the next one solves (none when there
     is nothing to verify or draw)."""
+    from .results import save_workers
+
     if render is None and tolerance is None:
         return nullcontext(None)
-    return Workers(2, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
+    return save_workers()
 
 
 def _finish_stages(

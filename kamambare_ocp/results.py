@@ -674,6 +674,11 @@ def keep_pending(
     return kept
 
 
+def save_workers(count: int = 2) -> Workers:
+    """Workers for :func:`begin_save`, started with the modules that verify and draw."""
+    return Workers(count, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
+
+
 def _pickles(obj: Any) -> bool:
     """Whether ``obj`` can go to a worker process (a closure cannot: it is run in place)."""
     try:
@@ -758,6 +763,7 @@ __all__ = [
     "begin_save",
     "keep_pending",
     "save_result",
+    "save_workers",
     "solve_problem",
     "summarize",
     "verify_result",
