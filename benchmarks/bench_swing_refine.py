@@ -4,18 +4,18 @@
 problem's uniform N = 100 solve, then :func:`kamambare_ocp.mesh.refine_solve` at the stage's
 tolerance (:func:`kamambare_ocp.results.solve_problem`).  Variants:
 
-* ``old``: main at 6512011: re-solves from the interpolated primal point only, the first
-  mesh's longest interval as the longest merged one, pairs merged, every round a stage built
-  from scratch (``make_stage``: model, rows, rest pose, screening, code generation);
-* ``new``: the defaults: the interpolated multipliers too (``mesh.interpolate_duals``,
-  ``DUAL_OPTIONS``), runs of quiet intervals merged up to a tenth of the duration
-  (``SwingStage.mesh_rule``), the stage moved onto each mesh (``SwingStage.on_mesh``), the
-  rest pose cached;
+* ``old``: main at e6baf6b: a refined mesh's points take the carried friction mode even
+  where the interpolated rate runs against it (``refine_solve(stop_overshoot=False)``), and
+  only the first point is always stuck (``SwingStage.rest_points = (0,)``);
+* ``new``: the defaults: a point whose carried mode moves against its interpolated rate (a
+  stop that the interpolating polynomial overshoots) starts stuck, and so does the last
+  point (at rest);
 * ``new, friction_use 0.95`` (``--margin``): the same with ``margins.friction_use: 0.95``, to
   separate what the replay's landing owes to joints held at the edge of the stiction cone.
 
 Columns: rounds, intervals of the kept mesh, Ipopt iterations (all rounds), the first
-build's and the refinement rounds' build seconds, wall and CPU seconds
+build's and the refinement rounds' build seconds, the Ipopt solves' seconds (all rounds, what
+the issue's 0.4 s target counts), wall and CPU seconds
 (``time.process_time``) of build, solve and refinement, copper loss (J) and its difference
 from its reference (%), the refinement's estimate, and the replay
 (:func:`kamambare_ocp.replay.swing.simulate_swing`, the saved voltages through CVODES): the
@@ -26,7 +26,7 @@ warm-started from its solution (its friction modes carried), the same local opti
 
 Usage::
 
-    python benchmarks/bench_swing_refine.py            # old, new, reference (~5 min loaded)
+    python benchmarks/bench_swing_refine.py            # old, new, reference (~1 min idle)
     python benchmarks/bench_swing_refine.py --skip old --margin
 """
 
@@ -45,7 +45,6 @@ import numpy as np
 import kamambare_ocp.mesh as mesh
 import kamambare_ocp.replay.swing as replay
 import kamambare_ocp.stages.swing as swing
-import kamambare_ocp.stages.swing_guess as guess_mod
 from kamambare_ocp.results import _refine_mesh, build_checked, mesh_tolerance
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
@@ -75,12 +74,10 @@ def solve_default(problem, old: bool) -> dict:
     """The solve's path (:func:`build_checked`, the first solve, the refinement of
     ``solve_problem``) with the loop of main before (``old``) or the defaults; the kept stage
     OCP and its solution, wall and CPU seconds, the first build's seconds."""
-    saved = (swing.SwingStage.mesh_rule, swing.SwingStage.on_mesh, guess_mod._cached_rest)
+    saved = (swing.SwingStage.rest_points, mesh.refine_solve.__kwdefaults__["stop_overshoot"])
     if old:
-        swing.SwingStage.mesh_rule = {}
-        del swing.SwingStage.on_mesh
-        guess_mod._cached_rest = lambda key: None
-        mesh.refine_solve.__kwdefaults__["warm_duals"] = False
+        swing.SwingStage.rest_points = (0,)
+        mesh.refine_solve.__kwdefaults__["stop_overshoot"] = False
     try:
         c0, t0 = time.process_time(), time.perf_counter()
         ocp, build = build_checked(problem)
@@ -90,10 +87,8 @@ def solve_default(problem, old: bool) -> dict:
         )
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
-        swing.SwingStage.mesh_rule = saved[0]
-        swing.SwingStage.on_mesh = saved[1]
-        guess_mod._cached_rest = saved[2]
-        mesh.refine_solve.__kwdefaults__["warm_duals"] = True
+        swing.SwingStage.rest_points = saved[0]
+        mesh.refine_solve.__kwdefaults__["stop_overshoot"] = saved[1]
     return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu, "build": build}
 
 
@@ -123,7 +118,8 @@ def show(name: str, r: dict, ref: float | None) -> None:
     print(
         f"{name:24s} {len(mr['rounds']):6d} {r['sol'].grid.intervals:4d} {mr['iterations']:5d} "
         f"{r['build']:7.2f} {sum(x['build_time_s'] for x in mr['rounds'][1:]):7.2f} "
-        f"{r['wall']:7.1f} {r['cpu']:7.1f} {cu:9.5f} {d:>8s} {mr['error']:8.1e} "
+        f"{mr['solve_time_s']:7.2f} {r['wall']:7.2f} {r['cpu']:7.2f} "
+        f"{cu:9.5f} {d:>8s} {mr['error']:8.1e} "
         f"{1e3 * l6:7.3f} {1e3 * z6:8.3f} {1e3 * l8:7.3f} {1e3 * z8:8.3f}",
         flush=True,
     )
@@ -141,7 +137,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     runs = {}
     if "old" not in args.skip:
-        runs["old (main 6512011)"] = solve_default(base, True)
+        runs["old (main e6baf6b)"] = solve_default(base, True)
     runs["new (default)"] = solve_default(base, False)
     if args.margin:
         p95 = base.with_overrides(margins={"friction_use": 0.95})
@@ -155,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
                   f"{wall:.1f} s")  # fmt: skip
     print(
         f"{'case':24s} {'rounds':>6s} {'N':>4s} {'iter':>5s} {'build1':>7s} {'builds':>7s} "
-        f"{'wall s':>7s} {'cpu s':>7s} "
+        f"{'solve s':>7s} {'wall s':>7s} {'cpu s':>7s} "
         f"{'copper J':>9s} {'d %':>8s} {'estimate':>8s} {'land':>7s} {'min z':>8s} "
         f"{'land w8':>7s} {'min z w8':>8s}   (mm)"
     )

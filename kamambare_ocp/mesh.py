@@ -420,7 +420,11 @@ def _linear_weights(ts: np.ndarray, tt: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def transfer_modes(
-    modes: np.ndarray, source: Grid, target: Grid, prefer_moving: bool = False
+    modes: np.ndarray,
+    source: Grid,
+    target: Grid,
+    prefer_moving: bool = False,
+    rates: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per-point modes (m, P) of a solution on ``source`` moved onto ``target`` (m, P').
 
@@ -435,6 +439,13 @@ def transfer_modes(
     motion: where a refined mesh puts new points around a switch, the moving mode keeps the
     pattern feasible and the active set
     (:func:`~kamambare_ocp.ocp.friction_modes.update_modes`) sticks the points that stand.
+
+    ``rates`` (m, P'): the rates of the guess on ``target`` (:func:`interpolate_solution`).
+    A target point whose mode moves against its rate (``M qd < 0``: the interpolating
+    polynomial overshoots a stop inside a source interval) takes the stuck mode: the solve
+    would clip the rate to 0 under the moving mode too, and the points beyond the stop then
+    start far from feasibility (docs/performance.md, "Stops that the interpolation
+    overshoots").
     """
     M = np.asarray(modes)
     tt = target.t * (source.duration / target.duration)
@@ -447,6 +458,8 @@ def transfer_modes(
         left = np.clip(np.searchsorted(source.t, tt, side="right") - 1, k * m, k * m + m - 1)
         ml, mr = M[:, left], M[:, left + 1]
         out = np.where(ml == 0, mr, np.where(mr == 0, ml, out))
+    if rates is not None:
+        out = np.where(out * np.asarray(rates) < 0, 0, out)
     out[:, 0] = M[:, 0]
     return out
 
@@ -550,6 +563,7 @@ def refine_solve(
     switch_aware: bool = False,
     carry_modes: bool = True,
     prefer_moving: bool = True,
+    stop_overshoot: bool = True,
     resolve_options: dict[str, Any] | None = RESOLVE_OPTIONS,
     warm_duals: bool = True,
     log: Callable[[str], None] | None = None,
@@ -569,10 +583,12 @@ def refine_solve(
         mesh size and on the number of solves.
     first
         An NLP solved on ``mesh`` and its solution: the first round.
-    switch_aware, carry_modes, prefer_moving
+    switch_aware, carry_modes, prefer_moving, stop_overshoot
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
         modes, if it has that method; :func:`switch_times`); start the next NLP from those
-        modes (``set_start_modes``, :func:`transfer_modes`, ``prefer_moving``).
+        modes (``set_start_modes``, :func:`transfer_modes`, ``prefer_moving``; with
+        ``stop_overshoot`` and an NLP with ``mode_rates(guess)``, its rates (m, P) of the
+        interpolated guess: a point whose mode moves against them is stuck).
     resolve_options, warm_duals
         Solver options of the re-solves (``solve(guess, options=...)`` if it takes them);
         ``warm_duals``: also the multipliers (:func:`interpolate_duals`, :data:`DUAL_OPTIONS`).
@@ -612,7 +628,9 @@ def refine_solve(
         if upd.intervals == g.intervals and np.allclose(upd.mesh, g.mesh, rtol=0, atol=1e-15):
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
-        guess, modes = _carried(nlp, sol, _grid_like(g, upd.mesh), carry_modes, prefer_moving)
+        guess, modes = _carried(
+            nlp, sol, _grid_like(g, upd.mesh), carry_modes, prefer_moving, stop_overshoot
+        )
         prev = (nlp, sol) if warm_duals else None
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
@@ -620,13 +638,17 @@ def refine_solve(
 
 
 def _carried(
-    nlp: Any, sol: Solution, g2: Grid, carry: bool, prefer_moving: bool
+    nlp: Any, sol: Solution, g2: Grid, carry: bool, prefer_moving: bool, overshoot: bool = False
 ) -> tuple[Guess, np.ndarray | None]:
     """The next round's guess on ``g2`` (:func:`interpolate_solution`) and its start modes
-    (:func:`transfer_modes`; None when not ``carry`` or the NLP has no modes)."""
+    (:func:`transfer_modes`, with the guess's ``mode_rates`` when ``overshoot``; None when
+    not ``carry`` or the NLP has no modes)."""
+    guess = interpolate_solution(sol, nlp.grid, g2)
     M = _point_modes(nlp, sol) if carry else None
-    modes = None if M is None else transfer_modes(M, nlp.grid, g2, prefer_moving)
-    return interpolate_solution(sol, nlp.grid, g2), modes
+    if M is None:
+        return guess, None
+    rates = nlp.mode_rates(guess) if overshoot and hasattr(nlp, "mode_rates") else None
+    return guess, transfer_modes(M, nlp.grid, g2, prefer_moving, rates)
 
 
 def _record(

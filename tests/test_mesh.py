@@ -352,6 +352,47 @@ def test_interpolation_and_modes_onto_a_refined_mesh() -> None:
     )
 
 
+def test_a_stop_that_the_interpolation_overshoots_starts_stuck() -> None:
+    """A target point whose carried mode moves against the interpolated rate (the source
+    polynomial dips below zero after a stop inside its interval) takes the stuck mode with
+    ``rates``; without them it keeps the moving mode (main before, docs/performance.md)."""
+    from kamambare_ocp.mesh import interpolate_solution, transfer_modes
+
+    src = make_grid("radau", 3, 4, 4.0)
+    dst = make_grid("radau", 3, 8, 4.0)
+    # a rate that stops at the interval [1, 2]'s second collocation point (t = 1.64 s):
+    # the source polynomial through its points dips below zero between 1.2 and 1.9 s
+    qd = np.zeros(src.points)
+    qd[1:5] = [0.3, 0.7, 0.8, 0.3]
+    M = np.where(qd > 1e-9, 1, 0)[None, :]
+    z = np.zeros((1, src.points))
+    g = interpolate_solution(Guess(qd[None], z, z), src, dst)
+    rates = g.x
+    dips = (rates[0] < 0) & (transfer_modes(M, src, dst, prefer_moving=True)[0] == 1)
+    assert dips.any()  # the case exists: moving modes where the rate runs backwards
+    new = transfer_modes(M, src, dst, prefer_moving=True, rates=rates)
+    assert np.all(new[0, dips] == 0)
+    keep = ~dips
+    np.testing.assert_array_equal(new[0, keep], transfer_modes(M, src, dst, True)[0, keep])
+
+
+def test_friction_modes_keep_their_rest_points_stuck() -> None:
+    """``FrictionModes(stuck_points=(0, -1))`` sticks the first and the last point of every
+    pattern it applies (the swing ends at rest: a moving mode there only removes signs)."""
+    from kamambare_ocp.ocp.strategies import SolveContext
+
+    stage = _small_swing_on(uniform_mesh(4))
+    ctx = SolveContext(stage.nlp, stage.layout)
+    fm = [u for u in stage.plan().updaters if hasattr(u, "stuck_points")][0]
+    assert fm.stuck_points == (0, -1)
+    fm.apply(ctx, np.ones((6, stage.grid.points), dtype=int))
+    assert np.all(fm.modes[:, [0, -1]] == 0) and np.all(fm.modes[:, 1:-1] == 1)
+    rate = stage.layout.point_index("rate")
+    lb = ctx.nlp.lbx.reshape((stage.layout.nw, -1), order="F")
+    ub = ctx.nlp.ubx.reshape((stage.layout.nw, -1), order="F")
+    assert np.all(lb[rate, -1] == 0) and np.all(ub[rate, -1] == 0)  # the last point stands
+
+
 class _Recorded:
     """A swing stage on a mesh whose solves keep their plan rounds (strategy names)."""
 

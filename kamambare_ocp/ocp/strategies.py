@@ -186,7 +186,9 @@ class FrictionModes:
     rows of each that carry a mode (``rate_rows``, ``sign_rows``, equal length).  ``widen``:
     how many times an infeasible first pattern is retried with widened moving windows.
     ``use``: the share of the stiction cone a stuck joint may rely on (``margins.friction_use``:
-    stuck joints keep ``|sigma| <= use``).
+    stuck joints keep ``|sigma| <= use``).  ``stuck_points``: points whose joints are always
+    stuck (the first point: at rest; the last too where the problem ends at rest: there
+    ``qd = 0`` anyway, and the stuck mode's cone contains every moving mode's sign).
     """
 
     rates: str
@@ -196,6 +198,7 @@ class FrictionModes:
     widen: int = 2
     use: float = 1.0
     name: str = "friction_modes"
+    stuck_points: tuple[int, ...] = (0,)
     modes: np.ndarray | None = None
     #: (m, P) modes to start from instead of the guess's (e.g. a previous mesh's, moved
     #: onto this grid by :func:`kamambare_ocp.mesh.transfer_modes`)
@@ -223,8 +226,10 @@ class FrictionModes:
         return M
 
     def apply(self, ctx: SolveContext, M: np.ndarray) -> None:
-        """The NLP's bounds for the modes ``M`` (from the base bounds)."""
-        self.modes = np.asarray(M, int)
+        """The NLP's bounds for the modes ``M`` (from the base bounds; the
+        :attr:`stuck_points` stuck)."""
+        self.modes = np.array(M, int)
+        self.modes[:, list(self.stuck_points)] = 0
         iqd, isg = self._idx(ctx)
         shape = (ctx.layout.nw, ctx.nlp.grid.points)
         ctx.nlp.lbx, ctx.nlp.ubx = mode_bounds(

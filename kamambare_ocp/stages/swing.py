@@ -355,6 +355,9 @@ class SwingStage:
     #: intervals merge up to a tenth of the duration (the hold between the bursts;
     #: docs/performance.md)
     mesh_rule: dict[str, Any] = {"max_length": 0.1, "merge_runs": True}
+    #: points whose joints are always stuck (:class:`FrictionModes` ``stuck_points``): the
+    #: swing starts and ends at rest (the terminal rows fix ``qd = 0`` at the last point)
+    rest_points: tuple[int, ...] = (0, -1)
 
     def __init__(self, problem: Problem) -> None:
         t0 = time.perf_counter()
@@ -454,8 +457,11 @@ class SwingStage:
             use = self.problem.margins.friction_use
             start = getattr(self, "start_modes", None)
             ups.append(
-                FrictionModes("rate", "friction_sign", None, mi, sp.widen, use, initial=start)
-            )
+                FrictionModes(
+                    "rate", "friction_sign", None, mi, sp.widen, use, initial=start,
+                    stuck_points=self.rest_points,
+                )
+            )  # fmt: skip
         return Plan(Solve(), ups, sp.max_rounds)
 
     def build_nlp(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
@@ -502,6 +508,11 @@ class SwingStage:
         switch_times`)."""
         M = getattr(self, "modes", None)
         return None if M is None or M.shape[1] != sol.grid.points else np.asarray(M)
+
+    def mode_rates(self, g: Solution | Guess) -> np.ndarray:
+        """The rates (rad/s, 3 per leg, P) of the joints that carry friction modes (the rows of
+        :meth:`point_modes`) in a solution or guess."""
+        return self.layout.get(g, "rate")
 
     def set_start_modes(self, modes: np.ndarray | None) -> None:
         """Friction modes (3 per leg, P) the next solve starts from instead of reading them
