@@ -576,19 +576,17 @@ def refine_solve(
     make_nlp
         Builds the NLP on a mesh ((N + 1,) boundary fractions); the result needs ``grid``,
         ``dae`` and ``solve(guess)`` (``guess`` None: its own initial guess).
-    mesh, guess
-        The first mesh (e.g. :func:`uniform_mesh`) and guess (None: the NLP's own).
+    mesh, guess, first
+        The first mesh (e.g. :func:`uniform_mesh`) and guess (None: the NLP's own); or an
+        NLP solved on ``mesh`` and its solution (``first``): the first round.
     tol, measure, max_intervals, max_rounds
         Tolerance on every interval's ``measure`` (:func:`interval_errors`); bounds on the
         mesh size and on the number of solves.
-    first
-        An NLP solved on ``mesh`` and its solution: the first round.
     switch_aware, carry_modes, prefer_moving, stop_overshoot
         Cut intervals at the switch times of the NLP's ``point_modes(sol)`` ((m, P) integer
         modes, if it has that method; :func:`switch_times`); start the next NLP from those
-        modes (``set_start_modes``, :func:`transfer_modes`, ``prefer_moving``; with
-        ``stop_overshoot`` and an NLP with ``mode_rates(guess)``, its rates (m, P) of the
-        interpolated guess: a point whose mode moves against them is stuck).
+        modes (``set_start_modes``, :func:`transfer_modes` with ``prefer_moving``, and with
+        the guess's ``mode_rates(guess)`` when ``stop_overshoot``).
     resolve_options, warm_duals
         Solver options of the re-solves (``solve(guess, options=...)`` if it takes them);
         ``warm_duals``: also the multipliers (:func:`interpolate_duals`, :data:`DUAL_OPTIONS`).
@@ -599,8 +597,8 @@ def refine_solve(
     -------
     RefinementResult
         The successful solve with the smallest estimate (the first if none succeeded), every
-        round; each round starts from the latest solve.  Stops when the estimate is within
-        ``tol`` (converged), the mesh cannot change, after ``max_rounds`` or a failed solve.
+        round (each from the latest solve).  Stops when the estimate is within ``tol``
+        (converged), the mesh cannot change, after ``max_rounds`` or a failed solve.
     """
     say = log or (lambda _msg: None)
     mesh = np.asarray(mesh, float)
@@ -613,10 +611,7 @@ def refine_solve(
         )
         first = None
         result = result or RefinementResult(sol, nlp)
-        say(
-            f"mesh round {len(result.rounds) + 1}: N = {rec.intervals}, {sol.status}, "
-            f"{sol.iterations} iterations, error {rec.error:.2e}, J {sol.objective:.6g}"
-        )
+        say(_round_line(len(result.rounds) + 1, rec, sol))
         if _record(result, nlp, sol, rec, est, tol):
             return result
         g = nlp.grid
@@ -628,13 +623,20 @@ def refine_solve(
         if upd.intervals == g.intervals and np.allclose(upd.mesh, g.mesh, rtol=0, atol=1e-15):
             result.reason = f"the mesh cannot grow beyond {max_intervals} intervals"
             return result
-        guess, modes = _carried(
-            nlp, sol, _grid_like(g, upd.mesh), carry_modes, prefer_moving, stop_overshoot
-        )
+        g2, how = _grid_like(g, upd.mesh), (carry_modes, prefer_moving, stop_overshoot)
+        guess, modes = _carried(nlp, sol, g2, *how)
         prev = (nlp, sol) if warm_duals else None
     assert result is not None
     result.reason = result.reason or f"{max_rounds} rounds"
     return result
+
+
+def _round_line(k: int, rec: RefinementRound, sol: Solution) -> str:
+    """The log line of refinement round ``k``."""
+    return (
+        f"mesh round {k}: N = {rec.intervals}, {sol.status}, "
+        f"{sol.iterations} iterations, error {rec.error:.2e}, J {sol.objective:.6g}"
+    )
 
 
 def _carried(
