@@ -32,13 +32,16 @@ with ``PYTHONPATH`` pointing at each checkout.
 ``--cycle``: instead, the trot cycle end to end (``kamambare-ocp cycle problems/trot_cycle.yaml
 --force --quiet`` into a temporary directory, warm compile cache), in a child process per
 checkout (this one and each ``--compare`` checkout, through ``PYTHONPATH``), optionally with the
-swing's mesh refinement off (``--refine off``: ``KAMAMBARE_OCP_REFINE=0``); one row each: wall
-and CPU time of the command, and its parts (the imports, the stage solves, the re-simulations of
-``verify``, the figures; with code that runs these two on worker processes while the next
-stage solves, the time spent waiting for the workers instead), the iterations and objectives;
-then new / old ratios::
+swing's mesh refinement off (``--refine off``: ``KAMAMBARE_OCP_REFINE=0``), ``--repeat`` runs
+each, the checkouts alternating; one row each: wall time and CPU time (all processes, the
+workers too, with the import) of the command, and its parts (the imports, the first stage's
+solve, the wait for the later stages solved on workers meanwhile ("ahead"), the
+re-simulations of ``verify``, the figures; with code that runs these two on worker processes
+while the next stage solves, the time spent waiting for the workers instead), the iterations
+and objectives; then new / old ratios of the medians::
 
     python benchmarks/bench_pushing.py --cycle --compare /path/to/old/checkout --refine on off
+    nice -n 5 python benchmarks/bench_pushing.py --cycle --repeat 3 --compare /work/main
 
 ``--paper``: the paper case as ``kamambare-ocp solve problems/pushing_stage.yaml`` reads it
 (the file's own N and mesh), in a child process per checkout (this one and each ``--compare``
@@ -77,10 +80,8 @@ import time
 from pathlib import Path
 
 T_START = time.perf_counter()  # before the package is imported (the cycle's import time)
-
-from kamambare_ocp.spec import load_problem  # noqa: E402
-from kamambare_ocp.stages import pushing as pushing_module  # noqa: E402
-from kamambare_ocp.stages.pushing import PushingStage  # noqa: E402
+# the package is imported where it is used: the cycle child imports it as the console script
+# does (``cli.main`` first, which sets the BLAS threads before numpy loads)
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMES = {
@@ -115,6 +116,9 @@ def run_case(
 ) -> dict:
     """Build and solve one case; returns the measured numbers."""
     method, degree = SCHEMES[scheme]
+    from kamambare_ocp.spec import load_problem
+    from kamambare_ocp.stages.pushing import PushingStage
+
     problem = load_problem(problem_file or ROOT / "problems" / "pushing_stage.yaml")
     nodes = problem.horizon.nodes if nodes is None else nodes  # None: the file's own mesh
     ov = {
@@ -167,7 +171,9 @@ def run_case(
 
 
 # ------------------------------------------------------------------------------ the trot cycle
-CYCLE_PARTS = ("solve", "resimulate", "figures", "wait")  # wait: for the workers
+#: wait: for the workers' re-simulations and figures; ahead: for the later stages' solves on
+#: workers (the first stage solves in the process: "solve")
+CYCLE_PARTS = ("solve", "ahead", "resimulate", "figures", "wait")
 
 
 def _timed(module: object, name: str, acc: dict[str, float], key: str) -> None:
@@ -186,17 +192,25 @@ def _timed(module: object, name: str, acc: dict[str, float], key: str) -> None:
 
 def cycle_child(cycle_file: Path) -> dict:
     """Run ``kamambare-ocp cycle`` in this process with timers on its parts; the figures."""
-    from kamambare_ocp import cli, plots, results, verification
+    import resource
+
+    from kamambare_ocp import cli
+
+    if hasattr(cli, "one_blas_thread"):  # what the console script's main does first
+        cli.one_blas_thread()
+    from kamambare_ocp import cycle, plots, results, verification
 
     t_import = time.perf_counter() - T_START
     acc: dict[str, float] = {}
     _timed(results, "solve_problem", acc, "solve")
+    if hasattr(cycle, "_collected"):  # the later stages solve on workers meanwhile
+        _timed(cycle, "_collected", acc, "ahead")
     if hasattr(results, "PendingSave"):  # re-simulations and figures run on workers
         _timed(results.PendingSave, "finish", acc, "wait")
     else:
         _timed(verification, "resimulate", acc, "resimulate")
         _timed(plots, "render_result", acc, "figures")
-    c0, t0 = time.process_time(), time.perf_counter()
+    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
         code = cli.main(["cycle", str(cycle_file), "--out", out, "--force", "--quiet"])
         summ = json.loads(next(Path(out).glob("*/cycle_summary.json")).read_text())
@@ -205,55 +219,73 @@ def cycle_child(cycle_file: Path) -> dict:
             s = json.loads((Path(st["directory"]) / "summary.json").read_text())
             stages.append(f"{s['iterations']} it {s['objective']:.6f} J")
     wall = time.perf_counter() - t0 + t_import
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, ended with the command
     return {
         "exit": code,
         "wall": wall,
-        "cpu": time.process_time() - c0,
+        "cpu": time.process_time() + kids.ru_utime + kids.ru_stime,  # with the import
         "import": t_import,
         **{k: acc.get(k, 0.0) for k in CYCLE_PARTS},
         "stages": "; ".join(stages),
     }
 
 
-def run_cycles(checkouts: list[tuple[str, Path]], refine: list[str], cycle: str) -> None:
-    """One child process per checkout and refinement setting; the table and the ratios."""
+def run_cycles(
+    checkouts: list[tuple[str, Path]], refine: list[str], cycle: str, repeat: int = 1
+) -> None:
+    """One child process per checkout, refinement setting and repeat (the checkouts
+    alternating); the table and the ratios of the medians."""
     head = (
         f"{'code':<6} {'refine':<6} {'wall s':>7} {'cpu s':>7} {'import':>7} {'solve':>7} "
-        f"{'resim':>7} {'figures':>7} {'wait':>7} {'other':>7}  exit  stages"
+        f"{'ahead':>7} {'resim':>7} {'figures':>7} {'wait':>7} {'other':>7}  exit  stages"
     )
     print(head)
     print("-" * len(head))
-    rows = {}
+    rows: dict[tuple[str, str], list[dict]] = {}
     for rf in refine:
-        for label, root in checkouts:
-            env = dict(os.environ, PYTHONPATH=str(root))
-            if rf == "off":
-                env["KAMAMBARE_OCP_REFINE"] = "0"
-            cmd = [sys.executable, __file__, "--cycle-child", str(root / cycle)]
-            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
-            lines = out.stdout.strip().splitlines()
-            if out.returncode != 0 or not lines:
-                print(f"{label:<6} {rf:<6} failed: {(out.stderr.strip().splitlines() or [''])[-1]}")
-                continue
-            r = json.loads(lines[-1])
-            rows[(label, rf)] = r
-            other = r["wall"] - r["import"] - sum(r[k] for k in CYCLE_PARTS)
-            print(
-                f"{label:<6} {rf:<6} {r['wall']:>7.1f} {r['cpu']:>7.1f} {r['import']:>7.2f} "
-                f"{r['solve']:>7.1f} {r['resimulate']:>7.1f} {r['figures']:>7.1f} "
-                f"{r['wait']:>7.1f} {other:>7.1f}"
-                f"  {r['exit']:>4}  {r['stages']}",
-                flush=True,
-            )
+        for _ in range(repeat):
+            for label, root in checkouts:
+                r = _cycle_row(root, cycle, rf)
+                if r is None:
+                    print(f"{label:<6} {rf:<6} failed")
+                    continue
+                rows.setdefault((label, rf), []).append(r)
+                other = r["wall"] - r["import"] - sum(r.get(k, 0.0) for k in CYCLE_PARTS)
+                parts = " ".join(f"{r.get(k, 0.0):>7.1f}" for k in CYCLE_PARTS)
+                print(
+                    f"{label:<6} {rf:<6} {r['wall']:>7.1f} {r['cpu']:>7.1f} {r['import']:>7.2f} "
+                    f"{parts} {other:>7.1f}  {r['exit']:>4}  {r['stages']}",
+                    flush=True,
+                )
     new = checkouts[0][0]
     for rf in refine:
         for label, _ in checkouts[1:]:
             a, b = rows.get((new, rf)), rows.get((label, rf))
             if a and b:
                 parts = ", ".join(
-                    f"{k} {a[k] / b[k]:.2f}x" for k in ("wall", "cpu", *CYCLE_PARTS) if b[k] > 0
+                    f"{k} {_median(a, k):.1f} / {_median(b, k):.1f} s = "
+                    f"{_median(a, k) / _median(b, k):.2f}x"
+                    for k in ("wall", "cpu")
                 )
-                print(f"{new} / {label} (refine {rf}): {parts}")
+                print(f"{new} / {label} (refine {rf}, medians of {len(a)} and {len(b)}): {parts}")
+
+
+def _median(rows: list[dict], key: str) -> float:
+    return float(sorted(r[key] for r in rows)[len(rows) // 2])
+
+
+def _cycle_row(root: Path, cycle: str, refine: str) -> dict | None:
+    """One cycle in a child process with ``root`` first on the path (None if it failed)."""
+    env = dict(os.environ, PYTHONPATH=str(root))
+    if refine == "off":
+        env["KAMAMBARE_OCP_REFINE"] = "0"
+    cmd = [sys.executable, __file__, "--cycle-child", str(root / cycle)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    lines = out.stdout.strip().splitlines()
+    if out.returncode != 0 or not lines:
+        print((out.stderr.strip().splitlines() or [""])[-1])
+        return None
+    return json.loads(lines[-1])
 
 
 def replay_child(directory: Path) -> dict:
@@ -351,6 +383,7 @@ def run_paper(checkouts: list[tuple[str, Path]], repeat: int, replay: bool) -> N
 def build_child(problem_file: Path, repeat: int) -> dict:
     """``repeat`` builds of the problem as ``solve`` builds it (warm compile cache), s."""
     from kamambare_ocp.results import build_checked
+    from kamambare_ocp.spec import load_problem
 
     problem = load_problem(problem_file)
     times = []
@@ -436,6 +469,8 @@ def main() -> None:
     ap.add_argument("--build-child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     for kv in args.ipopt:  # over the stage's own options (e.g. mumps_pivot_order=0)
+        from kamambare_ocp.stages import pushing as pushing_module
+
         key, val = kv.split("=", 1)
         pushing_module.SOLVE_OPTIONS[key] = _option_value(val)
     if args.build_child is not None:
@@ -466,7 +501,7 @@ def main() -> None:
         return
     if args.cycle:
         outs = [("new", ROOT)] + [(f"old{k or ''}", p) for k, p in enumerate(args.compare)]
-        run_cycles(outs, args.refine, args.cycle_file)
+        run_cycles(outs, args.refine, args.cycle_file, args.repeat)
         return
     head = (
         f"{'N':>5} {'scheme':<8} {'coords':<8} {'friction':<8} {'cc':<3} {'build s':>8} "

@@ -626,8 +626,17 @@ def _run(args: argparse.Namespace) -> int:
         return _internal_error(exc)
 
 
+def one_blas_thread() -> None:
+    """One BLAS thread per process, unless ``OPENBLAS_NUM_THREADS`` says otherwise (it acts
+    before numpy, scipy or casadi load their OpenBLAS, i.e. before the first command runs;
+    the workers inherit it): on the small matrices here more threads only spin
+    (docs/performance.md, "The trot cycle on forked workers")."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``kamambare-ocp`` console script."""
+    one_blas_thread()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -12,10 +12,14 @@ solved, verified and saved under ``<out>/<cycle name>/<stage name>/`` (as ``solv
 
 from __future__ import annotations
 
+import io
 import json
 import math
-from collections.abc import Callable
-from contextlib import ExitStack, nullcontext
+import os
+import sys
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, wait
+from contextlib import ExitStack, contextmanager, nullcontext, redirect_stdout
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,9 +32,10 @@ from .robot import format_validation_error
 from .spec import Problem, load_problem, read_yaml
 from .strict import Name
 from .verification import Tolerances
+from .workers import Interruptible
 
 if TYPE_CHECKING:
-    from .results import PendingSave
+    from .results import PendingSave, StageResult
 
 JOIN_TOL = 1e-6  # m, rad
 SUMMARY_NAME = "cycle_summary.json"
@@ -141,6 +146,7 @@ def run_cycle(
     tolerance: Tolerances | None = None,
     log: Callable[[str], None] | None = None,
     render: Callable[..., Any] | None = None,
+    parallel: bool = True,
 ) -> dict[str, Any]:
     """Solve every stage of a cycle and write the cycle summary; returns it.
 
@@ -149,7 +155,10 @@ def run_cycle(
     without ``force``.  ``tolerance``: the acceptance of ``solve`` for every stage, ``verify``'s
     checks at those tolerances (None: not verified).  ``render`` adds each stage's figures
     (:func:`kamambare_ocp.results.save_result`).  The cycle stops at the first stage that fails
-    or fails the verification.
+    or fails the verification: the stages after it are neither saved nor counted.
+    ``parallel``: the stages after the first are solved on worker processes while this one
+    solves the first (they are independent problems: the joins are checked above); their
+    results, what they printed and logged, come back in order.  False: one after the other.
     """
     from .results import begin_save, build_checked, keep_pending, solve_problem
 
@@ -163,20 +172,37 @@ def run_cycle(
     built = [build_checked(pr) for pr in problems]
     atomic.prepare_out(root)
     save = {"force": force, "render": render, "tolerance": tolerance, "log": log}
-    with atomic.name_lock(root, SUMMARY_NAME), _workers(render, tolerance) as workers:
-        pending, locks = [], ExitStack()
+    ahead = parallel and len(problems) > 1
+    with (
+        atomic.name_lock(root, SUMMARY_NAME),
+        _inherited(built) as keys,
+        _workers(render, tolerance, ahead) as workers,
+    ):
+        pending, locks, later = [], ExitStack(), []
         try:
-            for pr, b in zip(problems, built, strict=True):
+            for pr in problems:
                 locks.enter_context(atomic.name_lock(root, pr.name))
-                res = solve_problem(pr, verify=False, log=log, built=b)
+            if ahead:
+                solve = Interruptible(_solve_here)
+                rest = zip(problems[1:], keys[1:], strict=True)
+                later = [workers.submit(solve, pr, key) for pr, key in rest]
+            for k, (pr, b) in enumerate(zip(problems, built, strict=True)):
+                if k == 0 or not later:
+                    res = solve_problem(pr, verify=False, log=log, built=b)
+                else:
+                    if log is not None:
+                        log(f"waiting for {pr.name}, solving on a worker meanwhile")
+                    res = _collected(later[k - 1], log)
                 pending.append(begin_save(res, root, workers=workers, **save))
                 if not res.success:
                     break
             stages, energies, ok = _finish_stages(problems, pending)
         except BaseException:  # the stages solved before the stop are kept, as they were
+            _stop(later, workers)
             keep_pending(pending, log or (lambda _m: None), chained=True)
             raise
         finally:
+            _stop(later, workers)
             for p in pending:
                 p.discard()
             locks.close()
@@ -185,14 +211,83 @@ def run_cycle(
     return summary
 
 
-def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None) -> Any:
-    """Two workers that verify and draw each stage while the next one solves (none when there
-    is nothing to verify or draw)."""
+#: the stages built in this process, by key, while their cycle runs: a forked worker finds
+#: them here (a spawned one does not, and builds its stage again)
+_BUILT: dict[str, tuple[Any, float]] = {}
+
+
+@contextmanager
+def _inherited(built: list[tuple[Any, float]]) -> Iterator[list[str]]:
+    """Keys of the built stages in :data:`_BUILT` for the duration."""
+    keys = [f"{os.getpid()}-{id(b)}" for b in built]
+    _BUILT.update(zip(keys, built, strict=True))
+    try:
+        yield keys
+    finally:
+        for k in keys:
+            _BUILT.pop(k, None)
+
+
+def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None, ahead: bool) -> Any:
+    """Two workers, forked from this process (after the stages were built, before the first
+    solve), that solve the later stages (``ahead``) and verify and draw each stage while the
+    next one solves (none when there is nothing to do on them)."""
     from .results import save_workers
 
-    if render is None and tolerance is None:
+    if render is None and tolerance is None and not ahead:
         return nullcontext(None)
-    return save_workers()
+    return save_workers(fork=True)
+
+
+class _Captured(io.TextIOBase):
+    """A stdout that records what is written (Ipopt's output) into ``events``."""
+
+    def __init__(self, events: list[tuple[str, str]]) -> None:
+        self.events = events
+
+    def write(self, text: str) -> int:
+        self.events.append(("out", text))
+        return len(text)
+
+
+def _solve_here(problem: Problem, key: str) -> tuple[StageResult, list[tuple[str, str]]]:
+    """Solve a stage on a worker (the one built as ``key`` if the worker has it, else built
+    again): its result without the solver's own solution, and what the solve printed
+    (``("out", text)``) and logged (``("log", message)``), in order."""
+    from .results import solve_problem
+
+    events: list[tuple[str, str]] = []
+    with redirect_stdout(_Captured(events)):
+        res = solve_problem(
+            problem,
+            verify=False,
+            log=lambda m: events.append(("log", m)),
+            built=_BUILT.get(key),
+        )
+    res.solution = None
+    return res, events
+
+
+def _collected(job: Future, log: Callable[[str], None] | None) -> StageResult:
+    """The result of a stage solved on a worker, once it is there; what that solve printed
+    and logged is printed and logged here first."""
+    res, events = job.result()
+    for kind, text in events:
+        if kind == "out":
+            sys.stdout.write(text)
+        elif log is not None:
+            log(text)
+    sys.stdout.flush()
+    return res
+
+
+def _stop(later: list[Future], workers: Any) -> None:
+    """Stop the solves on workers whose results are not wanted (cancel the queued ones,
+    interrupt the running ones: :meth:`~kamambare_ocp.workers.Workers.interrupt`)."""
+    running = [j for j in later if not j.done() and not j.cancel()]
+    if running:
+        workers.interrupt()
+        wait(running)
 
 
 def _finish_stages(

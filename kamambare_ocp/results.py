@@ -674,8 +674,11 @@ def keep_pending(
     return kept
 
 
-def save_workers(count: int = 2) -> Workers:
-    """Workers for :func:`begin_save`, started with the modules that verify and draw."""
+def save_workers(count: int = 2, *, fork: bool = False) -> Workers:
+    """Workers for :func:`begin_save`, started with the modules that verify and draw
+    (``fork``: copies of this process, which has them or imports them at the first job)."""
+    if fork:
+        return Workers(count, preload=("kamambare_ocp.results",), fork=True)
     return Workers(count, preload=("kamambare_ocp.results", "kamambare_ocp.plots"))
 
 

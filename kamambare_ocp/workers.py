@@ -1,15 +1,20 @@
 """Worker processes that finish work in the background while the caller goes on solving.
 
 A :class:`Workers` pool runs picklable module-level callables in ``spawn``-ed processes (a
-fresh interpreter each: no state inherited from CasADi or Ipopt).  The workers ignore SIGINT,
+fresh interpreter each: no state inherited from CasADi or Ipopt) or, with ``fork=True``, in
+copies of the caller made when the pool starts (no interpreter to start and nothing to import
+again; the jobs see what the caller had built by then).  The workers ignore SIGINT,
 so an interrupt reaches the caller alone, which then discards what is pending
-(:meth:`Workers.close` cancels the queued jobs and waits for the running ones).
+(:meth:`Workers.close` cancels the queued jobs and waits for the running ones).  A job wrapped
+in :class:`Interruptible` (a solve) is the exception: SIGINT stops it, from the terminal or
+from :meth:`Workers.interrupt`.
 """
 
 from __future__ import annotations
 
 import importlib
 import multiprocessing
+import os
 import signal
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -20,6 +25,7 @@ from typing import Any
 
 def _ignore_interrupts(modules: tuple[str, ...]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a forked worker had the caller's handler
     for m in modules:  # import while the caller's first solve runs, not at the first job
         importlib.import_module(m)
 
@@ -40,8 +46,28 @@ class ByName:
         return getattr(importlib.import_module(self.module), self.name)(*args, **kwargs)
 
 
+@dataclass(frozen=True)
+class Interruptible:
+    """A job that SIGINT and SIGTERM stop with :class:`~kamambare_ocp.errors.Interrupted`
+    while it runs (:func:`kamambare_ocp.interrupts.handling`), e.g. a solve whose result is
+    no longer wanted; the worker ignores SIGINT again once it ends."""
+
+    fn: Callable[..., Any]
+
+    def __call__(self, *args: Any) -> Any:
+        from . import interrupts
+
+        with interrupts.handling():
+            return self.fn(*args)
+
+
+def can_fork() -> bool:
+    """Whether this platform starts processes by ``fork`` (POSIX)."""
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
 class Workers:
-    """A pool of ``count`` spawned worker processes.
+    """A pool of ``count`` worker processes.
 
     Parameters
     ----------
@@ -49,12 +75,18 @@ class Workers:
         Number of processes (>= 1).
     preload : tuple of str
         Modules each worker imports when it starts.
+    fork : bool
+        Fork the workers from this process, all at once, now (where :func:`can_fork`;
+        otherwise they are spawned).  Only from a process that runs no other thread.
     """
 
-    def __init__(self, count: int = 2, preload: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self, count: int = 2, preload: tuple[str, ...] = (), *, fork: bool = False
+    ) -> None:
+        method = "fork" if fork and can_fork() else "spawn"
         self._pool = ProcessPoolExecutor(
             max_workers=count,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=multiprocessing.get_context(method),
             initializer=_ignore_interrupts,
             initargs=(preload,),
         )
@@ -64,6 +96,15 @@ class Workers:
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
         """Run ``fn(*args)`` in a worker; ``fn`` and ``args`` must pickle."""
         return self._pool.submit(fn, *args)
+
+    def interrupt(self) -> None:
+        """Send SIGINT to every worker: the :class:`Interruptible` jobs running stop, the
+        others go on (the workers ignore it)."""
+        for pid in list(getattr(self._pool, "_processes", None) or {}):
+            try:
+                os.kill(pid, signal.SIGINT)
+            except ProcessLookupError:  # it ended meanwhile
+                pass
 
     def close(self) -> None:
         """Cancel the queued jobs and wait for the running ones to end."""
@@ -81,4 +122,4 @@ class Workers:
         self.close()
 
 
-__all__ = ["ByName", "Workers"]
+__all__ = ["ByName", "Interruptible", "Workers", "can_fork"]

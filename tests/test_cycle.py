@@ -1,16 +1,27 @@
-"""The trot cycle file: stages must join up before anything is solved."""
+"""The trot cycle: stages must join up before anything is solved; the later stages solve on
+workers while the first solves, with what solving them in turn gives, and a failed stage or
+an interrupt keeps exactly the stages finished before it."""
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 import yaml
+from acceptance import LOOSE as LOOSE_ARGS
 
 from kamambare_ocp.cli import main
-from kamambare_ocp.cycle import check_join, load_cycle
+from kamambare_ocp.cycle import check_join, load_cycle, run_cycle
 from kamambare_ocp.errors import EXIT_BAD_INPUT, InputError
 from kamambare_ocp.spec import load_problem
+from kamambare_ocp.verification import Tolerances
 
 ROOT = Path(__file__).resolve().parents[1] / "problems"
 
@@ -77,3 +88,110 @@ def test_a_swing_that_starts_elsewhere_than_the_locked_pose_is_refused() -> None
     tilted = leg.with_overrides(leg_on_air={"gripper_angle_deg": 10.0})
     with pytest.raises(InputError, match="theta4 is held"):
         join_riding_legs(push, tilted, "stages.2")
+
+
+# ------------------------------------------------------------------ the stages solved at once
+LOOSE_TOL = Tolerances(position_m=10.0, joint_rad=10.0, surface_m=10.0)  # the failed push only
+#: the cycle at 4 equal intervals per stage, no solver output
+SMALL = {"horizon": {"nodes": 4}, "transcription": {"mesh": None}, "solver": {"print_level": 0}}
+
+
+def _stage_files(root: Path) -> dict[str, dict]:
+    """What each stage directory under ``root`` holds that the solve decides."""
+    out = {}
+    for d in sorted(p for p in root.iterdir() if p.is_dir()):
+        s = json.loads((d / "summary.json").read_text())
+        out[d.name] = {k: s.get(k) for k in ("status", "iterations", "objective", "acceptance")}
+        out[d.name]["csv"] = (d / "trajectory.csv").read_bytes()
+    return out
+
+
+def test_stages_solved_at_once_equal_one_after_the_other(tmp_path: Path) -> None:
+    """The swing solved on a worker while the push solves here gives what solving them one
+    after the other gives: the same iterations, objectives, CSV bytes and cycle summary; no
+    temporary directory is left.  (Unverified: the push's re-simulation, uncompiled as in the
+    suite, takes longer than both solves; the verification on workers is
+    tests/test_pipelined_save.py's.)"""
+    out = {}
+    for parallel in (False, True):
+        root = tmp_path / str(parallel)
+        summ = run_cycle(ROOT / "trot_cycle.yaml", root, overrides=SMALL, parallel=parallel)
+        assert summ["success"]
+        assert [s["name"] for s in summ["stages"]] == ["pushing_stage", "leg_on_air"]
+        cyc = root / "trot_cycle"
+        assert sorted(p.name for p in cyc.iterdir() if not p.name.startswith(".")) == [
+            "cycle_summary.json",
+            "leg_on_air",
+            "pushing_stage",
+        ]
+        assert not [p for p in cyc.iterdir() if p.name.startswith((".tmp-", ".old-"))]
+        for s in summ["stages"]:
+            assert Path(s.pop("directory")).parent == cyc
+        out[parallel] = (summ, _stage_files(cyc))
+    assert out[True] == out[False]
+
+
+def test_a_failed_first_stage_drops_the_stage_solved_alongside(tmp_path: Path) -> None:
+    """The push cannot converge in 2 iterations: it goes to ``pushing_stage.failed``, the
+    cycle ends there, and the swing, solved (or stopped) on a worker meanwhile, is not
+    written."""
+    ov = {**SMALL, "solver": {"print_level": 0, "max_iter": 2}}
+    summ = run_cycle(ROOT / "trot_cycle.yaml", tmp_path, overrides=ov, tolerance=LOOSE_TOL)
+    cyc = tmp_path / "trot_cycle"
+    assert not summ["success"] and [s["name"] for s in summ["stages"]] == ["pushing_stage"]
+    assert (cyc / "pushing_stage.failed").is_dir()
+    assert sorted(p.name for p in cyc.iterdir() if not p.name.startswith(".")) == [
+        "cycle_summary.json",
+        "pushing_stage.failed",
+    ]
+
+
+def test_an_interrupt_while_a_later_stage_solves_keeps_the_first(tmp_path: Path) -> None:
+    """SIGINT after the first stage (a small swing) was solved, while the second (the paper's
+    push at N = 100, uncompiled: a minute or more) still solves on a worker: exit 130 at once
+    (the worker's solve is stopped), the swing is kept as a verified result (its verification
+    and figures end on the workers), nothing of the push and no cycle summary is written, and
+    no temporary directory is left."""
+    swing = yaml.safe_load((ROOT / "leg_on_air.yaml").read_text())
+    swing["horizon"]["nodes"] = 8
+    (tmp_path / "swing.yaml").write_text(yaml.safe_dump(swing))
+    push = yaml.safe_load((ROOT / "pushing_stage.yaml").read_text())
+    push["name"], push["horizon"]["nodes"], push["transcription"]["mesh"] = "push", 100, None
+    (tmp_path / "push.yaml").write_text(yaml.safe_dump(push))
+    stages = [str(tmp_path / "swing.yaml"), str(tmp_path / "push.yaml")]
+    (tmp_path / "cycle.yaml").write_text(yaml.safe_dump({"name": "c", "stages": stages}))
+    out = tmp_path / "out"
+    argv = ["cycle", str(tmp_path / "cycle.yaml"), "--out", str(out), *LOOSE_ARGS]
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT.parent), os.environ.get("PYTHONPATH", "")])
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "kamambare_ocp.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    timer = threading.Timer(120, proc.kill)  # a hung child fails the test, never the suite
+    timer.start()
+    assert proc.stdout is not None
+    solved = False
+    for line in proc.stdout:
+        if line.startswith("[kamambare-ocp] waiting for push"):  # the swing is saving
+            solved = True
+            proc.send_signal(signal.SIGINT)
+            break
+    t0 = time.perf_counter()
+    output = proc.communicate()[0]
+    stopped = time.perf_counter() - t0
+    timer.cancel()
+    assert solved, output
+    assert proc.returncode == 130, output
+    assert "Traceback" not in output
+    assert f"kept {out / 'c' / 'leg_on_air'}" in output
+    root = out / "c"
+    assert sorted(p.name for p in root.iterdir() if not p.name.startswith(".")) == ["leg_on_air"]
+    assert not [p for p in root.iterdir() if p.name.startswith((".tmp-", ".old-"))]
+    summary = json.loads((root / "leg_on_air" / "summary.json").read_text())
+    assert summary["acceptance"]["accepted"] and (root / "leg_on_air" / "currents.png").is_file()
+    assert stopped < 30, f"the push's worker went on for {stopped:.0f} s"
