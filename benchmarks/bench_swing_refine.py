@@ -6,10 +6,13 @@ tolerance (:func:`kamambare_ocp.results.solve_problem`).  Variants:
 
 * ``old``: main at e6baf6b: a refined mesh's points take the carried friction mode even
   where the interpolated rate runs against it (``refine_solve(stop_overshoot=False)``), and
-  only the first point is always stuck (``SwingStage.rest_points = (0,)``);
+  only the first point is always stuck (``SwingStage.rest_points = (0,)``), and a point that
+  the active set sticks starts from its moving mode's friction sign
+  (``SwingStage.sign_from_run = False``);
 * ``new``: the defaults: a point whose carried mode moves against its interpolated rate (a
   stop that the interpolating polynomial overshoots) starts stuck, and so does the last
-  point (at rest);
+  point (at rest); a point that the active set sticks beside a stuck run starts from the
+  run's friction sign;
 * ``new, friction_use 0.95`` (``--margin``): the same with ``margins.friction_use: 0.95``, to
   separate what the replay's landing owes to joints held at the edge of the stiction cone.
 
@@ -74,9 +77,10 @@ def solve_default(problem, old: bool) -> dict:
     """The solve's path (:func:`build_checked`, the first solve, the refinement of
     ``solve_problem``) with the loop of main before (``old``) or the defaults; the kept stage
     OCP and its solution, wall and CPU seconds, the first build's seconds."""
-    saved = (swing.SwingStage.rest_points, mesh.refine_solve.__kwdefaults__["stop_overshoot"])
+    S = swing.SwingStage
+    saved = (S.rest_points, S.sign_from_run, mesh.refine_solve.__kwdefaults__["stop_overshoot"])
     if old:
-        swing.SwingStage.rest_points = (0,)
+        S.rest_points, S.sign_from_run = (0,), False
         mesh.refine_solve.__kwdefaults__["stop_overshoot"] = False
     try:
         c0, t0 = time.process_time(), time.perf_counter()
@@ -87,8 +91,8 @@ def solve_default(problem, old: bool) -> dict:
         )
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
-        swing.SwingStage.rest_points = saved[0]
-        mesh.refine_solve.__kwdefaults__["stop_overshoot"] = saved[1]
+        S.rest_points, S.sign_from_run = saved[:2]
+        mesh.refine_solve.__kwdefaults__["stop_overshoot"] = saved[2]
     return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu, "build": build}
 
 

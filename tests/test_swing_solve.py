@@ -131,3 +131,27 @@ def test_verification_drift_shrinks_as_n_grows() -> None:
         assert res.success, res.summary["status"]
         drifts.append(res.summary["verification"]["max_joint_drift"])
     assert drifts[1] < 0.5 * drifts[0], drifts
+
+
+def test_points_joining_a_stuck_run_start_from_its_friction_sign(monkeypatch) -> None:  # noqa: ANN001
+    """``joined_runs`` finds the points an active-set step sticks beside a stuck run (a stop
+    creeping by a point); with ``sign_from_run`` their friction sign starts at the run's, not
+    at the moving mode's +-1: the swing at N = 8 reaches the same optimum in fewer iterations
+    (53 against 61 when measured; docs/performance.md)."""
+    from kamambare_ocp.ocp.friction_modes import joined_runs
+    from kamambare_ocp.stages import make_stage
+    from kamambare_ocp.stages.swing import SwingStage
+
+    old = np.array([[0, 1, 1, 1, 0, 0], [0, -1, -1, 0, 1, 1]])
+    new = np.array([[0, 1, 1, 0, 0, 0], [0, 0, -1, 0, 1, 0]])
+    # row 0: point 3 joins the run on its right; row 1: point 1 joins the run on its left;
+    # point 5 of row 1 has no stuck neighbour that stood before
+    np.testing.assert_array_equal(joined_runs(old, new), [[0, 3, 4], [1, 1, 0]])
+    runs = {}
+    for flag in (False, True):
+        monkeypatch.setattr(SwingStage, "sign_from_run", flag)
+        stage = make_stage(small(8))
+        runs[flag] = stage.solve()
+        assert runs[flag].success
+    assert runs[True].objective == pytest.approx(runs[False].objective, rel=1e-8)
+    assert runs[True].iterations < runs[False].iterations

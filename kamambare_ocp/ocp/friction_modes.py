@@ -90,6 +90,25 @@ def update_modes(
     return M2, int((M2 != M).sum())
 
 
+def joined_runs(M_old: np.ndarray, M_new: np.ndarray) -> np.ndarray:
+    """Points that became stuck beside a point stuck before and after: ``(k, 3)`` rows
+    ``(joint, point, neighbour)`` (the left neighbour when both are).
+
+    Such a point joins a stuck run (a moving run's end that stood, e.g. a stop creeping by a
+    point per active-set round); its friction sign was the moving mode's ``+-1`` and is free
+    now.  The run's sign is the better start for it (:class:`~kamambare_ocp.ocp.strategies.
+    FrictionModes` ``sign_from_run``): the optimum moves it there across its whole cone.
+    """
+    out = []
+    stuck_both = (M_old == 0) & (M_new == 0)
+    for r, p in np.argwhere((M_old != 0) & (M_new == 0)):
+        for q in (p - 1, p + 1):
+            if 0 <= q < M_new.shape[1] and stuck_both[r, q]:
+                out.append((r, p, q))
+                break
+    return np.array(out, dtype=int).reshape(-1, 3)
+
+
 def widen_modes(M: np.ndarray, factor: int) -> np.ndarray:
     """Each run of a moving mode extended by ``factor`` times its length on both sides (into
     stuck points only, never the first point)."""
@@ -130,6 +149,7 @@ __all__ = [
     "MODE_TOL",
     "STAND_TOL",
     "friction_law_violation",
+    "joined_runs",
     "mode_bounds",
     "update_modes",
     "widen_modes",

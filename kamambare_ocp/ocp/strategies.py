@@ -24,7 +24,7 @@ import numpy as np
 
 from ..transcription import CollocationNLP, Guess, Solution
 from .builder import Layout
-from .friction_modes import mode_bounds, update_modes, widen_modes
+from .friction_modes import joined_runs, mode_bounds, update_modes, widen_modes
 
 #: Ipopt options of warm-started rounds (primal and dual start from the previous round)
 WARM_OPTIONS: dict[str, Any] = {
@@ -199,10 +199,13 @@ class FrictionModes:
     use: float = 1.0
     name: str = "friction_modes"
     stuck_points: tuple[int, ...] = (0,)
+    sign_from_run: bool = False
     modes: np.ndarray | None = None
     #: (m, P) modes to start from instead of the guess's (e.g. a previous mesh's, moved
     #: onto this grid by :func:`kamambare_ocp.mesh.transfer_modes`)
     initial: np.ndarray | None = None
+    #: (k, 3) ``(joint, point, neighbour)`` of the last update's points that joined a stuck run
+    joined: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=int))
 
     def _idx(self, ctx: SolveContext) -> tuple[np.ndarray, np.ndarray]:
         lay = ctx.layout
@@ -261,9 +264,23 @@ class FrictionModes:
         qd, sg = self.values(ctx.layout, sol)
         shape = (ctx.layout.nw, ctx.nlp.grid.points)
         M2, n = update_modes(self.modes, sol.lam_x, shape, iqd, isg, qd, sg, self.use)
+        old = self.modes
         if n:
             self.apply(ctx, M2)
+        self.joined = joined_runs(old, self.modes) if n and self.sign_from_run else self.joined[:0]
         return {"mode_changes": n} if n else {}
+
+    def warm_guess(self, ctx: SolveContext, g: Guess) -> Guess:
+        """The warm start of the next round: with ``sign_from_run``, the friction sign of each
+        point that joined a stuck run copied from its stuck neighbour."""
+        if not len(self.joined):
+            return g
+        b = ctx.layout.block(self.signs)
+        rows = b.start + np.arange(b.size)[self.sign_rows if self.sign_rows is not None else ...]
+        z = g.z.copy()
+        r, p, q = self.joined.T
+        z[rows[r], p] = z[rows[r], q]
+        return replace(g, z=z)
 
 
 @dataclass
@@ -388,6 +405,8 @@ def run_plan(ctx: SolveContext, plan: Plan, guess: Guess) -> Solution:
         if not changes and not rebuilt:
             break
         g, opts = warm(sol, duals=not rebuilt)
+        for u in plan.updaters:
+            g = u.warm_guess(ctx, g) if hasattr(u, "warm_guess") else g
         extra = {k: v for k, v in changes.items() if k != "mode_changes"}
         sol = ctx.solve(g, opts, "active_set", mode_changes=changes.get("mode_changes", 0), **extra)
     for u in plan.updaters:

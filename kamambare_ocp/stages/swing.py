@@ -358,6 +358,9 @@ class SwingStage:
     #: points whose joints are always stuck (:class:`FrictionModes` ``stuck_points``): the
     #: swing starts and ends at rest (the terminal rows fix ``qd = 0`` at the last point)
     rest_points: tuple[int, ...] = (0, -1)
+    #: a point that the active set sticks beside a stuck run starts from the run's friction
+    #: sign (:class:`FrictionModes` ``sign_from_run``; docs/performance.md)
+    sign_from_run: bool = True
 
     def __init__(self, problem: Problem) -> None:
         t0 = time.perf_counter()
@@ -459,7 +462,7 @@ class SwingStage:
             ups.append(
                 FrictionModes(
                     "rate", "friction_sign", None, mi, sp.widen, use, initial=start,
-                    stuck_points=self.rest_points,
+                    stuck_points=self.rest_points, sign_from_run=self.sign_from_run,
                 )
             )  # fmt: skip
         return Plan(Solve(), ups, sp.max_rounds)
