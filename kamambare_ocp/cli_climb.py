@@ -50,7 +50,10 @@ def cmd_climb(args: argparse.Namespace) -> int:
             + (f", {per_m:.5g} J/m" if per_m is not None else "")
         )
     if not s["success"]:
-        _err("a phase did not converge; the climb stopped there (nothing replaced)")
+        _err(
+            "a phase did not converge; the climb stopped there (written to "
+            f"{s['directory']}; nothing replaced)"
+        )
         return EXIT_SOLVER_FAILED
     print(
         f"result         {s['mode']}: {s['objective_J_per_m']:.5g} J/m over {s['height_m']:.3g} m"

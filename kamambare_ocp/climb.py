@@ -8,7 +8,10 @@ sequential one; otherwise the sequential solve is the result (the fallback).  Ea
 the result is an ordinary stage result directory (``results.save_result``, so ``verify``
 works on it), written under ``<out>/<climb>/`` with ``climb_summary.json`` listing them in
 order; the sequential phases go to ``<out>/<climb>/sequential/`` when the joint optimum won.
-A climb whose joins, limits or re-simulations do not check out goes to ``<climb>.failed``, one
+A climb is written in one step (a temporary sibling swapped into place), so an interrupted write
+leaves the earlier climb and nothing of it stays in a new one.  A climb with a phase that did
+not converge goes to ``<climb>.failed`` (the phases up to it, that one as ``<phase>.failed``);
+one whose joins, limits or re-simulations do not check out goes there too, one
 with a phase whose re-simulation is outside ``verify``'s tolerances to ``<climb>.unverified``
 (``climb_summary.json``: ``verify_failures`` per phase); neither replaces a good climb.  An
 open-loop unstable push is verified in closed loop instead, and labelled so (``verified_by``,
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from . import atomic, interrupts
 from .climb_closed_loop import CLOSED_LOOP, phase_verification
 from .climb_nlp import JointClimbNLP, phase_solution, problems_with_durations
 from .climb_polish import polish_phases
@@ -40,6 +45,7 @@ from .results import (
     UNVERIFIED_SUFFIX,
     StageResult,
     build_checked,
+    remove_outdated,
     save_result,
     solve_problem,
     summarize,
@@ -387,7 +393,7 @@ def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, fl
         "verification": v,
         "resimulated": bool(v) and v.get("failed_at") is None,
         **_replay_checks(res, v),
-        "directory": s["name"],
+        "directory": s["name"] if s["success"] else s["name"] + FAILED_SUFFIX,
     }
 
 
@@ -491,8 +497,9 @@ def run_climb(
     final, entries, mode = seq, seq_entries, "sequential"
     seq_total = summary["sequential"]["objective_J"]
     if not all(r.success for r in seq) or len(seq) < len(problems):
-        summary.update(success=False, mode="sequential", stages=seq_entries)
-        _write_failed(root, summary, seq[-1])
+        failed = root.with_name(root.name + FAILED_SUFFIX)
+        summary.update(success=False, mode="sequential", stages=seq_entries, directory=str(failed))
+        _write(failed, summary, seq, [], None, None, say)
         return summary
     if not sequential:
         jres, j_entries, summary["joint"] = _joint_part(plan, problems, seq, say)
@@ -505,7 +512,7 @@ def run_climb(
         final, entries, summary["polish"] = _polish(final, entries, plan, spec.polish, say)
     summary.update(mode=mode, stages=entries, **_totals(entries, plan.height))
     root = _conclude(summary, final, root)
-    _write(root, summary, final, seq if mode == "joint" else [], force, render, render_climb)
+    _write(root, summary, final, seq if mode == "joint" else [], render, render_climb, say)
     return summary
 
 
@@ -592,27 +599,37 @@ def _write(
     summary: dict,
     final: list[StageResult],
     seq: list[StageResult],
-    force: bool,
     render: Callable[..., Any] | None,
     render_climb: Callable[..., Any] | None,
+    say: Log,
 ) -> None:
-    root.mkdir(parents=True, exist_ok=True)
-    for r in final:
-        save_result(r, root, force=True, render=render)
-    for r in seq:
-        save_result(r, root / SEQUENTIAL, force=True)
-    if render_climb is not None and summary.get("success"):
-        summary["figures"] = [str(p.name) for p in render_climb(root, summary, final)]
-    tmp = root / (CLIMB_SUMMARY + ".tmp")
-    tmp.write_text(json.dumps(summary, indent=2, default=float) + "\n")
-    tmp.replace(root / CLIMB_SUMMARY)
-
-
-def _write_failed(root: Path, summary: dict, failed: StageResult) -> None:
-    """A failed climb: the failed phase to ``<phase>.failed`` and the summary to
-    ``climb_summary.failed.json``; a good earlier climb is never replaced."""
-    save_result(failed, root, force=True)
-    (root / "climb_summary.failed.json").write_text(json.dumps(summary, indent=2) + "\n")
+    """The climb (its phases, the sequential phases of a joint climb, the figures and
+    ``climb_summary.json``) into a temporary sibling of ``root``, then swapped into place in
+    one step (:func:`kamambare_ocp.atomic.replace_dir`): a reader sees the old climb or the new
+    one, never a mix, an interrupted write leaves the old one, and nothing of an earlier climb
+    (a phase it had, its animation) stays.  A good climb removes a stale ``.failed`` /
+    ``.unverified`` one."""
+    out = atomic.prepare_out(root.parent)
+    with atomic.name_lock(out, root.name):
+        atomic.clean_stale(out, root.name, say)
+        tmp = atomic.make_temp_dir(out, root.name)
+        try:
+            for r in final:
+                save_result(r, tmp, force=True, render=render)
+            for r in seq:
+                save_result(r, tmp / SEQUENTIAL, force=True)
+            if render_climb is not None and summary.get("success"):
+                summary["figures"] = [str(p.name) for p in render_climb(tmp, summary, final)]
+            atomic.write_text(
+                tmp / CLIMB_SUMMARY, json.dumps(summary, indent=2, default=float) + "\n"
+            )
+            interrupts.check("saving the climb")
+            with interrupts.deferred():
+                atomic.replace_dir(tmp, root)
+                remove_outdated(out, root.name, root, say)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
 
 
 # ------------------------------------------------------------------------------ verify

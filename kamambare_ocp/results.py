@@ -618,7 +618,7 @@ class PendingSave:
                 interrupts.check("saving the result")
             with interrupts.deferred():
                 atomic.replace_dir(self.tmp, final)
-                _remove_outdated(self.out, self.result.summary["name"], final, self.say)
+                remove_outdated(self.out, self.result.summary["name"], final, self.say)
             self.landed = final
             return final
         finally:
@@ -641,7 +641,7 @@ class PendingSave:
         self.closed = True
 
 
-def _remove_outdated(out: Path, name: str, final: Path, say: Callable[[str], None]) -> None:
+def remove_outdated(out: Path, name: str, final: Path, say: Callable[[str], None]) -> None:
     """A good ``<name>`` removes an older ``<name>.failed`` / ``<name>.unverified``."""
     if final.name != name:
         return

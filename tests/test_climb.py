@@ -181,7 +181,11 @@ def test_joint_one_cycle_small(tmp_path: Path, capsys) -> None:
     """One cycle at N = 5: every phase converges, the joins hold, the limits hold, every phase
     is re-simulated, and the joint optimum is no worse than its sequential initial guess."""
     said: list[str] = []
+    stale = tmp_path / "climb_wall.unverified"  # an earlier climb's phase and animation
+    (stale / "c9_swing").mkdir(parents=True)
+    (stale / "climb.gif").write_bytes(b"GIF89a")
     s = run_climb(_write(tmp_path, polish=None), tmp_path, cycles=1, nodes=5, log=said.append)
+    assert not (stale / "c9_swing").exists() and not (stale / "climb.gif").exists()
     # the sequential swing solves first with the friction sign widened (then the robot's)
     assert any(m.startswith("  c1_swing: width 0.01 rad/s: Solve_Succeeded") for m in said)
     assert s["success"] and s["mode"] == "joint"
@@ -397,3 +401,38 @@ def test_closed_loop_verification_only_for_open_loop_unstable_pushes(monkeypatch
     assert any("joint drift" in f for f in v["failures"])
     clean = {**sim, "max_joint_drift": 1e-3, "landing_error": 1e-4}
     assert check(clean)["verified_by"] == ccl.OPEN_LOOP and len(calls) == 2
+
+
+def test_climb_written_in_one_step(tmp_path: Path) -> None:
+    """A climb replaces the earlier one whole (nothing of it stays) and removes a stale
+    ``.unverified`` one; an interrupt while it is written leaves the earlier climb as it was."""
+    import kamambare_ocp.climb as climb
+    from kamambare_ocp.results import StageResult
+
+    shipped = ROOT / "results" / "climb_wall"
+    phase = StageResult.load(shipped / "c1_push")
+    root = tmp_path / "climb_wall"
+    (root / "c9_swing").mkdir(parents=True)
+    (root / "climb_summary.json").write_text('{"old": true}')
+    (tmp_path / "climb_wall.unverified").mkdir()
+
+    def interrupted(*_a):
+        raise KeyboardInterrupt
+
+    summary = {"name": "climb_wall", "success": True}
+    with pytest.raises(KeyboardInterrupt):
+        climb._write(root, summary, [phase], [], None, interrupted, lambda _m: None)
+    assert json.loads((root / "climb_summary.json").read_text()) == {"old": True}
+    assert (root / "c9_swing").is_dir() and not (root / "c1_push").exists()
+    assert not list(tmp_path.glob(".tmp-*"))
+    climb._write(root, summary, [phase], [], None, None, lambda _m: None)
+    assert sorted(p.name for p in root.iterdir() if not p.name.startswith(".")) == [
+        "c1_push",
+        "climb_summary.json",
+    ]
+    assert json.loads((root / "climb_summary.json").read_text()) == summary
+    assert (
+        StageResult.load(root / "c1_push").summary["trajectory_sha256"]
+        == (phase.summary["trajectory_sha256"])
+    )
+    assert not (tmp_path / "climb_wall.unverified").exists()
