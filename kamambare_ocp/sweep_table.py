@@ -9,9 +9,11 @@ passed the tolerance, as for a single solve; empty without verification) and ``a
 ``construction_time_s``, ``solve_time_s``, ``wall_time_s``, ``objective_J``, ``energy_<term>_J``
 for every energy term, ``peak_current_A`` / ``peak_voltage_V`` (largest |i|, |V| over every motor
 and point) with the motor that reaches it and the limits ``current_limit_A`` /
-``voltage_limit_V``, ``max_constraint_violation``, ``collocation_error_estimate``,
-``verify_<measure>`` (the re-simulation drifts, rad or m), ``baseline_J`` and, with multi-start,
-``multistart_runs`` and ``multistart_spread_J``.
+``voltage_limit_V``, ``max_constraint_violation``, ``collocation_error_estimate``; with mesh
+refinement ``mesh_intervals``, ``mesh_rounds``, ``mesh_converged``, ``mesh_error_estimate``,
+``mesh_tolerance``, ``iterations_all_rounds`` and ``solve_time_all_rounds_s`` (``iterations``
+and ``solve_time_s`` are the kept round's); ``verify_<measure>`` (the re-simulation drifts, rad
+or m), ``baseline_J`` and, with multi-start, ``multistart_runs`` and ``multistart_spread_J``.
 """
 
 from __future__ import annotations
@@ -48,6 +50,26 @@ def _peaks(motors: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _mesh_columns(refinement: dict[str, Any] | None) -> dict[str, Any]:
+    """The mesh refinement's columns (none when it was off): the final mesh's intervals, the
+    rounds, whether the estimate reached the tolerance, the estimate and the tolerance, and the
+    Ipopt iterations and solve seconds of every round (``iterations`` and ``solve_time_s`` are
+    the kept round's)."""
+    if not refinement:
+        return {}
+    rounds = refinement.get("rounds") or []
+    final = refinement.get("final_mesh") or []
+    return {
+        "mesh_intervals": len(final) - 1 if final else None,
+        "mesh_rounds": len(rounds),
+        "mesh_converged": refinement.get("converged"),
+        "mesh_error_estimate": refinement.get("error"),
+        "mesh_tolerance": refinement.get("tolerance"),
+        "iterations_all_rounds": refinement.get("iterations"),
+        "solve_time_all_rounds_s": refinement.get("solve_time_s"),
+    }
+
+
 def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     """The measured columns of a point from its ``summary.json``."""
     row: dict[str, Any] = {
@@ -63,6 +85,7 @@ def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     row.update(_peaks(summary.get("motors") or {}))
     row["max_constraint_violation"] = summary.get("max_constraint_violation")
     row["collocation_error_estimate"] = summary.get("collocation_error_estimate")
+    row.update(_mesh_columns(summary.get("mesh_refinement")))
     acc = summary.get("acceptance")
     if acc:
         row["accepted"] = acc.get("accepted")

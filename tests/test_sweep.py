@@ -476,3 +476,30 @@ def test_point_write_replaces_in_one_step_and_cleans_leftovers(tmp_path: Path) -
         holder.wait()
     assert (points / "p1" / "summary.json").read_text() == "new"
     assert atomic.inside(points, "p1") == points / "p1"
+
+
+def test_table_reports_every_mesh_round() -> None:
+    """With mesh refinement the table has the final mesh, the rounds, whether the estimate
+    reached the tolerance and the iterations and seconds of all rounds (``iterations`` and
+    ``solve_time_s`` stay the kept round's); without it, none of those columns."""
+    from kamambare_ocp.sweep_table import summary_row
+
+    rounds = [{"iterations": 31, "solve_time_s": 0.8}, {"iterations": 52, "solve_time_s": 0.7}]
+    refinement = {
+        "converged": False,
+        "error": 3e-4,
+        "tolerance": 1e-4,
+        "iterations": 83,
+        "solve_time_s": 1.5,
+        "rounds": rounds,
+        "final_mesh": [0.0, 0.25, 1.0],
+    }
+    summary = {"status": "Solve_Succeeded", "success": True, "iterations": 52, "solve_time_s": 0.7}
+    row = summary_row({**summary, "mesh_refinement": refinement})
+    assert row["iterations"] == 52 and row["solve_time_s"] == 0.7
+    assert row["iterations_all_rounds"] == 83 and row["solve_time_all_rounds_s"] == 1.5
+    assert row["mesh_intervals"] == 2 and row["mesh_rounds"] == 2
+    assert row["mesh_converged"] is False
+    assert row["mesh_error_estimate"] == 3e-4 and row["mesh_tolerance"] == 1e-4
+    plain = summary_row({**summary, "mesh_refinement": None})
+    assert not any(k.startswith("mesh_") or k.endswith("_all_rounds") for k in plain)
