@@ -58,7 +58,10 @@ def cmd_climb(args: argparse.Namespace) -> int:
     print(
         f"result         {s['mode']}: {s['objective_J_per_m']:.5g} J/m over {s['height_m']:.3g} m"
     )
-    print(f"joins          {s['joins']['max_jump']:.1e} at worst; limits held {s['limits_held']}")
+    print(
+        f"joins          {s['joins']['max_jump']:.1e} at worst; "
+        f"limits (current, voltage, grip) held {s['limits_held']}"
+    )
     if not (s["joins_continuous"] and s["limits_held"] and s["every_phase_resimulated"]):
         _err("the climb's joins, limits or re-simulations did not check out")
         return EXIT_VERIFY_FAILED

@@ -195,7 +195,11 @@ def _width_continuation(
     js = plan.spec.joint
     own = problems[0].resolved_robot().friction.sign_width
     steps = [w for w in js.sign_widths if w > own] + [own]
-    grip = frozenset(k for k, r in enumerate(seq) if needs_grip_rows(r.summary))
+    grip = frozenset(
+        k
+        for k, (r, pr) in enumerate(zip(seq, problems, strict=True))
+        if pr.stage == "leg_on_air" and needs_grip_rows(r.summary)
+    )  # the joint NLP has envelope rows for swings only (:func:`_limits_held` checks pushes)
     rounds: list[dict[str, Any]] = []
     prev: Solution | None = None
     for w in steps:
@@ -390,6 +394,10 @@ def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, fl
         "current_limit_A": pr.limits.current_max,
         "peak_voltage_V": max(m["max_abs_voltage"] for m in motors.values()),
         "voltage_limit_V": pr.limits.voltage_max,
+        # the holding grippers' envelope (summary "grip"; None: the phase has none to hold)
+        "grip_max_use": (s.get("grip") or {}).get("max_use"),
+        "grip_allowed_use": (s.get("grip") or {}).get("allowed_use"),
+        "grip_holds": (s.get("grip") or {}).get("holds"),
         "verification": v,
         "resimulated": bool(v) and v.get("failed_at") is None,
         **_replay_checks(res, v),
@@ -431,10 +439,14 @@ def _totals(entries: list[dict], height: float) -> dict[str, Any]:
 
 
 def _limits_held(entries: list[dict]) -> bool:
+    """Every phase within its current and voltage limits and, where it has holding grippers,
+    their envelope (``grip_holds``: a joint climb's pushes carry no envelope rows, so this is
+    where a push that leaves it is caught)."""
     tol = 1e-6
     return all(
         e["peak_current_A"] <= e["current_limit_A"] + tol
         and e["peak_voltage_V"] <= e["voltage_limit_V"] + tol
+        and e.get("grip_holds") is not False
         for e in entries
     )
 

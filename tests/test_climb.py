@@ -436,3 +436,17 @@ def test_climb_written_in_one_step(tmp_path: Path) -> None:
         == (phase.summary["trajectory_sha256"])
     )
     assert not (tmp_path / "climb_wall.unverified").exists()
+
+
+def test_limits_held_include_the_holding_grippers_envelope() -> None:
+    """A phase whose holding grippers leave their envelope does not hold its limits (a joint
+    climb's pushes have no envelope rows, so the climb's check is what catches them)."""
+    import kamambare_ocp.climb as climb
+    from kamambare_ocp.results import StageResult
+
+    res = StageResult.load(ROOT / "results" / "climb_wall" / "c2_push_b")
+    entry = climb.phase_entry(res, "push", 2, (10.0, 60.0))
+    assert entry["grip_holds"] is True and entry["grip_max_use"] <= entry["grip_allowed_use"]
+    assert climb._limits_held([entry])
+    assert not climb._limits_held([{**entry, "grip_holds": False}])
+    assert climb._limits_held([{**entry, "grip_holds": None}])  # no holding grippers
