@@ -5,6 +5,7 @@
   the old copy, now under the temporary name, is removed.  Where the call is missing or the file
   system refuses it, two renames with the old copy parked at ``.old-<name>~<pid>``; a crash
   between them is repaired by :func:`clean_stale` on the next run (the parked copy is restored).
+* :func:`jsonable`: a result as JSON-ready Python values.
 * One process at a time writes a name: :func:`name_lock` holds ``flock`` on ``.<name>.lock``.
 * New directories and files get the permissions of the user's umask (``mkdtemp`` alone makes
   them 0700).
@@ -15,12 +16,16 @@ from __future__ import annotations
 import ctypes
 import errno
 import fcntl
+import math
 import os
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from .errors import InputError
 
@@ -206,6 +211,29 @@ def clean_stale(out: Path, name: str, say: Callable[[str], None]) -> None:
             say(f"removed {p}, left by an interrupted replacement")
 
 
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy arrays and scalars as lists and Python numbers (non-finite floats as
+    strings), ready for :func:`json.dumps`."""
+    return _jsonable(obj)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    return obj
+
+
 __all__ = [
     "check_out",
     "clean_stale",
@@ -213,6 +241,7 @@ __all__ = [
     "exchange",
     "file_mode",
     "inside",
+    "jsonable",
     "make_temp_dir",
     "name_lock",
     "prepare_out",

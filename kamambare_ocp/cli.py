@@ -328,6 +328,8 @@ def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
         verdict = ""
         if acc:
             ok = "passed" if acc["accepted"] else "FAILED"
+            if acc["accepted"] and str(acc.get("verified_by") or "").startswith("closed loop"):
+                ok = "passed in closed loop (open-loop unstable: `verify` says why)"
             tol = acc["tolerances"]
             verdict = (
                 f"; {ok} (tolerance {tol['position_m'] * 1e3:.3g} mm, {tol['joint_rad']:.3g} rad)"
@@ -383,6 +385,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_verify(args: argparse.Namespace) -> int:
     """Verify a saved result (re-simulation, poses, electrical equation, energies, checksum)."""
     from .climb import is_climb
+    from .closed_loop_verification import closed_loop_line
     from .results import jsonable, verify_result
 
     if is_climb(args.results):
@@ -391,6 +394,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
     report = verify_result(args.results, _tolerances(args))
     interrupts.check("the verification")  # CVODES may have swallowed it
     print(json.dumps(jsonable(report), indent=2))  # non-finite figures as strings
+    if report.get("closed_loop") is not None and not report["failures"]:
+        name = Path(args.results).name
+        cl = closed_loop_line(name, report["open_loop_failures"], report["closed_loop"])
+        print(cl, file=sys.stderr)
     if report["failures"]:
         _err("verification failed: " + "; ".join(report["failures"]))
         return EXIT_VERIFY_FAILED

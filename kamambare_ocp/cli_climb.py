@@ -67,7 +67,9 @@ def cmd_climb(args: argparse.Namespace) -> int:
         return EXIT_VERIFY_FAILED
     for e in s["stages"]:
         if e.get("closed_loop") is not None and not e["verify_failures"]:
-            print(_closed_loop_line(e["name"], e["open_loop_failures"], e["closed_loop"]))
+            from .closed_loop_verification import closed_loop_line
+
+            print(closed_loop_line(e["name"], e["open_loop_failures"], e["closed_loop"]))
     bad = [e for e in s["stages"] if e["verify_failures"]]
     if bad:
         _err(
@@ -77,15 +79,6 @@ def cmd_climb(args: argparse.Namespace) -> int:
         )
         return EXIT_VERIFY_FAILED
     return EXIT_OK
-
-
-def _closed_loop_line(name: str, open_loop: list[str], cl: dict[str, Any]) -> str:
-    """The label of a phase verified in closed loop (its open-loop failures kept)."""
-    return (
-        f"{name}: open-loop unstable, verified in closed loop (tracking "
-        f"{1e3 * cl['max_tracking_error_rad']:.3g} mrad, landing {1e3 * cl['landing_error_m']:.3g}"
-        f" mm); its open-loop replay fails: {'; '.join(open_loop)}"
-    )
 
 
 def is_climb_file(path: str) -> bool:
@@ -107,6 +100,7 @@ def cmd_cycle_of_climb(args: argparse.Namespace) -> int:
 def cmd_verify_climb(args: argparse.Namespace) -> int:
     """``verify`` of a climb directory: every phase verified as ``verify`` does a stage."""
     from .climb import verify_climb
+    from .closed_loop_verification import closed_loop_line
     from .results import jsonable
     from .verification import tolerances_from
 
@@ -116,7 +110,7 @@ def cmd_verify_climb(args: argparse.Namespace) -> int:
     for name, r in report.items():
         if r.get("closed_loop") is not None and not r["failures"]:
             print(
-                _closed_loop_line(name, r["open_loop_failures"], r["closed_loop"]), file=sys.stderr
+                closed_loop_line(name, r["open_loop_failures"], r["closed_loop"]), file=sys.stderr
             )
     bad = [f"{name}: {'; '.join(r['failures'])}" for name, r in report.items() if r["failures"]]
     if bad:

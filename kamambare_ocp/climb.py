@@ -15,7 +15,7 @@ one whose joins, limits or re-simulations do not check out goes there too, one
 with a phase whose re-simulation is outside ``verify``'s tolerances to ``<climb>.unverified``
 (``climb_summary.json``: ``verify_failures`` per phase); neither replaces a good climb.  An
 open-loop unstable push is verified in closed loop instead, and labelled so (``verified_by``,
-:mod:`kamambare_ocp.climb_closed_loop`).
+:mod:`kamambare_ocp.closed_loop_verification`).
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 
 from . import atomic, interrupts
-from .climb_closed_loop import CLOSED_LOOP, phase_verification
 from .climb_nlp import JointClimbNLP, phase_solution, problems_with_durations
 from .climb_polish import polish_phases
 from .climb_spec import ClimbSpec, load_climb
+from .closed_loop_verification import CLOSED_LOOP, phase_verification
 from .errors import InputError
 from .gait import LEGS, ClimbPlan, plan_climb, sequential_phases
 from .measures import singularity_summary
@@ -408,7 +408,7 @@ def phase_entry(res: StageResult, kind: str, cycle: int, bounds: tuple[float, fl
 def _replay_checks(res: StageResult, v: dict[str, Any]) -> dict[str, Any]:
     """The re-simulation's checks of ``verify`` at its default tolerances (1 mm, 10 mrad):
     ``verify_failures``, ``verified_by`` and, for an open-loop unstable push, its closed-loop
-    execution (:mod:`kamambare_ocp.climb_closed_loop`)."""
+    execution (:mod:`kamambare_ocp.closed_loop_verification`)."""
     if not v:
         return {"verify_failures": ["not re-simulated"], "verified_by": None}
     report = {"resimulation": v, "checksum": {"match": True}}
@@ -651,18 +651,15 @@ def is_climb(directory: str | Path) -> bool:
 
 def verify_climb(directory: str | Path, tol: Any = None) -> dict[str, Any]:
     """Verify every phase of a saved climb (:func:`results.verify_result`, tolerances
-    ``tol``; an open-loop unstable push in closed loop, labelled ``verified_by``:
-    :func:`~kamambare_ocp.climb_closed_loop.phase_verification`); the reports by phase name."""
+    ``tol``; an open-loop unstable phase in closed loop, labelled ``verified_by``:
+    :func:`~kamambare_ocp.closed_loop_verification.phase_verification`); the reports by
+    phase name."""
     d = Path(directory)
     summary = json.loads((d / CLIMB_SUMMARY).read_text())
     tol = tol or Tolerances()
     out = {}
     for st in summary["stages"]:
-        rep = verify_result(d / st["directory"], tol)
-        res = StageResult.load(d / st["directory"])
-        pv = phase_verification(rep, res.summary, res.columns, tol)
-        rep.update(pv, passed=not pv["failures"])
-        out[st["name"]] = rep
+        out[st["name"]] = verify_result(d / st["directory"], tol)  # closed loop included
     return out
 
 

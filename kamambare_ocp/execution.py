@@ -664,14 +664,6 @@ def execute_columns(
     return Execution(report, {"motors": motors, "q_slots": plant.q_idx, **run})
 
 
-def execute_directory(directory: str | Path, ctrl: Controller | None = None) -> Execution:
-    """Execute a result directory in closed loop (nominal model)."""
-    from .results import StageResult
-
-    res = StageResult.load(directory)
-    return execute_columns(res.summary, res.columns, ctrl)
-
-
 def replace_atomic(path: Path, write: Any, suffix: str) -> Path:
     """Write a file by ``write(tmp_path)`` into a temporary file beside ``path``, give it the
     user's umask permissions, and rename it over ``path`` (never a partial file)."""
@@ -696,7 +688,7 @@ def write_json_atomic(data: Any, path: Path) -> Path:
     """``data`` as indented JSON at ``path``, atomically (:func:`replace_atomic`)."""
     import json
 
-    from .results import jsonable
+    from .atomic import jsonable
 
     text = json.dumps(jsonable(data), indent=2) + "\n"
     return replace_atomic(path, lambda tmp: Path(tmp).write_text(text), ".json")

@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import pickle
 import shutil
@@ -26,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from . import __version__, atomic, interrupts
+from .atomic import jsonable
+from .closed_loop_verification import phase_verification
 from .errors import InputError, VerificationError
 from .grip import grip_summary
 from .measures import singularity_summary
@@ -124,7 +125,7 @@ class StageResult:
 
     def write_summary(self, directory: Path) -> Path:
         """(Re)write ``summary.json`` alone, atomically."""
-        text = json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n"
+        text = json.dumps(jsonable(self.summary), indent=2, allow_nan=False) + "\n"
         return atomic.write_text(directory / SUMMARY, text)
 
     @classmethod
@@ -200,29 +201,6 @@ def _load_trajectory(path: Path) -> dict[str, np.ndarray]:
     if np.any(np.diff(cols["time"]) < 0):
         raise _damaged(path, "time decreases")
     return cols
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` with NumPy arrays and scalars as lists and Python numbers (non-finite floats as
-    strings), ready for :func:`json.dumps`."""
-    return _jsonable(obj)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj
 
 
 def _limits_report(ocp: Stage, columns: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -508,11 +486,14 @@ UNVERIFIED_SUFFIX = ".unverified"
 def acceptance_failures(report: dict[str, Any], tol: Tolerances | None = None) -> list[str]:
     """Why a result fails ``solve``'s acceptance; [] if it passes.
 
-    ``report`` is :func:`verify_result`'s.  The acceptance is ``verify``'s own
+    ``report`` is :func:`verify_result`'s: its own ``failures`` (closed loop included).  A bare
+    report of :func:`~kamambare_ocp.verification.verify_columns`: verify's checks
     (:func:`kamambare_ocp.verification.failures`) at ``tol`` (default :class:`Tolerances`():
-    1 mm at the gripper/platform, 10 mrad at the joints), so a result ``solve`` writes as
+    1 mm at the gripper/platform, 10 mrad at the joints).  So a result ``solve`` writes as
     ``<name>`` is one ``kamambare-ocp verify`` passes at the same tolerances.
     """
+    if "verified_by" in report:
+        return list(report["failures"])
     return failures(report, tol or Tolerances())
 
 
@@ -536,6 +517,7 @@ def _accept(result: StageResult, directory: Path, tol: Tolerances) -> None:
         "accepted": not reasons,
         "tolerances": asdict(tol),
         "reasons": reasons,
+        "verified_by": report.get("verified_by"),
     }
     result.write_summary(directory)
 
@@ -745,13 +727,21 @@ def begin_save(
 def verify_result(directory: str | Path, tol: Tolerances | None = None) -> dict[str, Any]:
     """Verify a saved result directory (:func:`kamambare_ocp.verification.verify_columns`):
     the re-simulation of its voltages, its poses against the problem, its currents against its
-    voltages, its energies against its CSV, and the checksum binding the two files.
+    voltages, its energies against its CSV, and the checksum binding the two files.  A result
+    whose open-loop replay fails because its open-loop flow is unstable is verified by its
+    closed-loop execution instead (:func:`kamambare_ocp.closed_loop_verification.
+    phase_verification`): the report's ``failures`` are then what still fails, with
+    ``verified_by``, ``open_loop_failures`` and ``closed_loop``.
 
     Raises :class:`InputError` when it is not a readable result directory.
     """
     d = Path(directory)
+    tol = tol or Tolerances()
     res = StageResult.load(d)
-    return verify_columns(res.summary, res.columns, tol, checksum=file_checksum(d / TRAJECTORY))
+    report = verify_columns(res.summary, res.columns, tol, checksum=file_checksum(d / TRAJECTORY))
+    report.update(phase_verification(report, res.summary, res.columns, tol))
+    report["passed"] = not report["failures"]
+    return report
 
 
 __all__ = [

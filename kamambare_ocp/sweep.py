@@ -675,6 +675,12 @@ def write_outputs(root: Path, run: SweepRun, info: dict[str, Any]) -> list[Path]
         "succeeded": len(ok),
         "failed": run.failed,
         "unverified": run.unverified,
+        # accepted on their closed-loop execution (open-loop unstable, verify's rule)
+        "verified_in_closed_loop": [
+            r["point"]
+            for r in run.table.rows
+            if str(r.get("verified_by") or "").startswith("closed loop")
+        ],
         "workers": run.workers,
         "warm_start": run.warm_start,
         "wall_time_s": run.wall_time_s,
@@ -833,9 +839,11 @@ def cli_sweep(args: Any) -> int:
         tolerance=None if args.no_verify else tolerances_from(args),
     )
     n = len(run.table)
+    closed = sum(str(r.get("verified_by") or "").startswith("closed") for r in run.table.rows)
     print(
         f"points         {n}: {n - run.failed} converged, {run.failed} failed, "
         f"{run.unverified} unverified ({run.solved} solved, {run.resumed} resumed)"
+        + (f"; {closed} verified in closed loop (open-loop unstable)" if closed else "")
     )
     print(
         f"time           {run.wall_time_s:.1f} s on {run.workers} worker(s), "

@@ -3,12 +3,13 @@
 Columns (SI units, the unit in the name): ``point`` (directory name), ``index``, ``key`` (hash
 of the resolved problem), the varied fields by dotted name, ``status`` (Ipopt's status in words,
 ``bad_input``, ``error`` or ``worker_lost``), ``success``, ``accepted`` (the re-simulation
-passed the tolerance, as for a single solve; empty without verification) and ``acceptance``
-(why not), ``source`` (``solved`` in this run or
-``resumed`` from an earlier one), ``error``, ``warm_start_from``, ``iterations``,
+passed the tolerance, as for a single solve; empty without verification), ``acceptance`` (why
+not) and ``verified_by`` (``open loop``, or ``closed loop (open-loop unstable)`` with
+``closed_loop_tracking_error_rad`` and ``closed_loop_landing_error_m``), ``source`` (``solved``
+in this run or ``resumed`` from an earlier one), ``error``, ``warm_start_from``, ``iterations``,
 ``construction_time_s``, ``solve_time_s``, ``wall_time_s``, ``objective_J``, ``energy_<term>_J``
-for every energy term, ``peak_current_A`` / ``peak_voltage_V`` (largest |i|, |V| over every motor
-and point) with the motor that reaches it and the limits ``current_limit_A`` /
+for every energy term, ``peak_current_A`` / ``peak_voltage_V`` (largest |i|, |V| over every
+motor and point) with the motor that reaches it and the limits ``current_limit_A`` /
 ``voltage_limit_V``, ``max_constraint_violation``, ``collocation_error_estimate``; with mesh
 refinement ``mesh_intervals``, ``mesh_rounds``, ``mesh_converged``, ``mesh_error_estimate``,
 ``mesh_tolerance``, ``iterations_all_rounds`` and ``solve_time_all_rounds_s`` (``iterations``
@@ -32,7 +33,7 @@ import numpy as np
 
 #: Leading columns, in order (the varied fields follow ``key``).
 LEAD = ("point", "index", "key")
-STATUS = ("status", "success", "accepted", "source", "error", "warm_start_from")
+STATUS = ("status", "success", "accepted", "verified_by", "source", "error", "warm_start_from")
 
 
 def _peaks(motors: dict[str, Any]) -> dict[str, Any]:
@@ -90,6 +91,11 @@ def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
     if acc:
         row["accepted"] = acc.get("accepted")
         row["acceptance"] = "; ".join(acc.get("reasons") or []) or None
+        row["verified_by"] = acc.get("verified_by")
+    cl = (summary.get("verification") or {}).get("closed_loop")
+    if cl:  # an open-loop unstable point checked in closed loop
+        row["closed_loop_tracking_error_rad"] = cl.get("max_tracking_error_rad")
+        row["closed_loop_landing_error_m"] = cl.get("landing_error_m")
     for k, v in (summary.get("verification") or {}).items():
         if isinstance(v, (int, float)) and not isinstance(v, bool) or v is None:
             row[f"verify_{k}"] = v

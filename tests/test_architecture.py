@@ -64,7 +64,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "cycle",
             "climb",
             "climb_polish",
-            "climb_closed_loop",
+            "closed_loop_verification",
             "sweep_spec",
             "sweep_table",
             "execution",

@@ -332,7 +332,7 @@ def test_shipped_climb() -> None:
     assert [p.name for p in load_scene(root).phases] == names
     # polished; every phase passes verify's open-loop replay but the unstable half of push 2,
     # which passes in closed loop (labelled so)
-    from kamambare_ocp.climb_closed_loop import CLOSED_LOOP, OPEN_LOOP
+    from kamambare_ocp.closed_loop_verification import CLOSED_LOOP, OPEN_LOOP
 
     assert s["polish"]["used"] and s["every_phase_verified"]
     assert s["phases_verified_in_closed_loop"] == ["c2_push_b"]
@@ -344,20 +344,23 @@ def test_shipped_climb_unstable_push_verified_in_closed_loop() -> None:
     """verify's own check of the shipped c2_push_b: its open-loop replay fails (unstable: the
     flow amplifies more than 10 times, the one-step defects within tolerance), its closed-loop
     execution tracks within 10 mrad and lands within 1 mm."""
-    from kamambare_ocp.climb_closed_loop import CLOSED_LOOP, phase_verification
+    from kamambare_ocp.closed_loop_verification import CLOSED_LOOP, phase_verification
     from kamambare_ocp.results import StageResult, verify_result
     from kamambare_ocp.verification import Tolerances
 
     d = ROOT / "results" / "climb_wall" / "c2_push_b"
-    rep = verify_result(d)
-    assert rep["failures"] and rep["resimulation"]["max_amplification"] > 10
+    rep = verify_result(d)  # verify's report: the closed-loop verdict included
+    assert rep["verified_by"] == CLOSED_LOOP and rep["failures"] == [] and rep["passed"]
+    assert rep["open_loop_failures"] and rep["resimulation"]["max_amplification"] > 10
+    assert rep["open_loop_amplification"] == rep["resimulation"]["max_amplification"]
     res = StageResult.load(d)
     v = phase_verification(rep, res.summary, res.columns, Tolerances())
     assert v["verified_by"] == CLOSED_LOOP and v["failures"] == []
-    assert v["open_loop_failures"] == rep["failures"]
+    assert v["open_loop_failures"] == rep["open_loop_failures"]
     cl = v["closed_loop"]
     assert cl["failed_at"] is None and cl["within_current_limit"]
     assert cl["max_tracking_error_rad"] <= 1e-2 and cl["landing_error_m"] <= 1e-3
+    assert cl == rep["closed_loop"]
 
 
 def test_closed_loop_verification_only_for_open_loop_unstable_pushes(monkeypatch) -> None:
@@ -365,7 +368,7 @@ def test_closed_loop_verification_only_for_open_loop_unstable_pushes(monkeypatch
     defects are within verify's tolerances and its flow amplifies at least 10 times; every
     other failure (a stable drift, large defects, a swing, a failed pose or checksum, a failed
     closed loop) stays a failure, and the open-loop failures are always reported."""
-    from kamambare_ocp import climb_closed_loop as ccl
+    from kamambare_ocp import closed_loop_verification as ccl
     from kamambare_ocp.verification import Tolerances
 
     calls: list[int] = []
@@ -450,3 +453,45 @@ def test_limits_held_include_the_holding_grippers_envelope() -> None:
     assert climb._limits_held([entry])
     assert not climb._limits_held([{**entry, "grip_holds": False}])
     assert climb._limits_held([{**entry, "grip_holds": None}])  # no holding grippers
+
+
+def test_closed_loop_verification_of_a_swing(monkeypatch) -> None:
+    """A swing whose open-loop replay fails qualifies for the closed-loop check when its
+    one-step defects are within tolerance and its drift is at least 10 times their sum
+    (``drift_amplification``); the one-step figures are computed only then."""
+    import kamambare_ocp.replay.swing as rs
+    from kamambare_ocp import closed_loop_verification as ccl
+    from kamambare_ocp.results import StageResult
+    from kamambare_ocp.verification import Tolerances
+
+    res = StageResult.load(ROOT / "results" / "leg_on_air")
+    one_step = {"max_defect_joint": 1.8e-4, "max_defect_tip": 5.8e-5, "drift_amplification": 27.0}
+    calls: list[float] = []
+
+    def fake_one_step(problem, robot, columns, drift):  # noqa: ANN001, ANN202
+        calls.append(drift)
+        return dict(one_step)
+
+    monkeypatch.setattr(rs, "swing_one_step", fake_one_step)
+    monkeypatch.setattr(
+        ccl, "closed_loop_report", lambda s, c, t: {"max_tracking_error_rad": 4e-4,
+                                                    "landing_error_m": 3e-6, "failures": []}
+    )  # fmt: skip
+    sim = {"failed_at": None, "max_tip_drift": 6.4e-3, "landing_error": 6.4e-3}
+    report = {"resimulation": sim, "checksum": {"match": True}}
+
+    def check() -> dict:
+        return ccl.phase_verification(report, res.summary, res.columns, Tolerances())
+
+    v = check()
+    assert v["verified_by"] == ccl.CLOSED_LOOP and v["failures"] == [] and calls == [6.4e-3]
+    assert v["open_loop_amplification"] == 27.0
+    assert v["one_step_defects"] == {"max_defect_joint": 1.8e-4, "max_defect_tip": 5.8e-5}
+    for bad in ({"drift_amplification": 3.0}, {"max_defect_tip": 2e-3},
+                {"max_defect_joint": 0.02}):  # fmt: skip
+        one_step.update(bad)
+        assert check()["verified_by"] is None and check()["failures"]
+        one_step.update(max_defect_joint=1.8e-4, max_defect_tip=5.8e-5, drift_amplification=27.0)
+    report["resimulation"] = {"failed_at": None, "max_tip_drift": 2e-4, "landing_error": 2e-4}
+    calls.clear()
+    assert check()["verified_by"] == ccl.OPEN_LOOP and calls == []  # passes open loop

@@ -503,3 +503,25 @@ def test_table_reports_every_mesh_round() -> None:
     assert row["mesh_error_estimate"] == 3e-4 and row["mesh_tolerance"] == 1e-4
     plain = summary_row({**summary, "mesh_refinement": None})
     assert not any(k.startswith("mesh_") or k.endswith("_all_rounds") for k in plain)
+
+
+def test_table_says_how_a_point_was_verified() -> None:
+    """``verified_by`` and, for a point accepted on its closed-loop execution, its tracking and
+    landing errors."""
+    from kamambare_ocp.sweep_table import summary_row
+
+    cl = {"max_tracking_error_rad": 5.9e-4, "landing_error_m": 2.5e-6, "failures": []}
+    summary = {
+        "status": "Solve_Succeeded",
+        "success": True,
+        "acceptance": {"accepted": True, "reasons": [], "verified_by": "closed loop (x)"},
+        "verification": {"landing_error": 0.73, "closed_loop": cl},
+    }
+    row = summary_row(summary)
+    assert row["accepted"] is True and row["verified_by"] == "closed loop (x)"
+    assert row["closed_loop_tracking_error_rad"] == 5.9e-4
+    assert row["closed_loop_landing_error_m"] == 2.5e-6
+    summary["acceptance"]["verified_by"] = "open loop"
+    del summary["verification"]["closed_loop"]
+    row = summary_row(summary)
+    assert row["verified_by"] == "open loop" and "closed_loop_landing_error_m" not in row

@@ -5,6 +5,7 @@ grippers (:func:`tip_report`).  The swing OCP itself is :mod:`kamambare_ocp.stag
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -83,6 +84,42 @@ def simulate_swing(
     :func:`tip_report` (Euclidean tip drift, landing error against the target footholds and
     the lowest tip height above the surface, m).
     """
+    m = _saved_motion(problem, robot, columns, friction)
+    q_saved = m.X[: m.n]
+    q_sim = _integrate_intervals(m.F, m.grid, m.V, m.X[:, 0])[: m.n]
+    tips = tip_report(m.robot, problem, m.t, q_sim, q_saved)
+    return {
+        "time": m.t,
+        "q_sim": q_sim,
+        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
+        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
+        **tips,
+        "simulated_until": float(m.t[-1]),
+        "failed_at": None,
+    }
+
+
+@dataclass(frozen=True)
+class _SavedMotion:
+    """What the replay integrates: the replay's robot, the saved grid and times, voltages
+    ``V`` (n, P), states ``X`` (nx, P: angles, rates, currents with the full model) and the
+    interval integrator ``F`` (:func:`_interval_integrator`)."""
+
+    robot: Robot
+    grid: Grid
+    t: np.ndarray
+    V: np.ndarray
+    X: np.ndarray
+    F: ca.Function
+
+    @property
+    def n(self) -> int:
+        return self.V.shape[0]
+
+
+def _saved_motion(
+    problem: Problem, robot: Robot, columns: dict[str, np.ndarray], friction: str | None
+) -> _SavedMotion:
     robot = _replay_robot(robot, friction or problem.strategy.friction or "coulomb")
     spec = problem.leg_on_air
     assert spec is not None
@@ -94,26 +131,71 @@ def simulate_swing(
     f = explicit_leg_dynamics(robot, legs, g_P, full)
     t = np.asarray(columns["time"])
     V = np.array([columns[f"{k}_voltage"] for k in names])
-    q_saved = np.array([columns[k] for k in names])
-    qd_saved = np.array([columns[f"{k}_rate"] for k in names])
-    i_saved = np.array([columns[f"{k}_current"] for k in names])
+    blocks = [[columns[k] for k in names], [columns[f"{k}_rate"] for k in names]]
+    if full:
+        blocks.append([columns[f"{k}_current"] for k in names])
     tr = problem.transcription
     grid = grid_from_times(tr.method, tr.degree, t)  # the saved grid (it may be nonuniform)
-    x0 = (
-        np.r_[q_saved[:, 0], qd_saved[:, 0], i_saved[:, 0]]
-        if full
-        else np.r_[q_saved[:, 0], qd_saved[:, 0]]
-    )
-    q_sim = _integrate_intervals(f, grid, V, x0)[: len(names)]
-    tips = tip_report(robot, problem, t, q_sim, q_saved)
+    F = _interval_integrator(f, len(names), grid)
+    return _SavedMotion(robot, grid, t, V, np.vstack([np.array(b) for b in blocks]), F)
+
+
+def swing_one_step(
+    problem: Problem,
+    robot: Robot,
+    columns: dict[str, np.ndarray],
+    max_tip_drift: float,
+    friction: str | None = None,
+) -> dict[str, Any]:
+    """The one-step defects of a saved swing (:func:`one_step_defects`, the replay's model
+    of :func:`simulate_swing`) and ``drift_amplification``: the replay's ``max_tip_drift``
+    (m) over the sum of the intervals' own gripper errors, about 1 or less when the open-loop
+    flow does not amplify errors (:mod:`kamambare_ocp.closed_loop_verification`)."""
+    m = _saved_motion(problem, robot, columns, friction)
+    out = one_step_defects(m.F, m.grid, m.V, m.X, lambda q: swing_tips(m.robot, problem, q))
+    total = out.pop("sum_defect_tip")
+    out["drift_amplification"] = float(max_tip_drift / total) if total > 0 else 1.0
+    return out
+
+
+def one_step_defects(
+    F: ca.Function,
+    grid: Grid,
+    V: np.ndarray,
+    X: np.ndarray,
+    tips: Any,
+) -> dict[str, Any]:
+    """Each interval re-simulated from the saved state at its start: the one-step defects.
+
+    ``F``: the interval integrator (:func:`_interval_integrator`); ``V`` (n, P) the saved
+    voltages, ``X`` (nx, P) the saved states (angles first, n rows); ``tips(q)``: the
+    grippers ``{leg: (3, m)}`` (m) of angles ``q`` (n, m).  Returns ``max_defect_joint``
+    (rad, largest angle error over the intervals' points), ``max_defect_tip`` (m, largest
+    gripper distance), ``max_defect_time`` (s, start of the worst interval) and
+    ``sum_defect_tip`` (m, the intervals' largest gripper distances summed: what the drift
+    would be at most if errors were carried without amplification).
+    """
+    n = V.shape[0]
+    Q = X[:n].copy()  # the angles each interval's one step reaches at its points
+    for k in range(grid.intervals):
+        idx = grid.interval_points(k)
+        uk = V[:, idx[1:]] if grid.method == "radau" else V[:, idx]
+        xf = np.array(F(x0=X[:, idx[0]], p=np.r_[uk.ravel(order="F"), grid.lengths[k]])["xf"])
+        Q[:, idx[1:]] = xf[:n]
+    sim, saved = tips(Q), tips(X[:n])
+    d_tip = np.max([np.linalg.norm(sim[leg] - saved[leg], axis=0) for leg in sim], axis=0)
+    d_q = np.abs(Q - X[:n]).max(axis=0)
+    k_of = grid.interval_of_point[1:]
+    dq = np.zeros(grid.intervals)
+    dtip = np.zeros(grid.intervals)
+    np.maximum.at(dq, k_of, d_q[1:])
+    np.maximum.at(dtip, k_of, d_tip[1:])
+    worst = int(np.argmax(dq))
     return {
-        "time": t,
-        "q_sim": q_sim,
-        "max_joint_drift": float(np.abs(q_sim - q_saved).max()),
-        "final_joint_error": float(np.abs(q_sim[:, -1] - q_saved[:, -1]).max()),
-        **tips,
-        "simulated_until": float(t[-1]),
-        "failed_at": None,
+        "max_defect_joint": float(dq.max()),
+        "max_defect_tip": float(dtip.max()),
+        "max_defect_time": float(grid.t[grid.interval_points(worst)[0]]),
+        "sum_defect_tip": float(dtip.sum()),
     }
 
 
@@ -158,10 +240,9 @@ def _interval_integrator(f: ca.Function, n: int, grid: Grid) -> ca.Function:
     )
 
 
-def _integrate_intervals(f: ca.Function, grid: Grid, V: np.ndarray, x0: np.ndarray) -> np.ndarray:
+def _integrate_intervals(F: ca.Function, grid: Grid, V: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """The states (nx, P) at the points of ``grid``, integrated interval after interval from
-    ``x0`` under the saved voltages ``V`` (n, P) (:func:`_interval_integrator`)."""
-    F = _interval_integrator(f, V.shape[0], grid)
+    ``x0`` under the saved voltages ``V`` (n, P) by ``F`` (:func:`_interval_integrator`)."""
     h = grid.lengths
     X = np.zeros((len(x0), grid.points))
     X[:, 0] = x0
@@ -249,7 +330,9 @@ register_replay("leg_on_air")(simulate_swing)
 __all__ = [
     "FRICTION_MODELS",
     "explicit_leg_dynamics",
+    "one_step_defects",
     "simulate_swing",
+    "swing_one_step",
     "swing_tips",
     "tip_report",
 ]
