@@ -525,3 +525,38 @@ def test_table_says_how_a_point_was_verified() -> None:
     del summary["verification"]["closed_loop"]
     row = summary_row(summary)
     assert row["verified_by"] == "open loop" and "closed_loop_landing_error_m" not in row
+
+
+def test_low_ratio_swing_verified_in_closed_loop(tmp_path: Path, capsys) -> None:
+    """The gear-ratio sweep's ratio-100 swing (``tests/data/unstable_swing_ratio_100``: a point
+    of ``kamambare-ocp sweep problems/sweep_gear_ratio.yaml``, summary and CSV as written): its
+    open-loop replay ends far off (the flow amplifies its one-step errors over 10 times), its
+    closed-loop execution lands within 1 mm, so verify passes it in closed loop and says so;
+    ``save_result`` accepts it the same way (``solve``'s acceptance), and not at a joint
+    tolerance its closed-loop tracking does not meet."""
+    from kamambare_ocp.closed_loop_verification import CLOSED_LOOP
+    from kamambare_ocp.results import save_result
+
+    point = ROOT / "tests" / "data" / "unstable_swing_ratio_100"
+    saved = json.loads((point / "summary.json").read_text())
+    assert saved["acceptance"]["accepted"] and saved["acceptance"]["verified_by"] == CLOSED_LOOP
+    assert main(["verify", str(point)]) == 0
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    assert report["verified_by"] == CLOSED_LOOP and report["open_loop_failures"]
+    assert report["resimulation"]["landing_error"] > 0.1  # m: the open-loop replay falls
+    assert report["open_loop_amplification"] >= 10
+    assert report["one_step_defects"]["max_defect_tip"] <= 1e-3
+    assert report["closed_loop"]["landing_error_m"] <= 1e-3
+    assert "open-loop unstable, verified in closed loop" in err
+    res = StageResult.load(point)
+    res.summary.pop("acceptance")
+    good = save_result(res, tmp_path, tolerance=Tolerances())
+    assert good.name == saved["name"]
+    assert StageResult.load(good).summary["acceptance"]["verified_by"] == CLOSED_LOOP
+    # its one-step joint defects (0.16 mrad) pass 0.3 mrad, its closed-loop tracking does not
+    strict = Tolerances(joint_rad=3e-4)
+    bad = save_result(StageResult.load(point), tmp_path / "strict", tolerance=strict)
+    assert bad.name == saved["name"] + ".unverified"
+    reasons = StageResult.load(bad).summary["acceptance"]["reasons"]
+    assert any(r.startswith("closed-loop tracking error") for r in reasons)
