@@ -284,6 +284,21 @@ def _solve_end(saving: Any, lock: Any, *, interruptible: bool = True) -> int:
     return EXIT_OK
 
 
+def _discretisation_line(det: dict[str, Any], t0: float, t1: float) -> str:
+    """The collocation error estimate in words: its value, where, and which row (state or
+    algebraic) reaches it, with the other kind's largest."""
+    ode, alg = det.get("ode") or {}, det.get("algebraic") or {}
+    worst, other = (alg, ode) if (alg.get("max") or 0) > (ode.get("max") or 0) else (ode, alg)
+    kinds = {id(ode): "state", id(alg): "algebraic"}
+    text = (
+        f"discretisation {det['max']:.2e} (collocation error estimate: scaled residual between "
+        f"the points; worst on {t0:.3g}-{t1:.3g} s, {kinds[id(worst)]} row {worst.get('row')}"
+    )
+    if other.get("row") is not None:
+        text += f"; largest {kinds[id(other)]} row {other['row']} {other['max']:.2e}"
+    return text + ")"
+
+
 def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
     from .results import format_report
 
@@ -291,14 +306,18 @@ def _solve_lines(s: dict[str, Any], path: Path) -> list[str]:
     t0, t1 = s["collocation_error_detail"]["worst_interval_time_s"]
     lines = [
         f"stage          {s['stage']} ({tr['method']}, N = {tr['intervals']})",
-        f"status         {s['status']} after {s['iterations']} iterations",
+        f"status         {s['status']} after {s['iterations']} iterations"
+        + (
+            f" on the kept mesh ({s['mesh_refinement']['iterations']} in all its rounds)"
+            if s.get("mesh_refinement")
+            else ""
+        ),
         f"time           construction {s['construction_time_s']:.2f} s, "
         f"solve {s['solve_time_s']:.2f} s",
         f"objective      {s['objective_name']} = {s['objective']:.6g} J",
         f"violation      {s['max_constraint_violation']:.2e} (largest constraint violation "
         "of the NLP)",
-        f"discretisation {s['collocation_error_estimate']:.2e} (collocation error estimate: "
-        f"dynamics residual between the points, scaled; worst on {t0:.3g}-{t1:.3g} s)",
+        _discretisation_line(s["collocation_error_detail"], t0, t1),
     ]
     mr = s.get("mesh_refinement")
     if mr:

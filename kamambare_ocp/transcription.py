@@ -78,6 +78,8 @@ class DAE:
     node_path_scale: np.ndarray | None = None
     p_names: tuple[str, ...] = ()
     p_default: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: a name per algebraic row (``block[k]``; empty: ``alg[j]``)
+    alg_names: tuple[str, ...] = ()
 
     @property
     def np(self) -> int:
@@ -1223,6 +1225,7 @@ class CollocationErrors:
     x_names: tuple[str, ...]
     ode: np.ndarray  # (nx, N)
     alg: np.ndarray  # (ng, N)
+    alg_names: tuple[str, ...] = ()  # a name per algebraic row (empty: ``alg[j]``)
 
     @property
     def ode_per_interval(self) -> np.ndarray:
@@ -1261,7 +1264,7 @@ class CollocationErrors:
         out["worst_interval_time_s"] = [float(b[k]), float(b[k + 1])]
         for key, arr, names in (
             ("ode", self.ode, self.x_names),
-            ("algebraic", self.alg, tuple(f"alg[{j}]" for j in range(self.alg.shape[0]))),
+            ("algebraic", self.alg, self.alg_names or _indexed("alg", self.alg.shape[0])),
         ):
             if arr.size:
                 i, kk = np.unravel_index(int(np.argmax(arr)), arr.shape)
@@ -1270,6 +1273,10 @@ class CollocationErrors:
                 out[key] = {"max": 0.0, "row": None, "interval": None}
         out["per_interval_max"] = [float(v) for v in self.per_interval]
         return out
+
+
+def _indexed(name: str, n: int) -> tuple[str, ...]:
+    return tuple(f"{name}[{j}]" for j in range(n))
 
 
 def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationErrors:
@@ -1295,7 +1302,7 @@ def collocation_errors(dae: DAE, sol: Solution, checks: int = 4) -> CollocationE
     ode += np.asarray(dae.mass_diag, float)[:, None] * _stored_state_gaps(dae, sol) / dscale
     ascale = np.asarray(dae.alg_scale, float)[:, None, None]
     alg = (np.abs(res_alg) / ascale).max(axis=2, initial=0.0)
-    return CollocationErrors(g, tuple(dae.x_names), ode, alg)
+    return CollocationErrors(g, tuple(dae.x_names), ode, alg, tuple(dae.alg_names))
 
 
 def _check_points(grid: Grid, checks: int) -> tuple[np.ndarray, np.ndarray]:

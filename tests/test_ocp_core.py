@@ -58,6 +58,21 @@ def test_layout_names_every_block() -> None:
     assert np.allclose(lay.get(g, "position"), np.linspace(0, 1, 5)[None])
     assert np.allclose(lay.unpack(g)["force"], 2.0) and np.allclose(lay.unpack(g)["velocity"], 0)
     assert np.isnan(bnd.x0_fixed).sum() == 0 and bnd.terminal is not None
+    # the algebraic rows are named after their blocks (a block of several rows: name[k])
+    assert dae.alg_names == ("newton",)
+    b = _cart(OCPBuilder())
+    b.residual("pair", ca.vertcat(b.symbol("acc"), b.symbol("acc")))
+    assert b.build()[0].alg_names == ("newton", "pair[0]", "pair[1]")
+
+
+def test_collocation_error_names_its_rows() -> None:
+    """The estimate's report names the state and algebraic row that reach each maximum."""
+    from kamambare_ocp.transcription import collocation_errors
+
+    nlp, lay = _nlp()
+    sol = nlp.solve(lay.guess({}, nlp.grid.points))
+    det = collocation_errors(nlp.dae, sol).as_dict()
+    assert det["ode"]["row"] in ("x", "v") and det["algebraic"]["row"] == "newton"
 
 
 def test_a_builder_refuses_an_incomplete_problem() -> None:

@@ -184,6 +184,11 @@ def _names(name: str, size_or_names: int | list[str] | tuple[str, ...]) -> tuple
     return tuple(size_or_names)
 
 
+def _row_names(b: RowBlock) -> tuple[str, ...]:
+    """``name`` for a one-row block, else ``name[0] ... name[size - 1]``."""
+    return (b.name,) if b.size == 1 else _names(b.name, b.size)
+
+
 def _vec(v: Any, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(v, float), (n,)).copy()
 
@@ -399,6 +404,7 @@ class OCPBuilder:
             node_path_scale=nsc if node.exprs else None,
             p_names=sum((v.block.names for v in ps), ()),
             p_default=np.concatenate(self._p_values) if ps else np.zeros(0),
+            alg_names=sum((_row_names(b) for b in res.blocks), ()),
         )
         bnd = self._boundary(X, Z, U, Pp, has_p)
         blocks = [v.block for v in xs + zs + us + ps]
