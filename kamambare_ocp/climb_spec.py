@@ -19,7 +19,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .errors import InputError
 from .robot import deep_merge, default_robot_dict, format_validation_error, robot_from_dict
-from .spec import Limits, Solver, Transcription, _Spec, read_yaml
+from .spec import Limits, Solver, Transcription, _Spec, check_file_kind, read_yaml
 
 
 class ClimbStart(_Spec):
@@ -198,7 +198,9 @@ def climb_from_dict(data: Any) -> ClimbSpec:
 
 def load_climb(path: str | Path) -> ClimbSpec:
     """Read and validate a climb file (raises :class:`InputError` with a one-line reason)."""
-    return climb_from_dict(read_yaml(path))
+    data = read_yaml(path)
+    check_file_kind(data, path, "climb")
+    return climb_from_dict(data)
 
 
 __all__ = [

@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from . import atomic
 from .errors import InputError
 from .robot import format_validation_error
-from .spec import Problem, load_problem, read_yaml
+from .spec import Problem, check_file_kind, load_problem, read_yaml
 from .strict import Name
 from .verification import Tolerances
 from .workers import Interruptible
@@ -54,6 +54,7 @@ def load_cycle(path: str | Path) -> tuple[CycleSpec, list[Problem]]:
     """Read a cycle file and its stage problems; check that the stages join up."""
     p = Path(path)
     data = read_yaml(p)
+    check_file_kind(data, p, "cycle")
     try:
         spec = CycleSpec.model_validate(data)
     except ValidationError as exc:

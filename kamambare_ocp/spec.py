@@ -455,12 +455,49 @@ def read_yaml(path: str | Path) -> Any:
         raise InputError(str(p), "nested too deeply") from None
 
 
+#: the kinds of input file, the keys that mark each, and the command that takes it
+FILE_KINDS = {
+    "problem": (("stage",), "solve"),
+    "cycle": (("stages",), "cycle"),
+    "sweep": (("vary",), "sweep"),
+    "climb": (("cycles", "height"), "climb"),
+}
+
+
+def file_kind(data: Any) -> str | None:
+    """Which kind of input file a parsed YAML mapping is, by its marking keys
+    (:data:`FILE_KINDS`); None when no kind or several kinds match."""
+    if not isinstance(data, dict):
+        return None
+    kinds = [k for k, (keys, _) in FILE_KINDS.items() if any(key in data for key in keys)]
+    if "cycle" in kinds and "climb" in kinds:
+        kinds.remove("climb")  # a cycle file may say how many cycles it is
+    return kinds[0] if len(kinds) == 1 else None
+
+
+def check_file_kind(data: Any, path: str | Path, expected: str) -> None:
+    """Refuse a file of another kind than ``expected`` (:class:`InputError` naming the file,
+    its kind and the command that takes it), before its keys are checked one by one."""
+    kind = file_kind(data)
+    if kind is not None and kind != expected:
+        command = FILE_KINDS[kind][1]
+        raise InputError(
+            str(path),
+            f"is a {kind} file, not a {expected} file (run it with kamambare-ocp {command})",
+        )
+
+
 def load_problem(path: str | Path) -> Problem:
     """Read and validate a problem file (raises :class:`InputError` with a one-line reason)."""
-    return problem_from_dict(read_yaml(path))
+    data = read_yaml(path)
+    check_file_kind(data, path, "problem")
+    return problem_from_dict(data)
 
 
 __all__ = [
+    "FILE_KINDS",
+    "check_file_kind",
+    "file_kind",
     "Clearance",
     "ElectricalModel",
     "Horizon",

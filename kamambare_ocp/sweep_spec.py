@@ -34,7 +34,7 @@ from pydantic import (
 
 from .errors import InputError
 from .robot import deep_merge, default_robot_dict, format_validation_error
-from .spec import Problem, load_problem, problem_from_dict, read_yaml
+from .spec import Problem, check_file_kind, load_problem, problem_from_dict, read_yaml
 
 SampleKind = Literal["grid", "zip", "random", "latin_hypercube"]
 
@@ -368,6 +368,7 @@ def load_sweep(path: str | Path) -> tuple[SweepSpec, Problem, list[SweepPoint]]:
     data = read_yaml(p)
     if not isinstance(data, dict):
         raise InputError(str(p), "a sweep file must be a YAML mapping of keys to values")
+    check_file_kind(data, p, "sweep")
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:

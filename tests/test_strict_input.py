@@ -258,3 +258,29 @@ def test_unreadable_files(tmp_path: Path, capsys) -> None:  # noqa: ANN001
         assert code == EXIT_BAD_INPUT and len(err.strip().splitlines()) == 1, err
     code = main(["solve", str(tmp_path), "--quiet", "--out", str(tmp_path / "o")])
     assert code == EXIT_BAD_INPUT and "directory" in capsys.readouterr().err
+
+
+KIND_CASES = [
+    ("solve", "climb_wall.yaml", "a climb file, not a problem file", "climb"),
+    ("solve", "trot_cycle.yaml", "a cycle file, not a problem file", "cycle"),
+    ("solve", "sweep_duration.yaml", "a sweep file, not a problem file", "sweep"),
+    ("cycle", "leg_on_air.yaml", "a problem file, not a cycle file", "solve"),
+    ("sweep", "climb_wall.yaml", "a climb file, not a sweep file", "climb"),
+    ("sweep", "leg_on_air.yaml", "a problem file, not a sweep file", "solve"),
+    ("climb", "trot_cycle.yaml", "a cycle file, not a climb file", "cycle"),
+    ("climb", "sweep_gear_ratio.yaml", "a sweep file, not a climb file", "sweep"),
+]
+
+
+@pytest.mark.parametrize(("command", "name", "says", "use"), KIND_CASES)
+def test_a_file_of_another_kind_is_named_with_its_command(
+    tmp_path: Path, capsys, command: str, name: str, says: str, use: str
+) -> None:  # noqa: ANN001
+    """A shipped file given to the wrong command: exit 2 and one line naming the file, its kind
+    and the command that runs it, nothing written."""
+    path = ROOT / name
+    assert main([command, str(path), "--out", str(tmp_path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and says in err
+    assert err.endswith(f"(run it with kamambare-ocp {use})")
+    assert not any(tmp_path.iterdir())
