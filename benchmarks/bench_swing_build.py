@@ -1,12 +1,15 @@
 """The swing's build, old vs new in one run: the first build of a process and a refinement
 round's build.
 
-``old``: main at 6512011 emulated: the rest pose solved (three small Ipopt solves), the
-robot file parsed on every validation, every refinement round a stage built from scratch
-(``make_stage`` on the problem with the new mesh: model, rows, rest pose, screening, code
-generation for the compiled cache's key).  ``new``: the rest pose from its cache, the robot
-file parsed once, a round by ``SwingStage.on_mesh`` (model, rows, DAE and compiled functions
-reused).  Builds alternate old/new ``--repeat`` times (the machine's load hits both alike);
+``old``: main at 4963291 emulated: the modified DH transforms of the kinematics built as
+the product of four 4x4 transforms (``spatial.dh_modified``; the same values), and the
+swing's rows and holding legs' model each with their own ``LegKinematics`` of a holding leg.
+``new``: the transforms written out entry by entry, one ``LegKinematics`` per leg and stage
+setup (``SwingSetup.kinematics``).  Both: the rest pose from its cache, the robot file
+parsed once, a round by ``SwingStage.on_mesh`` (model, rows, DAE and compiled functions
+reused); the history of the build (main 6512011 against its successor) is in
+docs/performance.md, "Multipliers across meshes, merged holds and a cheaper build".
+Builds alternate old/new ``--repeat`` times (the machine's load hits both alike);
 the table gives the median and the fastest, seconds.
 
 Usage::
@@ -20,14 +23,16 @@ import argparse
 import os
 import statistics
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-import kamambare_ocp.robot as robot
-import kamambare_ocp.stages.swing_guess as guess_mod
+import kamambare_ocp.kinematics as kinematics
+import kamambare_ocp.spatial as spatial
+import kamambare_ocp.stages.swing as swing
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
 
@@ -36,42 +41,43 @@ ROOT = Path(__file__).resolve().parents[1]
 MESH = np.r_[np.linspace(0, 2.0, 25), np.linspace(8.0, 50.0, 8), np.linspace(58.0, 60.0, 15)] / 60
 
 
+def _old_dh(alpha_prev, a_prev, theta, d):  # noqa: ANN001, ANN202
+    return spatial.hx(alpha_prev) @ spatial.tx(a_prev) @ spatial.hz(theta) @ spatial.tz(d)
+
+
+def _old_kinematics(setup, leg):  # noqa: ANN001, ANN202
+    """A new ``LegKinematics`` per use (the rows and the holding legs' model each their own)."""
+    return kinematics.LegKinematics(setup.robot, leg)
+
+
+@contextmanager
+def code(old: bool):  # noqa: ANN201
+    """The old or the new code in place."""
+    saved = (spatial.dh_modified, kinematics.dh_modified, swing.SwingSetup.kinematics)
+    if old:
+        spatial.dh_modified = kinematics.dh_modified = _old_dh
+        swing.SwingSetup.kinematics = _old_kinematics
+    try:
+        yield
+    finally:
+        spatial.dh_modified, kinematics.dh_modified, swing.SwingSetup.kinematics = saved
+
+
 def first_build(old: bool) -> float:
     """Seconds from the validated problem to a ready stage (as ``build_checked``)."""
-    if old:
-        guess_mod._REST.clear()
-        robot._parsed_yaml.cache_clear()
-    saved = guess_mod._cached_rest
-    if old:
-        guess_mod._cached_rest = lambda key: None
-    try:
+    with code(old):
         t0 = time.perf_counter()
         problem = load_problem(ROOT / "problems" / "leg_on_air.yaml")
         make_stage(problem)
         return time.perf_counter() - t0
-    finally:
-        guess_mod._cached_rest = saved
 
 
 def round_build(stage, old: bool) -> float:  # noqa: ANN001
     """Seconds to the stage on :data:`MESH` (a refinement round's build)."""
-    fr = [float(v) for v in MESH]
-    t0 = time.perf_counter()
-    if old:
-        guess_mod._REST.clear()
-        robot._parsed_yaml.cache_clear()
-        saved = guess_mod._cached_rest
-        guess_mod._cached_rest = lambda key: None
-        try:
-            p = stage.problem.with_overrides(
-                horizon={"nodes": len(fr) - 1}, transcription={"mesh": fr}
-            )
-            make_stage(p)
-        finally:
-            guess_mod._cached_rest = saved
-    else:
+    with code(old):
+        t0 = time.perf_counter()
         stage.on_mesh(MESH)
-    return time.perf_counter() - t0
+        return time.perf_counter() - t0
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -6,6 +6,7 @@ which order it uses (Pinocchio's ``Motion`` is linear first, ``[v; omega]``).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -80,8 +81,21 @@ def inv_homog(T: Sym) -> Sym:
 
 
 def dh_modified(alpha_prev: Sym, a_prev: Sym, theta: Sym, d: Sym) -> Sym:
-    """Craig's modified DH transform ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)``."""
-    return hx(alpha_prev) @ tx(a_prev) @ hz(theta) @ tz(d)
+    """Craig's modified DH transform ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)``.
+
+    With numbers for ``alpha_prev``, ``a_prev`` and ``d`` (a robot's DH row) the product is
+    written out entry by entry (the same values; one matrix instead of four products, which
+    made up a quarter of a swing stage's build)."""
+    if not all(isinstance(v, (int, float)) for v in (alpha_prev, a_prev, d)):
+        return hx(alpha_prev) @ tx(a_prev) @ hz(theta) @ tz(d)
+    c, s = ca.cos(theta), ca.sin(theta)
+    cal, sal = math.cos(alpha_prev), math.sin(alpha_prev)
+    return ca.vertcat(
+        ca.horzcat(c, -s, 0, a_prev),
+        ca.horzcat(cal * s, cal * c, -sal, -sal * d),
+        ca.horzcat(sal * s, sal * c, cal, cal * d),
+        ca.horzcat(0, 0, 0, 1),
+    )
 
 
 def skew(v: Sym) -> Sym:

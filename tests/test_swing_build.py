@@ -68,3 +68,29 @@ def test_stage_on_another_mesh_equals_a_fresh_build() -> None:
     a, b = new.solve(), fresh.solve()
     assert a.success and b.success
     assert a.iterations == b.iterations and a.objective == pytest.approx(b.objective, rel=1e-12)
+
+
+def test_modified_dh_written_out_equals_the_product_of_its_four_transforms() -> None:
+    """``spatial.dh_modified`` with a numeric DH row (the robot's) writes the transform out
+    entry by entry: the same values, to the last bit, as ``RotX TransX RotZ TransZ`` (the
+    general product it keeps for symbolic rows), for a symbolic and a numeric angle."""
+    import math
+
+    import casadi as ca
+    import numpy as np
+
+    from kamambare_ocp.spatial import dh_modified, hx, hz, tx, tz
+
+    th = ca.SX.sym("theta")
+    for alpha, a, d in ((0.3, 0.1, 0.05), (math.pi / 2, 0.0, 0.2), (-math.pi / 2, 0.13, 0.0)):
+        new = ca.Function("new", [th], [dh_modified(alpha, a, th, d)])
+        old = ca.Function("old", [th], [hx(alpha) @ tx(a) @ hz(th) @ tz(d)])
+        for v in (0.0, 0.7, -2.1, 1e-3):
+            np.testing.assert_array_equal(np.array(new(v)), np.array(old(v)))
+        np.testing.assert_array_equal(
+            np.array(ca.DM(dh_modified(alpha, a, 0.4, d))), np.array(old(0.4))
+        )
+    alpha = ca.SX.sym("alpha")  # a symbolic row: the general product
+    f = ca.Function("sym", [alpha, th], [dh_modified(alpha, 0.1, th, 0.05)])
+    ref = np.array(ca.DM(hx(0.3) @ tx(0.1) @ hz(0.7) @ tz(0.05)))
+    np.testing.assert_array_equal(np.array(f(0.3, 0.7)), ref)

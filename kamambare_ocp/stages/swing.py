@@ -24,7 +24,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -110,6 +110,17 @@ class SwingSetup:
     clinging_q: dict[int, np.ndarray]
     gravity_P: np.ndarray
     drive: JointDrive
+    _kin: dict[int, LegKinematics] = field(default_factory=dict, repr=False)
+
+    def kinematics(self, leg: int) -> LegKinematics:
+        """The kinematics of ``leg`` (a swinging leg's own, else one per setup: the rows and
+        the holding legs' model share its compiled forward kinematics)."""
+        for lm in self.legs:
+            if lm.leg == leg:
+                return lm.kin
+        if leg not in self._kin:
+            self._kin[leg] = LegKinematics(self.robot, leg)
+        return self._kin[leg]
 
 
 def _swing_leg(robot: Robot, pose: PlanarPose, k: int, sw: Any, phi: float) -> LegModel:

@@ -29,7 +29,6 @@ import numpy as np
 
 from ..dynamics import LegDynamics, rnea
 from ..grip import envelope_rows, envelope_use, refuse_envelope
-from ..kinematics import LegKinematics
 from ..ocp.strategies import SolveContext, run_plan
 from .common import with_grip_pass
 
@@ -66,7 +65,7 @@ class HoldingReactions:
             b0.append(b0_.ravel())
             A.append(A_)
             B.append(B_)
-            T = np.array(LegKinematics(rb, leg).fk_air(q)[0], float)
+            T = np.array(setup.kinematics(leg).fk_air(q)[0], float)
             self.R_PA[leg] = T[:3, :3]
         n = len(self.legs)
         self.tau0 = np.concatenate(tau0)

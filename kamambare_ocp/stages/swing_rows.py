@@ -77,7 +77,7 @@ class SwingRows:
         }
         self.clinging_points = {}
         for leg, qc in st.clinging_q.items():
-            pts = leg_points(LegKinematics(st.robot, leg), ca.DM(qc), T)["O"]
+            pts = leg_points(st.kinematics(leg), ca.DM(qc), T)["O"]
             self.clinging_points[leg] = {k: np.array(ca.evalf(v)).ravel() for k, v in pts.items()}
         self.exprs: list[Any] = []
         self.rows: list[Row] = []
