@@ -8,11 +8,12 @@ tolerance (:func:`kamambare_ocp.results.solve_problem`).  Variants:
   where the interpolated rate runs against it (``refine_solve(stop_overshoot=False)``), and
   only the first point is always stuck (``SwingStage.rest_points = (0,)``), and a point that
   the active set sticks starts from its moving mode's friction sign
-  (``SwingStage.sign_from_run = False``);
+  (``SwingStage.sign_from_run = False``), MUMPS's workspace at Ipopt's default
+  (``mumps_mem_percent`` 1000);
 * ``new``: the defaults: a point whose carried mode moves against its interpolated rate (a
   stop that the interpolating polynomial overshoots) starts stuck, and so does the last
   point (at rest); a point that the active set sticks beside a stuck run starts from the
-  run's friction sign;
+  run's friction sign; MUMPS's workspace at twice its estimate (``mumps_mem_percent`` 100);
 * ``new, friction_use 0.95`` (``--margin``): the same with ``margins.friction_use: 0.95``, to
   separate what the replay's landing owes to joints held at the edge of the stiction cone.
 
@@ -79,9 +80,11 @@ def solve_default(problem, old: bool) -> dict:
     OCP and its solution, wall and CPU seconds, the first build's seconds."""
     S = swing.SwingStage
     saved = (S.rest_points, S.sign_from_run, mesh.refine_solve.__kwdefaults__["stop_overshoot"])
+    mumps = dict(swing.MUMPS_OPTIONS)
     if old:
         S.rest_points, S.sign_from_run = (0,), False
         mesh.refine_solve.__kwdefaults__["stop_overshoot"] = False
+        swing.MUMPS_OPTIONS.pop("mumps_mem_percent", None)
     try:
         c0, t0 = time.process_time(), time.perf_counter()
         ocp, build = build_checked(problem)
@@ -93,6 +96,8 @@ def solve_default(problem, old: bool) -> dict:
     finally:
         S.rest_points, S.sign_from_run = saved[:2]
         mesh.refine_solve.__kwdefaults__["stop_overshoot"] = saved[2]
+        swing.MUMPS_OPTIONS.clear()
+        swing.MUMPS_OPTIONS.update(mumps)
     return {"mr": mr, "ocp": ocp, "sol": sol, "wall": wall, "cpu": cpu, "build": build}
 
 

@@ -94,3 +94,16 @@ def test_modified_dh_written_out_equals_the_product_of_its_four_transforms() -> 
     f = ca.Function("sym", [alpha, th], [dh_modified(alpha, 0.1, th, 0.05)])
     ref = np.array(ca.DM(hx(0.3) @ tx(0.1) @ hz(0.7) @ tz(0.05)))
     np.testing.assert_array_equal(np.array(f(0.3, 0.7)), ref)
+
+
+def test_swing_solves_with_mumps_workspace_at_twice_its_estimate() -> None:
+    """With Coulomb friction the swing's Ipopt runs MUMPS with AMD and no matching and its
+    workspace at twice MUMPS's estimate (``mumps_mem_percent`` 100, Ipopt's default 1000:
+    4-12 % less CPU on the paper's refinement path, the same iterations; docs/performance.md);
+    the problem's own solver settings stay."""
+    stage = make_stage(load_problem(ROOT / "problems" / "leg_on_air.yaml").with_overrides(
+        horizon={"nodes": 4}, solver={"print_level": 0}))  # fmt: skip
+    opts = stage.nlp.options
+    assert opts["mumps_mem_percent"] == 100
+    assert opts["mumps_pivot_order"] == 0 and opts["mumps_permuting_scaling"] == 0
+    assert opts["tol"] == stage.problem.solver.tol

@@ -79,8 +79,14 @@ COST_SCALE = 10.0  # J
 #: MUMPS ordering of the swing's KKT systems with Coulomb friction (when
 #: :attr:`SwingStage.fast_ordering`): approximate minimum degree without the weighted matching
 #: (MUMPS's automatic choice, AMF after a matching, redoes an analysis that grows like N^2 in
-#: every warm-started friction-mode round; docs/performance.md)
-MUMPS_OPTIONS: dict[str, Any] = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0}
+#: every warm-started friction-mode round; docs/performance.md); MUMPS's workspace at twice its
+#: estimate instead of Ipopt's eleven times (less memory to map per factorisation; Ipopt
+#: enlarges it and factorises again if MUMPS runs out)
+MUMPS_OPTIONS: dict[str, Any] = {
+    "mumps_pivot_order": 0,
+    "mumps_permuting_scaling": 0,
+    "mumps_mem_percent": 100,
+}
 #: Ipopt options of every solve of the swing (over the problem's solver settings)
 SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
 
