@@ -153,6 +153,7 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
     and optionally ``robot`` overrides.  Each file is replaced atomically, so that a result's
     own ``singularities.*`` are never left half-written.
     """
+    from .plots_save import save_png
     from .plots_singularity import stage_singularity_figure
     from .plots_workspace import plot_singularity_measures
     from .results import StageResult
@@ -166,7 +167,7 @@ def singularity_report(source: str | Path, out: Path | None) -> list[Path]:
         d.mkdir(parents=True, exist_ok=True)
         fig = d / "singularities.png"
         figure = stage_singularity_figure(res.summary, res.columns, meas)
-        _replace_figure(lambda path: figure.savefig(path, dpi=110), fig)
+        _replace_figure(lambda path: save_png(figure, path, dpi=110), fig)
     else:
         robot, leg, q = _load_config(src)
         meas = leg_singularity_measures(robot, leg, q)

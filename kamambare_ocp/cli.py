@@ -130,10 +130,11 @@ def _logger(args: argparse.Namespace) -> Any:
 
 
 def _render() -> Any:
-    """``plots.render_result``, imported where the figures are drawn (a worker, or here)."""
+    """``plots.render_result``, imported where the figures are drawn (a worker, or here); on
+    workers in 3 parts at once."""
     from .workers import ByName
 
-    return ByName("kamambare_ocp.plots", "render_result")
+    return ByName("kamambare_ocp.plots", "render_result", parts=3)
 
 
 def _stage_render(args: argparse.Namespace) -> Any:
@@ -198,7 +199,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def _save_workers(args: argparse.Namespace, render: Any, count: int) -> Any:
     """With several problems, workers verify and draw each result while the next one solves
-    (not with ``--animate``, which draws in place)."""
+    (not with ``--animate``, which draws in place); forked after the builds, so that they
+    import nothing again."""
     from contextlib import nullcontext
 
     if (
@@ -209,7 +211,7 @@ def _save_workers(args: argparse.Namespace, render: Any, count: int) -> Any:
         return nullcontext(None)
     from .results import save_workers
 
-    return save_workers()
+    return save_workers(fork=True)
 
 
 def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:

@@ -13,6 +13,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .plots_save import save_png
+
 JOINT_RE = re.compile(r"^(leg\d)_(theta\d)$")
 
 
@@ -211,35 +213,56 @@ def energy_figure(summary: dict) -> Figure:
     return fig
 
 
-def plot_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - StageResult
-    """Write every figure of a result into ``directory`` as PNG; returns the paths."""
-    d = Path(directory)
+def _figure_makers(result) -> dict:  # noqa: ANN001 - StageResult
+    """The figures of a result, by file name: functions that draw each."""
     cols = result.columns
     lim = result.summary["problem"]["limits"]
-    figs = {
-        "joint_space.png": joint_space_figure(cols),
-        "joint_torques.png": joint_torque_figure(cols),
-        "currents.png": current_figure(cols, lim["current_max"]),
-        "voltages.png": voltage_figure(cols, lim["voltage_max"]),
-        "energy.png": energy_figure(result.summary),
+    makers = {
+        "joint_space.png": lambda: joint_space_figure(cols),
+        "joint_torques.png": lambda: joint_torque_figure(cols),
+        "currents.png": lambda: current_figure(cols, lim["current_max"]),
+        "voltages.png": lambda: voltage_figure(cols, lim["voltage_max"]),
+        "energy.png": lambda: energy_figure(result.summary),
     }
     if any("_tip_" in k for k in cols):
-        figs["gripper_path.png"] = gripper_path_figure(cols)
+        makers["gripper_path.png"] = lambda: gripper_path_figure(cols)
     if any(k.startswith("platform_") for k in cols):
-        figs["platform.png"] = platform_figure(cols)
+        makers["platform.png"] = lambda: platform_figure(cols)
     if any("_wrench_" in k for k in cols):
-        figs["gripper_wrenches.png"] = wrench_figure(cols)
+        makers["gripper_wrenches.png"] = lambda: wrench_figure(cols)
     if any(k.endswith("_grip_use") for k in cols):
         from .plots_grip import grip_figure
 
-        figs["grip.png"] = grip_figure(cols, result.summary)
+        makers["grip.png"] = lambda: grip_figure(cols, result.summary)
+    return makers
+
+
+def plot_result(result, directory: str | Path, names=None) -> list[Path]:  # noqa: ANN001
+    """Write every figure of a result (a :class:`~kamambare_ocp.results.StageResult`) into
+    ``directory`` as PNG, or those of them named in ``names``; returns the paths."""
+    d = Path(directory)
     out = []
-    for name, fig in figs.items():
-        name_stage(fig, result.summary)
-        path = d / name
-        fig.savefig(path, dpi=110)
-        out.append(path)
+    for name, make in _figure_makers(result).items():
+        if names is None or name in names:
+            out.append(save_png(name_stage(make(), result.summary), d / name))
     return out
+
+
+#: the drawing time of each figure against the others' (measured on the paper cases), for
+#: :func:`render_parts`; a figure not listed counts 1
+FIGURE_WEIGHTS = {"singularities": 3.0, "gripper_wrenches.png": 2.0, "energy.png": 0.5}
+
+
+def render_parts(names: list[str], parts: int) -> list[list[str]]:
+    """``names`` in ``parts`` groups of about equal drawing time (:data:`FIGURE_WEIGHTS`;
+    the heaviest first, each to the lightest group so far; the same groups every time)."""
+    groups: list[list[str]] = [[] for _ in range(parts)]
+    load = [0.0] * parts
+    for n in sorted(names, key=lambda n: -FIGURE_WEIGHTS.get(n, 1.0)):
+        k = load.index(min(load))
+        groups[k].append(n)
+        load[k] += FIGURE_WEIGHTS.get(n, 1.0)
+    return groups
 
 
 __all__ = [
@@ -252,15 +275,29 @@ __all__ = [
     "platform_tilt",
     "platform_figure",
     "plot_result",
+    "render_parts",
     "render_result",
     "voltage_figure",
     "wrench_figure",
 ]
 
 
-def render_result(result, directory: str | Path) -> list[Path]:  # noqa: ANN001 - StageResult
+def render_result(
+    result,  # noqa: ANN001 - StageResult
+    directory: str | Path,
+    part: int | None = None,
+    parts: int = 1,
+) -> list[Path]:
     """Every figure of a saved stage result into ``directory``: :func:`plot_result` and the
-    singularity measures (:func:`kamambare_ocp.analysis.singularity_report`)."""
+    singularity measures (:func:`kamambare_ocp.analysis.singularity_report`); with ``part``,
+    only group ``part`` of ``parts`` (:func:`render_parts`), so that ``parts`` workers can
+    draw them at once (:class:`~kamambare_ocp.workers.ByName` ``parts``)."""
     from .analysis import singularity_report
 
-    return plot_result(result, directory) + singularity_report(Path(directory), Path(directory))
+    names = None
+    if part is not None:
+        names = render_parts([*_figure_makers(result), "singularities"], parts)[part]
+    out = plot_result(result, directory, names)
+    if names is None or "singularities" in names:
+        out += singularity_report(Path(directory), Path(directory))
+    return out

@@ -557,9 +557,15 @@ def _verify_files(directory: Path, tolerance: Tolerances) -> dict[str, Any]:
     return result.summary
 
 
-def _render_files(directory: Path, render: Callable[[StageResult, Path], Any]) -> None:
-    """Draw the figures of the result written in ``directory`` into it."""
-    render(StageResult.load(directory), directory)
+def _render_files(
+    directory: Path, render: Callable[..., Any], part: int | None = None, parts: int = 1
+) -> None:
+    """Draw the figures of the result written in ``directory`` into it (with ``part``: group
+    ``part`` of the ``parts`` that ``render`` splits them into)."""
+    if part is None:
+        render(StageResult.load(directory), directory)
+    else:
+        render(StageResult.load(directory), directory, part=part, parts=parts)
 
 
 @dataclass
@@ -567,15 +573,16 @@ class PendingSave:
     """A result written to its temporary directory, not yet swapped into place.
 
     It holds the lock of the result's name until :meth:`finish` or :meth:`discard`.
-    ``verifying`` and ``drawing`` are the verification and the figures running on workers
-    (:class:`~kamambare_ocp.workers.Workers`), None when done in place.
+    ``verifying`` and ``drawing`` are the verification and the figures (one job per part of
+    them) running on workers (:class:`~kamambare_ocp.workers.Workers`), None when done in
+    place.
     """
 
     result: StageResult
     out: Path
     tmp: Path
     verifying: Future | None
-    drawing: Future | None
+    drawing: list[Future] | None
     say: Callable[[str], None]
     lock: ExitStack
     closed: bool = False
@@ -589,8 +596,8 @@ class PendingSave:
         would have been had it been saved before the later solve began).
         """
         try:
-            if self.drawing is not None:
-                self.drawing.result()
+            for job in self.drawing or ():
+                job.result()
             if self.verifying is not None:
                 summary = self.verifying.result()
                 self.result.summary.clear()
@@ -615,7 +622,8 @@ class PendingSave:
         """Drop the temporary directory (once its jobs ended) and release the lock."""
         if self.closed:
             return
-        jobs = [j for j in (self.verifying, self.drawing) if j is not None and not j.cancel()]
+        jobs = [self.verifying, *(self.drawing or ())]
+        jobs = [j for j in jobs if j is not None and not j.cancel()]
         wait(jobs)
         if self.tmp.exists():
             shutil.rmtree(self.tmp, ignore_errors=True)
@@ -673,6 +681,16 @@ def _pickles(obj: Any) -> bool:
     return True
 
 
+def _submit_drawing(workers: Workers, tmp: Path, render: Callable[..., Any]) -> list[Future]:
+    """The figures as jobs: one, or one per part when ``render`` splits them (a ``parts``
+    attribute > 1: :class:`~kamambare_ocp.workers.ByName`), so that the workers draw them
+    at once."""
+    parts = int(getattr(render, "parts", 1) or 1)
+    if parts <= 1:
+        return [workers.submit(_render_files, tmp, render)]
+    return [workers.submit(_render_files, tmp, render, k, parts) for k in range(parts)]
+
+
 def begin_save(
     result: StageResult,
     out_dir: str | Path,
@@ -715,7 +733,7 @@ def begin_save(
                     result.summary.update(verifying.result())
                 render(result, tmp)
             else:
-                drawing = workers.submit(_render_files, tmp, render)
+                drawing = _submit_drawing(workers, tmp, render)
         return PendingSave(result, out, tmp, verifying, drawing, say, lock)
     except BaseException:
         if tmp is not None:

@@ -37,10 +37,16 @@ def _ready() -> None:
 @dataclass(frozen=True)
 class ByName:
     """A module-level function by its module and name, imported at the first call: it pickles
-    without importing the module (the caller of a job that draws never imports the plots)."""
+    without importing the module (the caller of a job that draws never imports the plots).
+
+    ``parts`` > 1: the function does its work in that many parts, one per call with
+    ``part=k, parts=parts`` (k = 0 .. parts - 1), which workers can run at once (the figures:
+    :func:`kamambare_ocp.results.begin_save`); called without them, it does all of it.
+    """
 
     module: str
     name: str
+    parts: int = 1
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         return getattr(importlib.import_module(self.module), self.name)(*args, **kwargs)

@@ -78,6 +78,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "plots_workspace",
             "plots_singularity",
             "plots_grip",
+            "plots_save",
             "analysis",
             "notebook",
             "scene",

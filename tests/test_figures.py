@@ -8,7 +8,15 @@ from pathlib import Path
 import numpy as np
 
 from kamambare_ocp.analysis import singularity_measures
-from kamambare_ocp.plots import name_stage, platform_figure, platform_tilt
+from kamambare_ocp.plots import (
+    gripper_path_figure,
+    joint_space_figure,
+    name_stage,
+    platform_figure,
+    platform_tilt,
+    render_parts,
+)
+from kamambare_ocp.plots_save import save_png
 from kamambare_ocp.plots_singularity import stage_singularity_figure, structural_measures
 from kamambare_ocp.results import StageResult
 from kamambare_ocp.scene import load_scene
@@ -73,3 +81,29 @@ def test_platform_figure_shows_yaw_and_tilt() -> None:
     assert np.allclose(yaw.get_ydata(), np.degrees(res.columns["platform_yaw"]))
     assert fig.axes[1].get_ylabel() == "angle (deg)"
     assert fig.get_suptitle() == "pushing_stage (pushing stage)"
+
+
+def test_save_png_writes_what_savefig_writes(tmp_path: Path) -> None:
+    """The layout done once (save_png) gives the file savefig gives, byte for byte: a 2D
+    figure, the 3D gripper path and the singularity figure (log axes)."""
+    res = StageResult.load(RESULTS / "leg_on_air")
+    meas = singularity_measures(res.summary, res.columns)
+    makers = {
+        "joints": lambda: joint_space_figure(res.columns),
+        "path": lambda: gripper_path_figure(res.columns),
+        "singularities": lambda: stage_singularity_figure(res.summary, res.columns, meas),
+    }
+    for name, make in makers.items():
+        make().savefig(tmp_path / f"{name}_a.png", dpi=110)
+        save_png(make(), tmp_path / f"{name}_b.png", dpi=110)
+        a, b = (tmp_path / f"{name}_{k}.png" for k in "ab")
+        assert a.read_bytes() == b.read_bytes(), name
+
+
+def test_render_parts_split_the_figures_once_each() -> None:
+    names = ["joint_space.png", "energy.png", "singularities", "gripper_wrenches.png", "a", "b"]
+    for parts in (1, 2, 3, 7):
+        groups = render_parts(names, parts)
+        assert len(groups) == parts and sorted(sum(groups, [])) == sorted(names)
+        assert groups == render_parts(names, parts)  # the same groups every time
+    assert render_parts(names, 3)[0] == ["singularities"]  # the heaviest alone

@@ -33,7 +33,7 @@ from kamambare_ocp.results import (
 )
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.verification import Tolerances, failures
-from kamambare_ocp.workers import Workers
+from kamambare_ocp.workers import ByName, Workers
 
 ROOT = Path(__file__).resolve().parents[1]
 LOOSE = Tolerances(position_m=10.0, joint_rad=10.0, surface_m=10.0)
@@ -65,15 +65,19 @@ def test_saving_on_workers_writes_what_saving_in_place_writes(
         copy.deepcopy(swing), tmp_path / "here", render=render_result, tolerance=LOOSE
     )
     result = copy.deepcopy(swing)
+    in_parts = ByName("kamambare_ocp.plots", "render_result", parts=3)  # as the CLI draws
     pending = begin_save(
-        result, tmp_path / "there", render=render_result, tolerance=LOOSE, workers=workers
+        result, tmp_path / "there", render=in_parts, tolerance=LOOSE, workers=workers
     )
     assert pending.verifying is not None and pending.drawing is not None
+    assert len(pending.drawing) == 3
     there = pending.finish()
     assert there.name == here.name == swing.summary["name"]
     a, b = _files(here), _files(there)
     assert sorted(a) == sorted(b) and "currents.png" in a and "singularities.png" in a
     assert a["trajectory.csv"] == b["trajectory.csv"]
+    figures = [k for k in a if k.endswith((".png", ".csv"))]
+    assert [a[k] for k in figures] == [b[k] for k in figures]  # drawn in 3 parts, byte for byte
     sa = json.loads((here / "summary.json").read_text())
     sb = json.loads((there / "summary.json").read_text())
     assert sa["acceptance"] == sb["acceptance"] and sa["acceptance"]["accepted"]
