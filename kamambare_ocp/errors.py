@@ -31,6 +31,10 @@ class InputError(KamambareError):
         self.reason = reason
         super().__init__(f"{field}: {reason}" if field else reason)
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        """Pickled with its field and reason (an error raised on a worker process)."""
+        return type(self), (self.field, self.reason)
+
 
 class UnreachableError(InputError):
     """A kinematic target outside the workspace (raised by inverse kinematics)."""

@@ -16,6 +16,7 @@ import importlib
 import multiprocessing
 import os
 import signal
+import sys
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -68,8 +69,9 @@ class Interruptible:
 
 
 def can_fork() -> bool:
-    """Whether this platform starts processes by ``fork`` (POSIX)."""
-    return "fork" in multiprocessing.get_all_start_methods()
+    """Whether workers may be forked: on Linux (elsewhere, e.g. macOS, whose system
+    libraries do not survive a fork, they are spawned)."""
+    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
 
 
 class Workers:

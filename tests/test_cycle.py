@@ -195,3 +195,15 @@ def test_an_interrupt_while_a_later_stage_solves_keeps_the_first(tmp_path: Path)
     summary = json.loads((root / "leg_on_air" / "summary.json").read_text())
     assert summary["acceptance"]["accepted"] and (root / "leg_on_air" / "currents.png").is_file()
     assert stopped < 30, f"the push's worker went on for {stopped:.0f} s"
+
+
+def test_an_input_error_comes_back_whole_from_a_worker() -> None:
+    """A worker's error reaches the caller pickled: the field and the reason survive (else the
+    pool would break on an error it cannot rebuild)."""
+    import pickle
+
+    from kamambare_ocp.errors import UnreachableError
+
+    err = pickle.loads(pickle.dumps(UnreachableError("stages.2: leg_on_air.swing", "too far")))
+    assert type(err) is UnreachableError and err.field == "stages.2: leg_on_air.swing"
+    assert err.reason == "too far" and str(err) == "stages.2: leg_on_air.swing: too far"
