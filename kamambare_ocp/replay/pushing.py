@@ -58,7 +58,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm, null_space
 
 from ..closed_chain import ClosedChain
 from ..compiled import choose_flags, compile_enabled, compile_functions
@@ -328,6 +327,8 @@ def linearised_growth(
     linearised flow from each point to the end (products of ``expm`` of the mean of ``A`` over
     each stretch), restricted at the start to the tangent space.
     """
+    from scipy.linalg import expm, null_space  # here: 0.25 s of import the solves never need
+
     nx = X.shape[0]
     x = ca.SX.sym("x", nx)
     q, qd = x[:8], x[8:16]
