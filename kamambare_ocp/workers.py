@@ -17,6 +17,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -70,8 +71,14 @@ class Interruptible:
 
 def can_fork() -> bool:
     """Whether workers may be forked: on Linux (elsewhere, e.g. macOS, whose system
-    libraries do not survive a fork, they are spawned)."""
-    return sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+    libraries do not survive a fork, they are spawned), and only from a process that runs no
+    other Python thread (a fork copies the calling thread alone: a lock another thread held,
+    e.g. a notebook's Dask client's, would stay locked in the child)."""
+    return (
+        sys.platform.startswith("linux")
+        and "fork" in multiprocessing.get_all_start_methods()
+        and threading.active_count() == 1
+    )
 
 
 class Workers:

@@ -183,3 +183,22 @@ def test_an_interrupt_during_the_next_solve_keeps_the_solved_one(tmp_path: Path)
     assert not [p for p in out.iterdir() if p.name.startswith((".tmp-", ".old-"))]
     assert "currents.png" in _files(out / "leg_on_air")
     assert failures(verify_result(out / "leg_on_air", LOOSE), LOOSE) == []
+
+
+def test_workers_are_forked_only_from_a_single_threaded_process() -> None:
+    """A fork copies the calling thread alone: with another Python thread running (a
+    notebook's Dask client, say) the workers are spawned instead; a fresh single-threaded
+    process (the CLI's) forks them on Linux."""
+    from kamambare_ocp.workers import can_fork
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert not can_fork()
+    finally:
+        stop.set()
+        other.join()
+    code = "from kamambare_ocp.workers import can_fork; print(can_fork())"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == str(sys.platform.startswith("linux"))
