@@ -5,17 +5,14 @@ an interrupt keeps exactly the stages finished before it."""
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
 import yaml
 from acceptance import LOOSE as LOOSE_ARGS
+from acceptance import start_cli
 
 from kamambare_ocp.cli import main
 from kamambare_ocp.cycle import check_join, load_cycle, run_cycle
@@ -162,18 +159,7 @@ def test_an_interrupt_while_a_later_stage_solves_keeps_the_first(tmp_path: Path)
     (tmp_path / "cycle.yaml").write_text(yaml.safe_dump({"name": "c", "stages": stages}))
     out = tmp_path / "out"
     argv = ["cycle", str(tmp_path / "cycle.yaml"), "--out", str(out), *LOOSE_ARGS]
-    env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT.parent), os.environ.get("PYTHONPATH", "")])
-    )
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "kamambare_ocp.cli", *argv],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
-    timer = threading.Timer(120, proc.kill)  # a hung child fails the test, never the suite
-    timer.start()
+    proc, timer = start_cli(argv)  # killed after 120 s: a hung child fails the test only
     assert proc.stdout is not None
     solved = False
     for line in proc.stdout:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import os
 import re
 import signal
 import subprocess
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from acceptance import LOOSE as LOOSE_ARGS
+from acceptance import start_cli
 
 from kamambare_ocp.cycle import _finish_stages
 from kamambare_ocp.plots import render_result
@@ -151,18 +151,7 @@ def test_an_interrupt_during_the_next_solve_keeps_the_solved_one(tmp_path: Path)
     out = tmp_path / "out"
     leg = str(ROOT / "problems" / "leg_on_air.yaml")
     argv = ["solve", leg, str(two), "--nodes", "30", "--out", str(out), *LOOSE_ARGS]
-    env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    )
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "kamambare_ocp.cli", *argv],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
-    timer = threading.Timer(120, proc.kill)  # a hung child fails the test, never the suite
-    timer.start()
+    proc, timer = start_cli(argv)  # killed after 120 s: a hung child fails the test only
     solves, seen = 0, 0
     assert proc.stdout is not None
     for line in proc.stdout:
