@@ -45,6 +45,11 @@ def smooth_abs(x: ca.SX, eps: float = CURRENT_ABS_EPS) -> ca.SX:
     return ca.sqrt(x**2 + eps**2) - eps
 
 
+def _is_one(friction_scale: ca.SX | float) -> bool:
+    """Whether a friction scale is the number 1 (the model itself, not a parameter)."""
+    return not isinstance(friction_scale, ca.SX) and friction_scale == 1.0
+
+
 @dataclass(frozen=True)
 class JointDrive:
     """Motor + gearbox + friction of one joint.
@@ -68,21 +73,43 @@ class JointDrive:
         """Ideal gearbox output torque ``n k_t i``."""
         return self.motor.gear_ratio * self.motor.torque_constant * i
 
-    def gear_loss_torque(self, i: ca.SX, qd: ca.SX) -> ca.SX:
-        """Meshing loss ``(1 - eta) n k_t |i| sgn(qd)`` (dissipative in both directions)."""
-        m = self.motor
-        return (
-            (1 - m.gear_efficiency)
-            * m.gear_ratio
-            * m.torque_constant
-            * smooth_abs(i)
-            * smooth_sign(qd, self.friction.sign_width)
-        )
+    def gear_loss_torque(
+        self,
+        i: ca.SX,
+        qd: ca.SX,
+        sign: ca.SX | None = None,
+        current_abs: ca.SX | None = None,
+        friction_scale: ca.SX | float = 1.0,
+    ) -> ca.SX:
+        """Meshing loss ``s (1 - eta) n k_t |i| sgn(qd)`` (dissipative in both directions), N m.
 
-    def friction_torque(self, qd: ca.SX) -> ca.SX:
-        """Eq. 60, ``c sgn(qd) + b qd``."""
+        ``sign``: the friction sign (``None``: ``tanh(qd / w)``); ``current_abs``: ``|i|``
+        (``None``: :func:`smooth_abs`); ``friction_scale`` ``s`` as in :meth:`link_torque`.
+        """
+        m = self.motor
+        if sign is None and current_abs is None and _is_one(friction_scale):
+            return (
+                (1 - m.gear_efficiency)
+                * m.gear_ratio
+                * m.torque_constant
+                * smooth_abs(i)
+                * smooth_sign(qd, self.friction.sign_width)
+            )
+        sg = smooth_sign(qd, self.friction.sign_width) if sign is None else sign
+        ia = smooth_abs(i) if current_abs is None else current_abs
+        nk = m.gear_ratio * m.torque_constant
+        return friction_scale * (1 - m.gear_efficiency) * nk * ia * sg
+
+    def friction_torque(
+        self, qd: ca.SX, sign: ca.SX | None = None, friction_scale: ca.SX | float = 1.0
+    ) -> ca.SX:
+        """Eq. 60, ``s c sgn(qd) + b qd``, N m (``sign``, ``friction_scale`` ``s`` as in
+        :meth:`gear_loss_torque`)."""
         f = self.friction
-        return f.coulomb * smooth_sign(qd, f.sign_width) + f.viscous * qd
+        if sign is None and _is_one(friction_scale):
+            return f.coulomb * smooth_sign(qd, f.sign_width) + f.viscous * qd
+        sg = smooth_sign(qd, f.sign_width) if sign is None else sign
+        return friction_scale * f.coulomb * sg + f.viscous * qd
 
     def reflected_inertia(self) -> float:
         """``n^2 J_m`` seen at the joint, kg m^2."""
@@ -112,18 +139,17 @@ class JointDrive:
         ``|i|`` for the gear-mesh loss (e.g. ``s i`` with a current-sign mode ``s``, A); None
         is :func:`smooth_abs`.
         """
-        plain = sign is None and current_abs is None
-        if plain and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
+        if sign is None and current_abs is None and _is_one(friction_scale):
             return self.drive_torque(i, qd) - self.reflected_inertia() * qdd
         m, f = self.motor, self.friction
         sg = smooth_sign(qd, f.sign_width) if sign is None else sign
         nk = m.gear_ratio * m.torque_constant
         ia = smooth_abs(i) if current_abs is None else current_abs
-        gear_loss = friction_scale * (1 - m.gear_efficiency) * nk * ia * sg
+        gear_loss = self.gear_loss_torque(i, qd, sg, ia, friction_scale)
         return (
             nk * i
             - gear_loss
-            - (friction_scale * f.coulomb * sg + f.viscous * qd)
+            - self.friction_torque(qd, sg, friction_scale)
             - self.reflected_inertia() * qdd
         )
 
@@ -133,11 +159,10 @@ class JointDrive:
         """Torque an unpowered joint's drive delivers to the link: friction and rotor inertia
         only, ``-tau_friction - n^2 J_m qdd`` (``sign``, ``friction_scale`` as in
         :meth:`link_torque`)."""
-        f = self.friction
-        if sign is None and not isinstance(friction_scale, ca.SX) and friction_scale == 1.0:
+        if sign is None and _is_one(friction_scale):
             return -self.friction_torque(qd) - self.reflected_inertia() * qdd
-        sg = smooth_sign(qd, f.sign_width) if sign is None else sign
-        return -(friction_scale * f.coulomb * sg + f.viscous * qd) - self.reflected_inertia() * qdd
+        sg = smooth_sign(qd, self.friction.sign_width) if sign is None else sign
+        return -self.friction_torque(qd, sg, friction_scale) - self.reflected_inertia() * qdd
 
     def current_for_torque(
         self, torque: np.ndarray, qd: np.ndarray, qdd: np.ndarray, iterations: int = 50
@@ -174,8 +199,17 @@ class JointDrive:
         return m.resistance * i + m.inductance * di + self.back_emf(qd)
 
     # --- power (W) -------------------------------------------------------------------------
-    def powers(self, V: ca.SX, i: ca.SX, qd: ca.SX, qdd: ca.SX) -> dict[str, ca.SX]:
-        """Power terms of one joint (W), all elementwise.
+    def powers(
+        self,
+        V: ca.SX,
+        i: ca.SX,
+        qd: ca.SX,
+        qdd: ca.SX,
+        sign: ca.SX | None = None,
+        current_abs: ca.SX | None = None,
+    ) -> dict[str, ca.SX]:
+        """Power terms of one joint (W), all elementwise, under the law of :meth:`link_torque`
+        with ``sign`` and ``current_abs`` (``None``: smoothed).
 
         ``electrical = copper + d/dt(L i^2 / 2) + gear_loss + friction + rotor_kinetic + link``,
         where ``link = tau qd`` is the mechanical power delivered to the link and
@@ -183,12 +217,12 @@ class JointDrive:
         caller (it integrates to ``L (i_f^2 - i_0^2) / 2``).
         """
         m = self.motor
-        tau = self.link_torque(i, qd, qdd)
+        tau = self.link_torque(i, qd, qdd, sign, current_abs=current_abs)
         return {
             "electrical": V * i,
             "copper": m.resistance * i**2,
-            "gear_loss": self.gear_loss_torque(i, qd) * qd,
-            "friction": self.friction_torque(qd) * qd,
+            "gear_loss": self.gear_loss_torque(i, qd, sign, current_abs) * qd,
+            "friction": self.friction_torque(qd, sign) * qd,
             "rotor_kinetic": self.reflected_inertia() * qdd * qd,
             "link": tau * qd,
         }

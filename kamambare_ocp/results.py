@@ -241,6 +241,8 @@ def summarize(
         "objective_name": problem.objective,
         "objective": sol.objective,
         "energies_J": energies,
+        # the law of the friction and gear losses in energies_J (verify recomputes them)
+        "energy_law": ocp.energy_law(sol),
         "motors": _limits_report(ocp, columns),
         # Ipopt's own outcome of every solve behind this one (friction continuation or
         # friction-mode rounds): iterations, status, objective per round

@@ -24,7 +24,8 @@ of the solver's code paths:
   integrals of the CSV's currents and voltages with quadrature weights recomputed here (the
   integrals of the interval's Lagrange basis, i.e. the transcription's rule); the exact integral
   of the interpolated powers (Gauss-Legendre) is reported as the discretisation uncertainty of
-  those energies;
+  those energies; when the summary records its ``energy_law``, the gear-mesh and joint friction
+  losses too, recomputed from the CSV's rates and currents under that law;
 * **checksum**: the SHA-256 of ``trajectory.csv`` stored in the summary at save time binds the
   two files.
 
@@ -210,16 +211,23 @@ def check_energies(
     wl = interval_weights(g.tau)
     xg, wg = np.polynomial.legendre.leggauss(2 * len(g.tau) + 2)
     B = lagrange_basis(g.tau, 0.5 * (xg + 1))
+    law = summary.get("energy_law")
+    qd = _stack(columns, mot, "_rate") if law else None
     rule = {"copper": 0.0, "electrical": 0.0}
-    exact = {"copper": 0.0, "electrical": 0.0}
+    rule.update(dict.fromkeys(("gear_loss", "friction") if law else (), 0.0))
+    exact = dict.fromkeys(rule, 0.0)
     for k, h in enumerate(g.lengths):  # per interval: the grid may be nonuniform
         idx = g.interval_points(k)
         ik, vk = i[:, idx], V[:, idx]
-        rule["copper"] += h * float((R * ik**2).sum(axis=0) @ wl)
-        rule["electrical"] += h * float((vk * ik).sum(axis=0) @ wl)
         ig, vg = ik @ B.T, vk @ B.T
-        exact["copper"] += 0.5 * h * float((R * ig**2).sum(axis=0) @ wg)
-        exact["electrical"] += 0.5 * h * float((vg * ig).sum(axis=0) @ wg)
+        pw = {"copper": R * ik**2, "electrical": vk * ik}
+        pg = {"copper": R * ig**2, "electrical": vg * ig}
+        if law:
+            pw.update(loss_powers(robot, law, ik, qd[:, idx]))
+            pg.update(loss_powers(robot, law, ig, qd[:, idx] @ B.T))
+        for term in rule:
+            rule[term] += h * float(pw[term].sum(axis=0) @ wl)
+            exact[term] += 0.5 * h * float(pg[term].sum(axis=0) @ wg)
     saved = summary.get("energies_J") or {}
     out: dict[str, Any] = {}
     for term, value in rule.items():
@@ -239,6 +247,27 @@ def check_energies(
             "relative_difference": _rel(s, rule[obj_name]),
         }
     return out
+
+
+def loss_powers(
+    robot: Robot, law: dict[str, Any], i: np.ndarray, qd: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Gear-mesh and joint friction loss powers (W, the shape of ``i`` and ``qd``: A, rad/s)
+    under a summary's ``energy_law``, written out here from the robot's constants:
+    ``friction = c s(qd) qd + b qd^2`` and ``gear_loss = (1 - eta) n k_t a(i) s(qd) qd``, where
+    ``s(qd) qd`` is ``|qd|`` for the set-valued sign (the NLP's sign is ``sgn(qd)`` wherever
+    a joint moves, and the product vanishes where it stands) or ``tanh(qd / w) qd``, and
+    ``a(i)`` is ``|i|`` or ``sqrt(i^2 + eps^2) - eps``."""
+    try:
+        exact_sign = law["friction_sign"] == "set-valued"
+        sq = np.abs(qd) if exact_sign else np.tanh(qd / float(law["sign_width_rad_s"])) * qd
+        eps = float(law["current_abs_eps_A"])
+        a = np.abs(i) if law["current_abs"] == "|i|" else np.sqrt(i**2 + eps**2) - eps
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(SUMMARY, f"energy_law is not a law of the losses ({exc})") from None
+    m, f = robot.motor, robot.friction
+    gear = (1 - m.gear_efficiency) * m.gear_ratio * m.torque_constant * a * sq
+    return {"gear_loss": gear, "friction": f.coulomb * sq + f.viscous * qd**2}
 
 
 def _max_distance(d: np.ndarray, axis: int) -> float:
@@ -459,6 +488,7 @@ __all__ = [
     "Tolerances",
     "check_electrical",
     "check_energies",
+    "loss_powers",
     "check_poses",
     "failures",
     "file_checksum",

@@ -34,6 +34,8 @@ from kamambare_ocp.stages.pushing import (
     pushing_energies,
     setup_pushing,
 )
+from kamambare_ocp.transcription import quadrature_weights
+from kamambare_ocp.verification import loss_powers
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "pushing_stage.yaml"
 SMALL = {
@@ -329,6 +331,37 @@ def test_coulomb_friction_law_holds(each_coulomb):
     assert np.all(sp["qd"][M == 0] == pytest.approx(0.0, abs=1e-9))
     assert np.all(sp["qd"] * M >= -1e-9)
     assert sol.iterations == sum(r["iterations"] for r in sol.stats["rounds"])
+
+
+#: the law of the losses each formulation's NLP solved (summary.json ``energy_law``)
+LAWS = {
+    "solved": ("tanh(qd/w)", "sqrt(i^2+eps^2)-eps"),
+    "solved_exact": ("set-valued", "|i|"),
+    "solved_full": ("set-valued", "sqrt(i^2+eps^2)-eps"),
+}
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_losses_are_booked_under_the_law_the_nlp_solved(name, request):
+    """The gear-mesh and friction losses of ``energies`` equal the CSV's rates and currents
+    integrated under the recorded law, written out independently (verification.loss_powers:
+    ``|qd|`` for the set-valued sign, ``|i|`` where the current signs are exact); the exact law
+    books more gear loss than the smoothed one would on the same motion."""
+    _, ocp, sol, cols = request.getfixturevalue(name)
+    law = ocp.energy_law(sol)
+    assert (law["friction_sign"], law["current_abs"]) == LAWS[name]
+    e = ocp.energies(sol)
+    mot = ocp.motors()
+    i = np.array([cols[f"{m}_current"] for m in mot])
+    qd = np.array([cols[f"{m}_rate"] for m in mot])
+    w = quadrature_weights(ocp.grid)
+    for term, power in loss_powers(ocp.robot, law, i, qd).items():
+        assert e[term] == pytest.approx(float(power.sum(axis=0) @ w), rel=1e-12, abs=1e-12), term
+    smoothed = {"friction_sign": "tanh(qd/w)", "current_abs": "sqrt(i^2+eps^2)-eps"}
+    smooth_law = {**law, **smoothed}
+    gear_smoothed = float(loss_powers(ocp.robot, smooth_law, i, qd)["gear_loss"].sum(axis=0) @ w)
+    if name == "solved_exact":
+        assert e["gear_loss"] > gear_smoothed * (1 + 1e-4)
 
 
 def test_optimal_split_beats_pseudo_inverse(each_solve):

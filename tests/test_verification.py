@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from kamambare_ocp.cli import main
-from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_VERIFY_FAILED
+from kamambare_ocp.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_VERIFY_FAILED, InputError
 from kamambare_ocp.replay.swing import CONTACT_BAND, swing_tips, tip_report
 from kamambare_ocp.results import StageResult, verify_result
 from kamambare_ocp.robot import robot_from_dict
@@ -121,6 +121,31 @@ def test_halved_energies_fail() -> None:
     assert "copper energy" in text and "electrical energy" in text
     # the discretisation uncertainty is reported: ~0.1 % for the refined swing (1 % at N = 100)
     assert 1e-4 < rep["energies"]["copper"]["discretisation_uncertainty"] < 0.05
+
+
+def test_losses_are_checked_under_the_recorded_law() -> None:
+    """A summary that records its ``energy_law`` has its gear-mesh and friction losses
+    recomputed from the CSV: the shipped pushing stage (set-valued sign, exact |i|) to
+    round-off; its gear loss booked with the smoothed |i| and sign (0.16 % low, as the
+    summaries before the law was recorded) fails; a summary without the law is checked on
+    copper and electrical energy only; a law that is not one is bad input."""
+    res = StageResult.load(PUSH)
+    law = res.summary["energy_law"]
+    assert (law["friction_sign"], law["current_abs"]) == ("set-valued", "|i|")
+    rep = verify_columns(res.summary, res.columns, simulate=False)
+    assert rep["passed"], rep["failures"]
+    for term in ("gear_loss", "friction"):
+        assert rep["energies"][term]["relative_difference"] < 1e-12, term
+    s = json.loads(json.dumps(res.summary))
+    s["energies_J"]["gear_loss"] = 13.257858015  # the smoothed law's booking of this motion
+    rep = verify_columns(s, res.columns, simulate=False)
+    assert any("gear_loss energy" in f for f in rep["failures"]), rep["failures"]
+    del s["energy_law"]
+    rep = verify_columns(s, res.columns, simulate=False)
+    assert rep["passed"] and set(rep["energies"]) == {"copper", "electrical", "objective"}
+    s["energy_law"] = {"friction_sign": "set-valued"}
+    with pytest.raises(InputError, match="energy_law"):
+        verify_columns(s, res.columns, simulate=False)
 
 
 def test_checksum_binds_summary_and_trajectory(tmp_path: Path) -> None:

@@ -40,6 +40,10 @@ class Stage(Protocol):
     def energies(self, sol: Solution) -> dict[str, float]:
         """Energy terms (J) over the stage."""
 
+    def energy_law(self, sol: Solution) -> dict[str, Any]:
+        """How :meth:`energies` booked the friction and gear losses of ``sol``
+        (:func:`kamambare_ocp.stages.common.energy_law`)."""
+
     def baseline(self) -> dict[str, Any]:
         """The reference the optimum is compared with."""
 

@@ -9,7 +9,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..motor import JointDrive
+from ..motor import CURRENT_ABS_EPS, JointDrive
 from ..spec import Objective
 from ..transcription import quadrature_weights  # noqa: F401 - re-exported to the stages
 
@@ -18,19 +18,28 @@ REGEN_SMOOTHING = 1e-3
 
 
 def objective_integrand(
-    objective: Objective, drive: JointDrive, V: ca.SX, i: ca.SX, qd: ca.SX
+    objective: Objective,
+    drive: JointDrive,
+    V: ca.SX,
+    i: ca.SX,
+    qd: ca.SX,
+    sign: ca.SX | None = None,
+    current_abs: ca.SX | None = None,
 ) -> ca.SX:
     """Integrand (W) of the selected objective, summed over the motors in ``V, i, qd``.
 
-    ``copper``: ``sum R i^2``; ``copper_friction``: plus gear and joint friction losses;
-    ``electrical``: ``sum V i`` (regeneration recovered); ``electrical_no_regen``:
-    ``sum max(V i, 0)`` (smoothed), i.e. energy fed back by a motor is lost.
+    ``copper``: ``sum R i^2``; ``copper_friction``: plus gear and joint friction losses under
+    the law of the stage's dynamics (``sign``, ``current_abs`` as in
+    :meth:`JointDrive.link_torque`; ``None`` smoothed); ``electrical``: ``sum V i``
+    (regeneration recovered); ``electrical_no_regen``: ``sum max(V i, 0)`` (smoothed), i.e.
+    energy fed back by a motor is lost.
     """
     R = drive.motor.resistance
     if objective == "copper":
         return ca.sum1(R * i**2)
     if objective == "copper_friction":
-        loss = R * i**2 + drive.gear_loss_torque(i, qd) * qd + drive.friction_torque(qd) * qd
+        gear = drive.gear_loss_torque(i, qd, sign, current_abs)
+        loss = R * i**2 + gear * qd + drive.friction_torque(qd, sign) * qd
         return ca.sum1(loss)
     p = V * i
     if objective == "electrical":
@@ -55,15 +64,42 @@ def solver_options(problem: Any, extra: dict[str, Any] | None = None) -> dict[st
     return opts
 
 
-def power_function(drive: JointDrive, n: int) -> ca.Function:
-    """``(V, i, qd, qdd) -> power terms (n,) each``: electrical, copper, gear_loss, friction,
-    rotor_kinetic, link (see :meth:`JointDrive.powers`)."""
+def power_function(
+    drive: JointDrive, n: int, signed: bool = False, current_abs: bool = False
+) -> ca.Function:
+    """``(V, i, qd, qdd[, sign][, current_abs]) -> power terms (n,) each``: electrical, copper,
+    gear_loss, friction, rotor_kinetic, link (see :meth:`JointDrive.powers`); ``signed`` /
+    ``current_abs``: the friction sign and ``|i|`` are inputs (the law of a stage's NLP), else
+    smoothed."""
     V, i, qd, qdd = (ca.SX.sym(k, n) for k in ("V", "i", "qd", "qdd"))
-    p = drive.powers(V, i, qd, qdd)
+    sg = ca.SX.sym("sign", n) if signed else None
+    ia = ca.SX.sym("current_abs", n) if current_abs else None
+    p = drive.powers(V, i, qd, qdd, sg, ia)
     names = list(p)
-    return ca.Function(
-        "powers", [V, i, qd, qdd], [p[k] for k in names], ["V", "i", "qd", "qdd"], names
-    )
+    ins = [V, i, qd, qdd] + [x for x in (sg, ia) if x is not None]
+    in_names = ["V", "i", "qd", "qdd"] + (["sign"] if signed else [])
+    in_names += ["current_abs"] if current_abs else []
+    return ca.Function("powers", ins, [p[k] for k in names], in_names, names)
+
+
+#: ``summary.json`` ``energy_law`` values: the friction sign of the set-valued Coulomb law (the
+#: NLP's sign variables, ``sgn(qd)`` wherever a joint moves) or the smoothed one, and ``|i|``
+#: exact or smoothed
+SIGN_LAWS = ("set-valued", "tanh(qd/w)")
+CURRENT_ABS_LAWS = ("|i|", "sqrt(i^2+eps^2)-eps")
+
+
+def energy_law(drive: JointDrive, exact_sign: bool, exact_current_abs: bool) -> dict[str, Any]:
+    """How a stage's friction and gear losses are booked (``summary.json`` ``energy_law``): the
+    law its NLP solved.  ``friction_sign`` (:data:`SIGN_LAWS`) with the smoothing width
+    ``sign_width_rad_s``; ``current_abs`` (:data:`CURRENT_ABS_LAWS`) with ``current_abs_eps_A``.
+    The losses per joint are ``c s(qd) qd + b qd^2`` and ``(1 - eta) n k_t a(i) s(qd) qd``."""
+    return {
+        "friction_sign": SIGN_LAWS[0] if exact_sign else SIGN_LAWS[1],
+        "sign_width_rad_s": float(drive.friction.sign_width),
+        "current_abs": CURRENT_ABS_LAWS[0] if exact_current_abs else CURRENT_ABS_LAWS[1],
+        "current_abs_eps_A": CURRENT_ABS_EPS,
+    }
 
 
 def energy_terms(
@@ -73,15 +109,21 @@ def energy_terms(
     i: np.ndarray,
     qd: np.ndarray,
     qdd: np.ndarray,
+    sign: np.ndarray | None = None,
+    current_abs: np.ndarray | None = None,
 ) -> dict[str, float]:
     """Integrals (J) of the power terms over the grid with quadrature weights ``w`` (P,).
 
-    ``V, i, qd, qdd`` are ``(n, P)``.  Adds ``regenerated`` (J fed back, >= 0) and
-    ``electrical_positive`` (J drawn from the supply when regeneration is lost).
+    ``V, i, qd, qdd`` are ``(n, P)``; ``sign`` (n, P): the friction sign of the solution (the
+    set-valued Coulomb law: +-1 where a joint moves, anything in [-1, 1] where it stands,
+    ``qd = 0``), ``current_abs`` (n, P): the ``|i|`` its gear loss used; ``None`` is the smoothed
+    law (``tanh(qd / w)``, :func:`~kamambare_ocp.motor.smooth_abs`).  Adds ``regenerated`` (J
+    fed back, >= 0) and ``electrical_positive`` (J drawn from the supply when regeneration is
+    lost).
     """
     n, P = V.shape
-    f = power_function(drive, n).map(P)
-    out = f(V, i, qd, qdd)
+    f = power_function(drive, n, sign is not None, current_abs is not None).map(P)
+    out = f(V, i, qd, qdd, *[x for x in (sign, current_abs) if x is not None])
     names = ["electrical", "copper", "gear_loss", "friction", "rotor_kinetic", "link"]
     res = {k: float(np.array(v).sum(axis=0) @ w) for k, v in zip(names, out, strict=True)}
     pe = V * i

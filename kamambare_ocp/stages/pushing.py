@@ -29,7 +29,13 @@ from ..singularity import ROTATED_EULER_FRAME
 from ..spatial import zyz_angles
 from ..spec import Problem
 from ..transcription import CollocationNLP, Guess, Solution, make_grid
-from .common import baseline_report, energy_terms, quadrature_weights, solver_options
+from .common import (
+    baseline_report,
+    energy_law,
+    energy_terms,
+    quadrature_weights,
+    solver_options,
+)
 from .pushing_grip import grip_pass
 from .pushing_guess import PushingGuess, coulomb_sign
 from .pushing_model import (
@@ -323,8 +329,38 @@ class PushingStage:
         joints' friction and rotor work, and the change of kinetic and potential energy."""
         sp = self.split(sol)
         return pushing_energies(
-            self.setup, self.grid, sp["q"], sp["qd"], sp["qdd"], sp["i"], sp["V"]
+            self.setup,
+            self.grid,
+            sp["q"],
+            sp["qd"],
+            sp["qdd"],
+            sp["i"],
+            sp["V"],
+            sp.get("sigma"),
+            self._current_abs(sol, sp["i"]),
         )
+
+    def energy_law(self, sol: Solution) -> dict[str, Any]:
+        """The law :meth:`energies` booked the losses of ``sol`` with (:func:`energy_law`):
+        the NLP's friction signs under Coulomb friction, ``|i|`` exact where the NLP's was
+        (:meth:`_exact_current_abs`)."""
+        coul = self.friction == "coulomb"
+        return energy_law(self.setup.drive, coul, self._exact_current_abs(sol))
+
+    def _exact_current_abs(self, sol: Solution) -> bool:
+        """Whether the gear loss of ``sol`` took ``|i|`` as ``s i`` with current signs ``s``
+        (the blocks exist and the parameter ``current_abs_smoothing`` was 0)."""
+        if "current_sign" not in self.layout.blocks:
+            return False
+        dae = self.dae
+        p = np.asarray(sol.p, float) if np.size(sol.p) else np.asarray(dae.p_default, float)
+        return float(p[list(dae.p_names).index("current_abs_smoothing")]) == 0.0
+
+    def _current_abs(self, sol: Solution, i: np.ndarray) -> np.ndarray | None:
+        """``|i|`` (6, P) as the NLP's gear loss took it (``s i``), or None (smoothed)."""
+        if not self._exact_current_abs(sol):
+            return None
+        return self.layout.get(sol, "current_sign") * i
 
     def baseline(self, sol: Solution | None = None) -> dict[str, Any]:
         """The paper's minimum-norm (pseudo-inverse) torque split along the optimised path
@@ -417,15 +453,22 @@ def pushing_energies(
     qdd: np.ndarray,
     i: np.ndarray,  # noqa: ANN001
     V: np.ndarray,
+    sigma: np.ndarray | None = None,
+    current_abs: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """Energy terms (J) of a pushing-stage motion on the NLP grid."""
+    """Energy terms (J) of a pushing-stage motion on the NLP grid, under the law its NLP
+    solved: ``sigma`` (8, P) the friction signs of the exact Coulomb law, ``current_abs``
+    (6, P) the gear loss's ``|i|`` (``None``: smoothed, see
+    :func:`~kamambare_ocp.stages.common.energy_terms`)."""
     w = quadrature_weights(grid)
     drv = st.drive
-    e = energy_terms(drv, w, V, i, qd[st.driven], qdd[st.driven])
+    sd = None if sigma is None else sigma[st.driven]
+    e = energy_terms(drv, w, V, i, qd[st.driven], qdd[st.driven], sd, current_abs)
     L = st.robot.motor.inductance
     e["magnetic_change"] = float(0.5 * L * (i[:, -1] ** 2 - i[:, 0] ** 2).sum())
     qp, qddp = qd[st.passive], qdd[st.passive]
-    fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qp))))
+    sp_ = None if sigma is None else ca.DM(sigma[st.passive])
+    fr = np.array(ca.evalf(drv.friction_torque(ca.DM(qp), sp_)))
     e["passive_friction"] = float((fr * qp).sum(axis=0) @ w)
     e["passive_rotor_kinetic"] = float((drv.reflected_inertia() * qddp * qp).sum(axis=0) @ w)
     k0, p0 = (float(v) for v in st.chain.energy(q[:, 0], qd[:, 0]))

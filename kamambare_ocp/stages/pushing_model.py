@@ -332,7 +332,9 @@ def declare_minimal_into(
     v = _declare_minimal_variables(b, model, bounds, friction_scale, prefix, ts, coulomb)
     _declare_minimal_rows(b, model, v, prefix, T, grip)
     drv, qd = st.drive, v.qd
-    return T(objective_integrand(st.problem.objective, drv, v.V, v.i, model.driven(qd)))
+    sig = None if v.sig is None else model.driven(v.sig)
+    obj = objective_integrand(st.problem.objective, drv, v.V, v.i, model.driven(qd), sig, v.iabs)
+    return T(obj)
 
 
 def _declare_minimal_variables(
@@ -474,7 +476,8 @@ def declare_full(
     b.path("closure", cc.closure(q), 0.0, 0.0, 1e-3)
     b.path("closure_rate", J @ qd, 0.0, 0.0, 1e-3)
     model.pose_rows(b, q)
-    b.objective(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd)))
+    sg = None if sig is None else model.driven(sig)
+    b.objective(objective_integrand(st.problem.objective, drv, V, i, model.driven(qd), sg))
     N0, Nf = cc.tangent_basis(st.q_start), cc.tangent_basis(st.q_target)
     b.initial("angle", ca.DM(N0.T) @ (q - ca.DM(st.q_start)))
     b.initial("rate", ca.DM(N0.T) @ qd / QD_SCALE)

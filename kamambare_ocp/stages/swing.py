@@ -52,6 +52,7 @@ from ..stance import PlanarPose, check_joint_limits, clinging_pose_ik
 from ..transcription import CollocationNLP, Guess, Solution, make_grid
 from .common import (
     baseline_report,
+    energy_law,
     energy_terms,
     objective_integrand,
     quadrature_weights,
@@ -300,7 +301,9 @@ def declare_swing_into(
     if grip:
         declare_holding_grip_rows(model, b, P)  # the holding grippers' envelope (swing_grip)
     _swing_boundary(model, b, prefix)
-    return T(objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4))
+    sig = model.sig if model.friction == "coulomb" else None
+    obj = objective_integrand(st.problem.objective, st.drive, model.V, model.i_expr, model.qd4, sig)
+    return T(obj)
 
 
 def _declare_swing_blocks(
@@ -621,13 +624,21 @@ class SwingStage:
 
     def energies(self, sol: Solution) -> dict[str, float]:
         """Energy terms (J): electrical input, copper, gear and joint friction losses, the
-        change of magnetic, rotor and link energy, and the regenerated energy."""
+        change of magnetic, rotor and link energy, and the regenerated energy, under the law
+        the NLP solved (Coulomb friction: the solution's friction signs)."""
         sp = self.split(sol)
         w = quadrature_weights(self.grid)
-        e = energy_terms(self.setup.drive, w, sp["V"], sp["i"], sp["qd"], sp["qdd"])
+        e = energy_terms(
+            self.setup.drive, w, sp["V"], sp["i"], sp["qd"], sp["qdd"], sp.get("sigma")
+        )
         L = self.robot.motor.inductance
         e["magnetic_change"] = float(0.5 * L * (sp["i"][:, -1] ** 2 - sp["i"][:, 0] ** 2).sum())
         return e
+
+    def energy_law(self, sol: Solution) -> dict[str, Any]:
+        """The law :meth:`energies` booked the losses of ``sol`` with (:func:`energy_law`):
+        the NLP's friction signs under Coulomb friction, ``|i|`` smoothed (as the NLP)."""
+        return energy_law(self.setup.drive, self.friction == "coulomb", False)
 
     def resolved(self) -> dict[str, Any]:
         """Every bound and strategy setting the stage resolved from defaults."""
