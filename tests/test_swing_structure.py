@@ -62,3 +62,27 @@ def test_swing_kkt_is_banded_and_linear_in_the_mesh(monkeypatch) -> None:  # noq
     # nonzeros affine in N: the same number per added interval
     (j4, h4), (j8, h8), (j12, h12) = counts[4], counts[8], counts[12]
     assert j12 - j8 == j8 - j4 > 0 and h12 - h8 == h8 - h4 > 0
+
+
+def test_skipping_the_refinement_step_keeps_the_solution(monkeypatch) -> None:  # noqa: ANN001
+    """The swing's ``min_refinement_steps`` 0 (one back-solve per iteration instead of two)
+    ends where Ipopt's default one refinement step does: the same rounds, iterations and
+    optimum."""
+    import kamambare_ocp.stages.swing as swing
+
+    assert swing.MUMPS_OPTIONS["min_refinement_steps"] == 0
+    out = {}
+    for steps in (0, 1):
+        monkeypatch.setattr(
+            swing, "MUMPS_OPTIONS", {**swing.MUMPS_OPTIONS, "min_refinement_steps": steps}
+        )
+        st = _swing(12)
+        sol = st.solve()
+        assert sol.success
+        out[steps] = sol
+    a, b = out[0], out[1]
+    assert [r["iterations"] for r in a.stats["rounds"]] == [
+        r["iterations"] for r in b.stats["rounds"]
+    ]
+    assert abs(a.objective - b.objective) <= 1e-9 * abs(b.objective)
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-6, atol=1e-8)

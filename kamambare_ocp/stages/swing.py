@@ -82,11 +82,14 @@ COST_SCALE = 10.0  # J
 #: (MUMPS's automatic choice, AMF after a matching, redoes an analysis that grows like N^2 in
 #: every warm-started friction-mode round; docs/performance.md); MUMPS's workspace at twice its
 #: estimate instead of Ipopt's eleven times (less memory to map per factorisation; Ipopt
-#: enlarges it and factorises again if MUMPS runs out)
+#: enlarges it and factorises again if MUMPS runs out); no iterative-refinement step unless
+#: the residual of a solve asks for one (Ipopt's default refines once every time: one
+#: back-solve per iteration more, the same iterates to 12 digits; docs/performance.md)
 MUMPS_OPTIONS: dict[str, Any] = {
     "mumps_pivot_order": 0,
     "mumps_permuting_scaling": 0,
     "mumps_mem_percent": 100,
+    "min_refinement_steps": 0,
 }
 #: Ipopt options of every solve of the swing (over the problem's solver settings)
 SOLVE_OPTIONS: dict[str, Any] = {"mu_strategy": "monotone"}
