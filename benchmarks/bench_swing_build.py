@@ -10,7 +10,8 @@ parsed once, a round by ``SwingStage.on_mesh`` (model, rows, DAE and compiled fu
 reused); the history of the build (main 6512011 against its successor) is in
 docs/performance.md, "Multipliers across meshes, merged holds and a cheaper build".
 Builds alternate old/new ``--repeat`` times (the machine's load hits both alike);
-the table gives the median and the fastest, seconds.
+the table gives the median and the fastest, seconds.  The model cache is off here (both
+rows build symbolically); a fresh process with and without it: ``bench_model_cache.py``.
 
 Usage::
 
@@ -31,12 +32,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 import kamambare_ocp.kinematics as kinematics
+import kamambare_ocp.model_cache as model_cache
 import kamambare_ocp.spatial as spatial
 import kamambare_ocp.stages.swing as swing
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
 
 ROOT = Path(__file__).resolve().parents[1]
+model_cache.enabled = lambda: False  # every build symbolic (the rows compare code, not caches)
 #: a refined mesh of the paper's swing (the bursts cut, the hold merged), 46 intervals
 MESH = np.r_[np.linspace(0, 2.0, 25), np.linspace(8.0, 50.0, 8), np.linspace(58.0, 60.0, 15)] / 60
 

@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from .errors import InputError
-from .strict import Integer, IntKey, Number, load_yaml
+from .strict import Integer, IntKey, Number, load_shipped_yaml, load_yaml
 
 LINK_KEYS = ("L1", "L2", "L3", "L4", "L5")
 
@@ -242,7 +242,7 @@ def default_robot_dict() -> dict[str, Any]:
 def _parsed_yaml(text: str) -> dict[str, Any]:
     """``text`` parsed (once per text: every problem validation and stage build reads the
     shipped robot file)."""
-    return load_yaml(text)
+    return load_shipped_yaml(text)
 
 
 #: pydantic error types and the words that replace pydantic's own message

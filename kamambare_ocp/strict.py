@@ -90,8 +90,8 @@ def check_name(v: Any) -> str:
 Name = Annotated[str, BeforeValidator(check_name)]
 
 
-class StrictLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` with YAML 1.2 core scalars and no duplicate keys."""
+class _NoDuplicates:
+    """A loader's ``construct_mapping`` that refuses duplicate keys."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
@@ -110,7 +110,11 @@ class StrictLoader(yaml.SafeLoader):
                     None, None, f"duplicate key {key!r}", key_node.start_mark
                 )
             seen.add(key)
-        return super().construct_mapping(node, deep=deep)
+        return super().construct_mapping(node, deep=deep)  # type: ignore[misc]
+
+
+class StrictLoader(_NoDuplicates, yaml.SafeLoader):
+    """``yaml.SafeLoader`` with YAML 1.2 core scalars and no duplicate keys."""
 
 
 StrictLoader.yaml_implicit_resolvers = {
@@ -134,9 +138,30 @@ StrictLoader.add_implicit_resolver(
 )
 
 
+if getattr(yaml, "__with_libyaml__", False):
+
+    class _StrictCLoader(_NoDuplicates, yaml.CSafeLoader):
+        """:class:`StrictLoader` on libyaml's parser (the same resolvers and constructors)."""
+
+    _StrictCLoader.yaml_implicit_resolvers = StrictLoader.yaml_implicit_resolvers
+else:  # pragma: no cover - PyYAML built without libyaml
+    _StrictCLoader = None  # type: ignore[assignment,misc]
+
+
 def load_yaml(text: str) -> Any:
     """Parse YAML text with :class:`StrictLoader` (raises ``yaml.YAMLError``)."""
     return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def load_shipped_yaml(text: str) -> Any:
+    """Parse one of the package's own data files (e.g. the shipped robot description):
+    :func:`load_yaml` on libyaml's parser when PyYAML has it (the robot file in 1 ms instead
+    of 12; the same resolvers and constructors, the same result), else :func:`load_yaml`.
+    A user's file always goes to :func:`load_yaml` (libyaml accepts a few inputs, e.g. a tab
+    after a colon, that :class:`StrictLoader` refuses)."""
+    if _StrictCLoader is None:  # pragma: no cover - PyYAML built without libyaml
+        return load_yaml(text)
+    return yaml.load(text, Loader=_StrictCLoader)  # noqa: S506 - a CSafeLoader subclass
 
 
 __all__ = [
@@ -146,5 +171,6 @@ __all__ = [
     "Number",
     "StrictLoader",
     "check_name",
+    "load_shipped_yaml",
     "load_yaml",
 ]

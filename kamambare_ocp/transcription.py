@@ -902,6 +902,10 @@ class CollocationNLP:
     like
         An NLP of the same ``dae`` and ``boundary`` (the same objects) on another grid: its
         per-point functions are reused (no code generation, no cache look-up).
+    functions
+        The per-point functions of ``dae`` and ``boundary`` and whether they are compiled
+        (:attr:`point_functions`, :attr:`compiled` of an NLP of them, e.g. from
+        :mod:`kamambare_ocp.model_cache`): used as they are.
 
     Construction
     ------------
@@ -933,6 +937,7 @@ class CollocationNLP:
         parallel: int = 1,
         compile: bool | None = None,
         like: CollocationNLP | None = None,
+        functions: tuple[_PointFunctions, bool] | None = None,
     ) -> None:
         t0 = time.perf_counter()
         CollocationNLP.constructions += 1
@@ -943,6 +948,8 @@ class CollocationNLP:
         self.p_value = np.array(dae.p_default, float).reshape(dae.np)
         if like is not None and like.dae is dae and like.boundary is boundary:
             point_fns, self.compiled = like.point_functions, like.compiled  # the same DAE
+        elif functions is not None:
+            point_fns, self.compiled = functions
         else:
             point_fns = _point_functions(dae, boundary)
             fns, self.compiled = _compiled(point_fns.functions(), compile)

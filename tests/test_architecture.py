@@ -51,7 +51,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "paper",
         ),
     ),
-    ("transcription", ("transcription", "stage_form", "compiled", "mesh")),
+    ("transcription", ("transcription", "stage_form", "compiled", "model_cache", "mesh")),
     ("core", ("ocp",)),
     ("stages", ("stages", "gait", "climb_nlp")),
     ("replay", ("replay",)),

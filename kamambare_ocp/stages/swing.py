@@ -22,6 +22,7 @@ armature ``L i' = V - R i - k_e n qd`` (``full``) or ``i = (V - k_e n qd) / R``
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .. import model_cache
+from ..compiled import compile_enabled
 from ..dynamics import LegDynamics
 from ..errors import InputError
 from ..grip import grip_columns
@@ -218,7 +221,6 @@ class SwingModel:
         )
         drv = setup.drive
         self.i_expr = self.i if full else drv.quasi_static_current(self.V, self.qd4)
-        self.dyn_res = self._residual()
         self.joint_names = [f"leg{lm.leg}_{j}" for lm in setup.legs for j in JOINT_NAMES]
         self.moving_names = [f"leg{lm.leg}_{j}" for lm in setup.legs for j in JOINT_NAMES[:3]]
 
@@ -242,7 +244,10 @@ class SwingModel:
         """Rows of the full joint vector (4 per leg) that carry states."""
         return np.array([4 * k + j for k in range(len(self.setup.legs)) for j in range(3)])
 
-    def _residual(self) -> ca.SX:
+    @functools.cached_property
+    def dyn_res(self) -> ca.SX:
+        """The RNEA residual (n,) (built on first use: a build from a model cache needs it
+        only to declare another NLP)."""
         st = self.setup
         sig = self.sig if self.friction == "coulomb" else None
         res = []
@@ -403,30 +408,85 @@ class SwingStage:
         self.grid = make_grid(
             tr.method, tr.degree, problem.horizon.nodes, problem.horizon.duration, tr.mesh
         )
-        self.rows = SwingRows(self.model)
-        self.guesser = SwingGuess(self.model, self.rows, self.grid, sp.guess)
         self.bounds = {
             "joint_rate_max": problem.limits.joint_rate_max or QD_MAX,
             "joint_acc_max": problem.limits.joint_acc_max or QDD_MAX,
         }
-        self.holding = HoldingReactions(self.setup) if self.setup.clinging_q else None
         self.grip_rows = False  # the holding grippers' rows, added when needed (swing_grip)
+        key = self._cache_key("swing-stage")
+        cached = model_cache.load("swing-stage", key) if key else None
+        if cached is None:
+            self._build_model()
+            if key:
+                model_cache.store("swing-stage", key, self._model_entry())
+        else:
+            self._restore_model(cached)
+        self.nlp = self._build(self.selection)
+        self.build_time = time.perf_counter() - t0
+
+    def _build_model(self) -> None:
+        """The rows, the guesser, the holding legs' map, the guess and the screened rows."""
+        sp = self.problem.strategy
+        self.rows = SwingRows(self.model)
+        self.guesser = SwingGuess(self.model, self.rows, self.grid, sp.guess)
+        self.holding = HoldingReactions(self.setup) if self.setup.clinging_q else None
         g = self.initial_guess()
         sel = self.rows.screen(g, self.grid) if sp.screening else self.rows.everything()
         self.selection = sel
-        self.nlp = self._build(sel)
-        self.build_time = time.perf_counter() - t0
+
+    def _model_entry(self) -> dict[str, Any]:
+        """What :meth:`_build_model` derived, for the model cache."""
+        g = self.initial_guess()
+        return {
+            "rows": self.rows.numeric(),
+            "rest": self.guesser.rest,
+            "guess": (g.x, g.z, g.u),
+            "holding": None if self.holding is None else self.holding.numeric(),
+            "selection": self.selection,
+        }
+
+    def _restore_model(self, entry: dict[str, Any]) -> None:
+        """:meth:`_build_model` from its model cache entry (the expressions of the rows are
+        built when a declaration needs them)."""
+        self.rows = SwingRows(self.model, numeric=entry["rows"])
+        self.guesser = SwingGuess(self.model, self.rows, self.grid, self.problem.strategy.guess)
+        self.guesser.seed(entry["rest"], Guess(*entry["guess"]))
+        hold = entry["holding"]
+        self.holding = None if hold is None else HoldingReactions.restored(self.setup, hold)
+        self.selection = entry["selection"]
+
+    def _cache_key(self, kind: str, *extra: Any) -> str | None:
+        """The model cache's key of ``kind`` for this problem (None when the cache is off)."""
+        if not model_cache.enabled():
+            return None
+        p = self.problem.model_dump(mode="json", exclude={"name", "description"})
+        return model_cache.key(kind, p, self.robot.model_dump(mode="json"), *extra)
 
     def _build(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
         self.selection = selection
+        key = self._cache_key("swing-nlp", selection, self.grip_rows)
+        cached = model_cache.load("swing-nlp", key) if key else None
+        if cached is not None:
+            self.dae, self.boundary, self.layout = cached["declared"]
+            return self._nlp_on_grid(functions=cached["functions"])
         self.dae, self.boundary, self.layout = declare_swing(
             self.model, self.rows, selection, self.bounds, self.grip_rows
         )
-        return self._nlp_on_grid()
+        nlp = self._nlp_on_grid()
+        if key and (nlp.compiled or not compile_enabled(self.problem.solver.compile)):
+            entry = {
+                "declared": (self.dae, self.boundary, self.layout),
+                "functions": (nlp.point_functions, nlp.compiled),
+            }
+            model_cache.store("swing-nlp", key, entry)
+        return nlp
 
-    def _nlp_on_grid(self, like: CollocationNLP | None = None) -> CollocationNLP:
+    def _nlp_on_grid(
+        self, like: CollocationNLP | None = None, functions: Any = None
+    ) -> CollocationNLP:
         """The NLP of the declared DAE on :attr:`grid` (``like``: an NLP of the same DAE whose
-        per-point functions it reuses)."""
+        per-point functions it reuses; ``functions``: its per-point functions and whether they
+        are compiled, from the model cache)."""
         fast = self.fast_ordering and self.friction == "coulomb"
         extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if fast else {})}
         return CollocationNLP(
@@ -438,6 +498,7 @@ class SwingStage:
             parallel=self.problem.strategy.threads,
             compile=self.problem.solver.compile,
             like=like,
+            functions=functions,
         )
 
     def on_mesh(self, mesh: np.ndarray) -> SwingStage:

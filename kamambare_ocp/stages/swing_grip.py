@@ -77,6 +77,22 @@ class HoldingReactions:
         self.W0 = np.r_[m_P * g, np.zeros(3)] - sum(b0)
         self.c, self.K, self.condition = self._min_norm_map()
 
+    #: the attributes :meth:`numeric` keeps (all but ``setup`` and ``grip``)
+    NUMERIC = ("legs", "tau0", "A", "E", "W0", "c", "K", "condition", "R_PA")
+
+    def numeric(self) -> dict[str, Any]:
+        """The map's numbers (what :meth:`restored` needs besides the setup)."""
+        return {k: getattr(self, k) for k in self.NUMERIC}
+
+    @classmethod
+    def restored(cls, setup: Any, numeric: dict[str, Any]) -> HoldingReactions:
+        """The map of ``setup`` from its :meth:`numeric` (e.g. a model cache), not rebuilt."""
+        out = cls.__new__(cls)
+        out.setup, out.grip = setup, setup.robot.grip
+        for k in cls.NUMERIC:
+            setattr(out, k, numeric[k])
+        return out
+
     def _min_norm_map(self) -> tuple[np.ndarray, np.ndarray, float]:
         """``w = c + K W_s``: least ``|tau0 + A w|^2`` subject to ``E w = W0 - W_s``."""
         A, E = self.A, self.E

@@ -54,6 +54,17 @@ class SwingGuess:
     def setup(self) -> Any:
         return self.model.setup
 
+    @property
+    def rest(self) -> np.ndarray | None:
+        """The rest pose (n,) once :meth:`rest_pose` found it, else None."""
+        return None if self._rest is None else self._rest.copy()
+
+    def seed(self, rest: np.ndarray | None, guess: Guess) -> None:
+        """Take the rest pose and the initial guess of this grid as known (a model cache's:
+        what :meth:`rest_pose` and :meth:`initial_guess` gave for the same problem)."""
+        self._rest = None if rest is None else np.asarray(rest, float).copy()
+        self._cache = guess
+
     def _ends(self) -> tuple[np.ndarray, np.ndarray]:
         legs = self.setup.legs
         return np.concatenate([lm.q_start for lm in legs]), np.concatenate(

@@ -65,26 +65,44 @@ def leg_points(kin: LegKinematics, q: Any, T_O_P: np.ndarray) -> dict[str, dict[
 class SwingRows:
     """Every candidate path row and neighbour pair of a swing (expressions of the symbols
     ``q, qd, V, s`` of ``model``, a :class:`.swing.SwingModel`), their evaluation, screening
-    and declaration on a builder."""
+    and declaration on a builder.
 
-    def __init__(self, model: Any) -> None:
+    ``numeric`` (from :meth:`numeric` of the same problem's rows, e.g. a model cache): the rows,
+    the pairs' names and the evaluation functions as given; the expressions (``points``,
+    ``exprs``, ``pairs``), which only a declaration needs, are then built on first use.
+    """
+
+    def __init__(self, model: Any, numeric: dict[str, Any] | None = None) -> None:
         self.model = model
+        self._sx: dict[str, Any] | None = None
+        if numeric is None:
+            self._symbolic()
+        else:
+            self.rows: list[Row] = list(numeric["rows"])
+            self.pair_names: list[str] = list(numeric["pair_names"])
+            self._rows_fn, self._pairs_fn = numeric["rows_fn"], numeric["pairs_fn"]
+
+    def _symbolic(self) -> dict[str, Any]:
+        """Build the expressions (once), the rows and the evaluation functions."""
+        if self._sx is not None:
+            return self._sx
+        model = self.model
         st = model.setup
         T = st.pose.matrix()
-        self.points = {
+        points = {
             lm.leg: leg_points(lm.kin, model.q4[4 * k : 4 * k + 4], T)
             for k, lm in enumerate(st.legs)
         }
-        self.clinging_points = {}
+        clinging = {}
         for leg, qc in st.clinging_q.items():
             pts = leg_points(st.kinematics(leg), ca.DM(qc), T)["O"]
-            self.clinging_points[leg] = {k: np.array(ca.evalf(v)).ravel() for k, v in pts.items()}
-        self.exprs: list[Any] = []
-        self.rows: list[Row] = []
+            clinging[leg] = {k: np.array(ca.evalf(v)).ravel() for k, v in pts.items()}
+        self._sx = {"points": points, "clinging_points": clinging, "exprs": []}
+        self.rows = []
         for lm in st.legs:
             self._leg_rows(lm)
         self._model_rows()
-        self.pairs, self.pair_names = self._pairs()
+        self._sx["pairs"], self.pair_names = self._pairs()
         md = model
         self._rows_fn = ca.Function(
             "all_rows", [md.q, md.qd, md.V, md.s], [ca.vertcat(*self.exprs)]
@@ -92,6 +110,36 @@ class SwingRows:
         self._pairs_fn = (
             ca.Function("all_pairs", [md.q], [ca.vertcat(*self.pairs)]) if self.pairs else None
         )
+        return self._sx
+
+    @property
+    def points(self) -> dict[int, dict[str, dict[str, Any]]]:
+        """The swinging legs' collision points (:func:`leg_points`) on the model's symbols."""
+        return self._symbolic()["points"]
+
+    @property
+    def clinging_points(self) -> dict[int, dict[str, np.ndarray]]:
+        """The holding legs' collision points in {O}, m."""
+        return self._symbolic()["clinging_points"]
+
+    @property
+    def exprs(self) -> list[Any]:
+        """The candidate rows' expressions (in the order of :attr:`rows`)."""
+        return self._symbolic()["exprs"]
+
+    @property
+    def pairs(self) -> list[Any]:
+        """The neighbour pairs' expressions (in the order of :attr:`pair_names`)."""
+        return self._symbolic()["pairs"]
+
+    def numeric(self) -> dict[str, Any]:
+        """What evaluation and screening need (the ``numeric`` of the constructor)."""
+        return {
+            "rows": list(self.rows),
+            "pair_names": list(self.pair_names),
+            "rows_fn": self._rows_fn,
+            "pairs_fn": self._pairs_fn,
+        }
 
     def _add(self, expr: Any, lb: float, ub: float, scale: float, name: str, kind="geometry"):
         self.exprs.append(expr)
@@ -175,7 +223,7 @@ class SwingRows:
 
     # ------------------------------------------------------------------ evaluation
     def everything(self) -> tuple[list[int], list[int]]:
-        return list(range(len(self.rows))), list(range(len(self.pairs)))
+        return list(range(len(self.rows))), list(range(len(self.pair_names)))
 
     def values(self, sp: dict[str, np.ndarray], grid: Grid) -> tuple[np.ndarray, np.ndarray]:
         """Every candidate row at the points (n_rows, P) and pair at the nodes, of a motion
