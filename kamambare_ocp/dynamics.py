@@ -291,7 +291,11 @@ class LegDynamics:
     def __init__(self, robot: Robot, leg: int) -> None:
         self.robot = robot
         self.leg = leg
-        self.chain = air_chain(robot, leg)
+
+    @cached_property
+    def chain(self) -> SerialChain:
+        """The leg's :func:`air_chain` (built on first use)."""
+        return air_chain(self.robot, self.leg)
 
     @cached_property
     def inverse_dynamics_moving_base(self) -> ca.Function:

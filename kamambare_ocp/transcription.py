@@ -711,7 +711,7 @@ class _Scatter:
         (:meth:`_Assembler.add_const`)."""
         sp, A, b = self.asm.build(self.n_sources)
         nz = ca.mtimes(A, ca.vertcat(*self.sources))
-        return ca.MX(sp, nz + ca.DM(b) if constant else nz), sp
+        return ca.MX(sp, nz + ca.DM(b.tolist()) if constant else nz), sp  # (a list: faster)
 
 
 class _NLPGraph:

@@ -456,11 +456,15 @@ class SwingStage:
         self.selection = entry["selection"]
 
     def _cache_key(self, kind: str, *extra: Any) -> str | None:
-        """The model cache's key of ``kind`` for this problem (None when the cache is off)."""
+        """The model cache's key of ``kind`` for this problem (None when the cache is off):
+        the problem without its name and description, and the resolved robot."""
         if not model_cache.enabled():
             return None
-        p = self.problem.model_dump(mode="json", exclude={"name", "description"})
-        return model_cache.key(kind, p, self.robot.model_dump(mode="json"), *extra)
+        done = getattr(self, "_key_parts", None)
+        if done is None or done[0] is not self.problem:
+            p = self.problem.model_dump(mode="json", exclude={"name", "description"})
+            done = self._key_parts = (self.problem, p, self.robot.model_dump(mode="json"))
+        return model_cache.key(kind, *done[1:], *extra)
 
     def _build(self, selection: tuple[list[int], list[int]]) -> CollocationNLP:
         self.selection = selection
