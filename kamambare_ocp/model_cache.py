@@ -129,6 +129,15 @@ def key(kind: str, *parts: Any) -> str:
     return h.hexdigest()[:40]
 
 
+def problem_key(kind: str, problem: Any, robot: Any, *extra: Any) -> str | None:
+    """The key of ``kind`` for a problem (its name and description left out) and its resolved
+    robot (both pydantic models), or None when the cache is off."""
+    if not enabled():
+        return None
+    p = problem.model_dump(mode="json", exclude={"name", "description"})
+    return key(kind, p, robot.model_dump(mode="json"), *extra)
+
+
 def _path(kind: str, digest: str) -> Path:
     return cache_dir() / MODELS_DIR / f"{kind}-{digest}.pkl"
 
@@ -238,6 +247,7 @@ __all__ = [
     "key",
     "load",
     "loads",
+    "problem_key",
     "source_digest",
     "store",
 ]

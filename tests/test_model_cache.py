@@ -8,6 +8,7 @@ functions: no C compiler run in the suite).
 * a build from a warm cache gives the NLP functions' values (``g``, ``jac_g``, ``grad_f``,
   ``hess_lag``), bounds, guess, selection, rows' values and the holding legs' map of a fresh
   symbolic build exactly, and a small solve the same iterations, objective and iterates (``==``);
+  the pushing stage's NLP (its DAE and per-point functions from the cache) the same values;
 * a second build in a new process reads both entries and writes none;
 * a damaged entry, another problem or another package source is a miss (built, written);
   with the switch off nothing is read or written;
@@ -81,6 +82,28 @@ def test_a_build_from_the_cache_equals_a_symbolic_build(cache) -> None:
     warm.build_nlp(([0, 1], []))  # another selection: declared from the rows' expressions
     assert warm.rows._sx is not None and warm.layout.row_blocks["clearance"].size == 2
     assert model_cache.STATS.stores == 3
+
+
+def test_the_pushing_stage_from_the_cache_equals_a_symbolic_build(cache) -> None:
+    p = load_problem(ROOT / "problems" / "pushing_stage.yaml")
+    solver = {"print_level": 0, "compile": False}
+    p = p.with_overrides(horizon={"nodes": 5}, transcription={"mesh": None}, solver=solver)
+    fresh = make_stage(p)
+    assert model_cache.STATS.stores == 1
+    warm = make_stage(p)
+    assert model_cache.STATS.hits == 1 and model_cache.STATS.stores == 1
+    assert warm.nlp.point_functions is not fresh.nlp.point_functions
+    nlp_w, nlp_f = warm.nlp, fresh.nlp
+    w = nlp_f.pack(fresh.initial_guess())
+    np.testing.assert_array_equal(nlp_w.pack(warm.initial_guess()), w)
+    lam = np.linspace(-1.0, 1.0, nlp_f.rows.size)
+    for nlp in (nlp_w, nlp_f):
+        nlp.values = [np.array(v) for v in nlp._fns["jac_g"](w, nlp.p_value)]
+        nlp.values += [np.array(v) for v in nlp._fns["grad_f"](w, nlp.p_value)]
+        nlp.values.append(np.array(nlp._fns["hess_lag"](w, nlp.p_value, 0.3, lam)))
+        nlp.values += [nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg]
+    for a, b in zip(nlp_w.values, nlp_f.values, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_new_process_reads_the_entries(cache) -> None:

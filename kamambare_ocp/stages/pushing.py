@@ -19,6 +19,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .. import model_cache
+from ..compiled import compile_enabled
 from ..coupler import CouplerCoordinates, choose_crank_leg
 from ..errors import InputError
 from ..grip import grip_columns, refuse_envelope
@@ -113,7 +115,13 @@ class PushingStage:
             )
         coul = self.friction == "coulomb"
         fs = 1.0 if self.continuation or (coul and coupler is not None) else None
-        if coupler is not None:
+        key = model_cache.problem_key("pushing-nlp", problem, self.robot)
+        cached = model_cache.load("pushing-nlp", key) if key else None
+        self._cached: tuple[Any, Any] | None = None  # (the DAE, its per-point functions)
+        if cached is not None:
+            self.dae, self.boundary, self.layout = cached["declared"]
+            self._cached = (self.dae, cached["functions"])
+        elif coupler is not None:
             self.dae, self.boundary, self.layout = declare_minimal(
                 self.model, self.bounds, fs, coulomb=coul
             )
@@ -125,6 +133,13 @@ class PushingStage:
         )
         self.guesser = PushingGuess(self.model, self.grid, sp.guess, self.friction == "coulomb")
         self.nlp = self.build_nlp()
+        wanted = compile_enabled(problem.solver.compile)
+        if key and cached is None and (self.nlp.compiled or not wanted):
+            entry = {
+                "declared": (self.dae, self.boundary, self.layout),
+                "functions": (self.nlp.point_functions, self.nlp.compiled),
+            }
+            model_cache.store("pushing-nlp", key, entry)
         self._bounds = (self.nlp.lbx.copy(), self.nlp.ubx.copy())
         self._best: Solution | None = None
         self._last: Solution | None = None
@@ -140,7 +155,9 @@ class PushingStage:
         return tuple(CONTINUATION if given is None else given)
 
     def build_nlp(self) -> CollocationNLP:
-        """The collocation NLP of the stage's current ``dae`` and ``boundary``."""
+        """The collocation NLP of the stage's current ``dae`` and ``boundary`` (their per-point
+        functions from the model cache when the DAE is the one it gave)."""
+        known = self._cached
         return CollocationNLP(
             self.dae,
             self.boundary,
@@ -149,6 +166,7 @@ class PushingStage:
             solver_options=self._ipopt_options(),
             parallel=self.problem.strategy.threads,
             compile=self.problem.solver.compile,
+            functions=known[1] if known is not None and known[0] is self.dae else None,
         )
 
     def _ipopt_options(self) -> dict[str, Any]:
