@@ -12,14 +12,10 @@ solved, verified and saved under ``<out>/<cycle name>/<stage name>/`` (as ``solv
 
 from __future__ import annotations
 
-import io
 import json
 import math
-import os
-import sys
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, wait
-from contextlib import ExitStack, contextmanager, nullcontext, redirect_stdout
+from collections.abc import Callable
+from contextlib import ExitStack, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,13 +25,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from . import atomic
 from .errors import InputError
 from .robot import format_validation_error
+from .solve_ahead import collected, inherited, stop_ahead, submit_ahead
 from .spec import Problem, check_file_kind, load_problem, read_yaml
 from .strict import Name
 from .verification import Tolerances
-from .workers import Interruptible
 
 if TYPE_CHECKING:
-    from .results import PendingSave, StageResult
+    from .results import PendingSave
 
 JOIN_TOL = 1e-6  # m, rad
 SUMMARY_NAME = "cycle_summary.json"
@@ -176,7 +172,7 @@ def run_cycle(
     ahead = parallel and len(problems) > 1
     with (
         atomic.name_lock(root, SUMMARY_NAME),
-        _inherited(built) as keys,
+        inherited(built) as keys,
         _workers(render, tolerance, ahead) as workers,
     ):
         pending, locks, later = [], ExitStack(), []
@@ -184,49 +180,30 @@ def run_cycle(
             for pr in problems:
                 locks.enter_context(atomic.name_lock(root, pr.name))
             if ahead:
-                solve = Interruptible(_solve_here)
-                rest = zip(problems[1:], keys[1:], strict=True)
-                later = [workers.submit(solve, pr, key) for pr, key in rest]
+                later = submit_ahead(workers, problems[1:], keys[1:])
             for k, (pr, b) in enumerate(zip(problems, built, strict=True)):
                 if k == 0 or not later:
                     res = solve_problem(pr, verify=False, log=log, built=b)
                 else:
                     if log is not None:
                         log(f"waiting for {pr.name}, solving on a worker meanwhile")
-                    res = _collected(later[k - 1], log)
+                    res = collected(later[k - 1], log)
                 pending.append(begin_save(res, root, workers=workers, **save))
                 if not res.success:
                     break
             stages, energies, ok = _finish_stages(problems, pending)
         except BaseException:  # the stages solved before the stop are kept, as they were
-            _stop(later, workers)
+            stop_ahead(later, workers)
             keep_pending(pending, log or (lambda _m: None), chained=True)
             raise
         finally:
-            _stop(later, workers)
+            stop_ahead(later, workers)
             for p in pending:
                 p.discard()
             locks.close()
         summary = _cycle_summary(spec, problems, stages, energies, ok)
         atomic.write_text(root / SUMMARY_NAME, json.dumps(summary, indent=2) + "\n")
     return summary
-
-
-#: the stages built in this process, by key, while their cycle runs: a forked worker finds
-#: them here (a spawned one does not, and builds its stage again)
-_BUILT: dict[str, tuple[Any, float]] = {}
-
-
-@contextmanager
-def _inherited(built: list[tuple[Any, float]]) -> Iterator[list[str]]:
-    """Keys of the built stages in :data:`_BUILT` for the duration."""
-    keys = [f"{os.getpid()}-{id(b)}" for b in built]
-    _BUILT.update(zip(keys, built, strict=True))
-    try:
-        yield keys
-    finally:
-        for k in keys:
-            _BUILT.pop(k, None)
 
 
 def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None, ahead: bool) -> Any:
@@ -238,57 +215,6 @@ def _workers(render: Callable[..., Any] | None, tolerance: Tolerances | None, ah
     if render is None and tolerance is None and not ahead:
         return nullcontext(None)
     return save_workers(fork=True)
-
-
-class _Captured(io.TextIOBase):
-    """A stdout that records what is written (Ipopt's output) into ``events``."""
-
-    def __init__(self, events: list[tuple[str, str]]) -> None:
-        self.events = events
-
-    def write(self, text: str) -> int:
-        self.events.append(("out", text))
-        return len(text)
-
-
-def _solve_here(problem: Problem, key: str) -> tuple[StageResult, list[tuple[str, str]]]:
-    """Solve a stage on a worker (the one built as ``key`` if the worker has it, else built
-    again): its result without the solver's own solution, and what the solve printed
-    (``("out", text)``) and logged (``("log", message)``), in order."""
-    from .results import solve_problem
-
-    events: list[tuple[str, str]] = []
-    with redirect_stdout(_Captured(events)):
-        res = solve_problem(
-            problem,
-            verify=False,
-            log=lambda m: events.append(("log", m)),
-            built=_BUILT.get(key),
-        )
-    res.solution = None
-    return res, events
-
-
-def _collected(job: Future, log: Callable[[str], None] | None) -> StageResult:
-    """The result of a stage solved on a worker, once it is there; what that solve printed
-    and logged is printed and logged here first."""
-    res, events = job.result()
-    for kind, text in events:
-        if kind == "out":
-            sys.stdout.write(text)
-        elif log is not None:
-            log(text)
-    sys.stdout.flush()
-    return res
-
-
-def _stop(later: list[Future], workers: Any) -> None:
-    """Stop the solves on workers whose results are not wanted (cancel the queued ones,
-    interrupt the running ones: :meth:`~kamambare_ocp.workers.Workers.interrupt`)."""
-    running = [j for j in later if not j.done() and not j.cancel()]
-    if running:
-        workers.interrupt()
-        wait(running)
 
 
 def _finish_stages(

@@ -61,6 +61,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
         (
             "measures",
             "results",
+            "solve_ahead",
             "cycle",
             "climb",
             "climb_polish",
