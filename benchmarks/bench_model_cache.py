@@ -69,15 +69,15 @@ print(json.dumps({"import": t1 - t0, "build": t3 - t2, "stage": stage.build_time
 def sample(mode: str, problem: str, tree: str | None = None) -> dict[str, float]:
     """One fresh process of ``mode`` (``tree``: the package of that checkout)."""
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    if mode == "tree":
+    if mode == "tree":  # (the child's working directory comes first on its path)
         env["PYTHONPATH"] = str(tree)
     with tempfile.TemporaryDirectory() as tmp:
         out = subprocess.run(
-            [sys.executable, "-c", CHILD, mode, problem, tmp],
+            [sys.executable, "-c", CHILD, mode, str(ROOT / problem), tmp],
             capture_output=True,
             text=True,
             check=True,
-            cwd=ROOT,
+            cwd=tree if mode == "tree" else ROOT,
             env=env,
         )
     return json.loads(out.stdout.strip().splitlines()[-1])
