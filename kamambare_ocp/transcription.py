@@ -430,7 +430,22 @@ class _Assembler:
         )
         self.const.append((rows.ravel(), cols.ravel(), vals.ravel()))
 
-    def build(self, n_sources: int) -> tuple[ca.Sparsity, ca.DM, np.ndarray]:
+    def build(
+        self, n_sources: int, known: dict[str, np.ndarray] | None = None
+    ) -> tuple[ca.Sparsity, ca.DM, np.ndarray, dict[str, np.ndarray]]:
+        """The sparsity, the constant map ``A``, the offset ``b`` and their arrays (what a
+        later build of the same entries may pass as ``known``: its sorting is skipped)."""
+        counts = np.array([sum(len(p[0]) for p in self.var), sum(len(p[0]) for p in self.const)])
+        if known is None or not _fits(known, counts, self.ncol, n_sources):
+            known = self._arrays(n_sources, counts)
+        rows, colind = known["rows"], known["colind"]
+        sp = ca.Sparsity(self.nrow, self.ncol, colind.tolist(), rows.tolist())
+        a_sp = ca.Sparsity(len(rows), n_sources, known["acolind"].tolist(), known["arow"].tolist())
+        return sp, ca.DM(a_sp, known["adata"].tolist()), known["b"], known
+
+    def _arrays(self, n_sources: int, counts: np.ndarray) -> dict[str, np.ndarray]:
+        """The nonzeros in CasADi's order and ``A`` in compressed columns (duplicates summed)."""
+
         def cat(parts: list[tuple[np.ndarray, ...]], k: int, dtype: type) -> np.ndarray:
             return np.concatenate([p[k] for p in parts]) if parts else np.zeros(0, dtype)
 
@@ -444,7 +459,6 @@ class _Assembler:
         rows = uniq % self.nrow
         cols = uniq // self.nrow
         colind = np.searchsorted(cols, np.arange(self.ncol + 1))
-        sp = ca.Sparsity(self.nrow, self.ncol, colind.tolist(), rows.tolist())
         nnz = len(uniq)
         iv, ic = inv[: len(vr)], inv[len(vr) :]
         # A (nnz x n_sources) in compressed columns, duplicates summed
@@ -452,9 +466,21 @@ class _Assembler:
         adata = np.bincount(ainv, weights=vk, minlength=len(akey))
         arow, acol = akey % nnz, akey // nnz
         acolind = np.searchsorted(acol, np.arange(n_sources + 1))
-        A_dm = ca.DM(ca.Sparsity(nnz, n_sources, acolind.tolist(), arow.tolist()), adata.tolist())
         b = np.bincount(ic, weights=cv, minlength=nnz) if len(ic) else np.zeros(nnz)
-        return sp, A_dm, b
+        small = max(nnz, n_sources, len(arow)) < 2**31  # (half the bytes to keep)
+        it = np.int32 if small else np.int64
+        out = {"rows": rows, "colind": colind, "arow": arow, "acolind": acolind}
+        out = {k: v.astype(it) for k, v in out.items()}
+        return {**out, "adata": adata, "b": b, "counts": counts}
+
+
+def _fits(known: dict[str, np.ndarray], counts: np.ndarray, ncol: int, n_sources: int) -> bool:
+    """Whether ``known`` arrays are those of entries of these sizes (else they are rebuilt)."""
+    try:
+        ok = np.array_equal(known["counts"], counts) and len(known["colind"]) == ncol + 1
+        return bool(ok and len(known["acolind"]) == n_sources + 1)
+    except (KeyError, TypeError):
+        return False
 
 
 def _compiled(fns: dict[str, ca.Function], setting: bool | None) -> tuple[dict, bool]:
@@ -706,12 +732,15 @@ class _Scatter:
             1.0,
         )
 
-    def matrix(self, constant: bool) -> tuple[ca.MX, ca.Sparsity]:
-        """The matrix and its sparsity; ``constant``: with the constant nonzeros
-        (:meth:`_Assembler.add_const`)."""
-        sp, A, b = self.asm.build(self.n_sources)
+    def matrix(
+        self, constant: bool, known: dict[str, np.ndarray] | None = None
+    ) -> tuple[ca.MX, ca.Sparsity, dict[str, np.ndarray]]:
+        """The matrix, its sparsity and its structure's arrays; ``constant``: with the
+        constant nonzeros (:meth:`_Assembler.add_const`); ``known``: the arrays of an earlier
+        build of the same matrix (:meth:`_Assembler.build`)."""
+        sp, A, b, arrays = self.asm.build(self.n_sources, known)
         nz = ca.mtimes(A, ca.vertcat(*self.sources))
-        return ca.MX(sp, nz + ca.DM(b.tolist()) if constant else nz), sp  # (a list: faster)
+        return ca.MX(sp, nz + ca.DM(b.tolist()) if constant else nz), sp, arrays  # (a list: faster)
 
 
 class _NLPGraph:
@@ -724,9 +753,19 @@ class _NLPGraph:
     """
 
     def __init__(
-        self, dae: DAE, grid: Grid, fns: _PointFunctions, cost_scale: float, parallel: int
+        self,
+        dae: DAE,
+        grid: Grid,
+        fns: _PointFunctions,
+        cost_scale: float,
+        parallel: int,
+        known: dict[str, Any] | None = None,
     ) -> None:
         self.fns, self.sch = fns, _scheme(dae, grid)
+        #: the scatter matrices' arrays (``jac``, ``hess``): as built, and as given by an
+        #: earlier build of this NLP (:meth:`_Assembler.build`)
+        self.structure: dict[str, Any] = {}
+        self.known = known or {}
         self.cost_scale, self.parallel = cost_scale, parallel
         self.nx, self.P = dae.nx, grid.points
         self.nw = dae.nx + dae.nz + dae.nu
@@ -809,7 +848,7 @@ class _NLPGraph:
             if b:
                 block = b.jac(self.Wm[:, p], self.Pm)
                 jac.add(block, b.jac.sparsity_out(0), [off], [p * nw], 1)
-        J, self.jac_sparsity = jac.matrix(constant=True)
+        J, self.jac_sparsity, self.structure["jac"] = jac.matrix(True, self.known.get("jac"))
         return ca.Function("jac_g", [self.W, self.Pm], [self.g, J], ["x", "p"], ["g", "jac_g_x"])
 
     def _defect_jacobian(self, asm: _Assembler, rb: np.ndarray, cb: np.ndarray) -> None:
@@ -868,7 +907,7 @@ class _NLPGraph:
             if b:
                 block = b.hess(self.Wm[:, p], self.Pm, lam_g[off : off + b.size])
                 hess.add(block, b.hess.sparsity_out(0), [p * nw], [p * nw], 1)
-        H, self.hess_sparsity = hess.matrix(constant=False)
+        H, self.hess_sparsity, self.structure["hess"] = hess.matrix(False, self.known.get("hess"))
         return ca.Function(
             "hess_lag",
             [self.W, self.Pm, lam_f, lam_g],
@@ -906,6 +945,9 @@ class CollocationNLP:
         The per-point functions of ``dae`` and ``boundary`` and whether they are compiled
         (:attr:`point_functions`, :attr:`compiled` of an NLP of them, e.g. from
         :mod:`kamambare_ocp.model_cache`): used as they are.
+    structure
+        :attr:`structure` of an NLP of the same functions on the same grid: the scatter
+        matrices' arrays, not sorted again (ignored where their sizes do not fit).
 
     Construction
     ------------
@@ -938,6 +980,7 @@ class CollocationNLP:
         compile: bool | None = None,
         like: CollocationNLP | None = None,
         functions: tuple[_PointFunctions, bool] | None = None,
+        structure: dict[str, Any] | None = None,
     ) -> None:
         t0 = time.perf_counter()
         CollocationNLP.constructions += 1
@@ -958,7 +1001,7 @@ class CollocationNLP:
         self.point_functions = point_fns
         if self.compiled:
             parallel = 1  # the thread map is slower than one thread on compiled functions
-        graph = _NLPGraph(dae, grid, point_fns, cost_scale, parallel)
+        graph = _NLPGraph(dae, grid, point_fns, cost_scale, parallel, structure)
         self.lbg, self.ubg = graph.constraints(dae)
         #: where each group of rows starts in ``g``, and the defects' row scales (nx, ncol):
         #: what moves multipliers onto another mesh (:func:`kamambare_ocp.mesh.interpolate_duals`)
@@ -970,6 +1013,8 @@ class CollocationNLP:
             "grad_f": graph.objective_gradient(),
         }
         self.jac_sparsity, self.hess_sparsity = graph.jac_sparsity, graph.hess_sparsity
+        #: the scatter matrices' arrays (what a later build of this NLP may pass as ``structure``)
+        self.structure = graph.structure
         self.lbx, self.ubx = _variable_bounds(dae, boundary, grid.points)
         self._nlp = {"x": graph.W, "p": graph.Pm, "f": graph.objective, "g": graph.g}
         self._base_options = _ipopt_options(solver_options)

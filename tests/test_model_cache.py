@@ -5,13 +5,15 @@ The cache is switched on in a temporary directory with the compile switch it sha
 (``KAMAMBARE_OCP_COMPILE=1``) and the problems' ``solver.compile: false`` (interpreted per-point
 functions: no C compiler run in the suite).
 
-* a build from a warm cache gives the NLP functions' values (``g``, ``jac_g``, ``grad_f``,
+* a build from a warm cache (its scatter matrices' arrays too, not sorted again; arrays of
+  another grid are sorted again) gives the NLP functions' values (``g``, ``jac_g``, ``grad_f``,
   ``hess_lag``), bounds, guess, selection, rows' values and the holding legs' map of a fresh
   symbolic build exactly, and a small solve the same iterations, objective and iterates (``==``);
   the pushing stage's NLP (its DAE and per-point functions from the cache) the same values;
 * a second build in a new process reads both entries and writes none;
 * a damaged entry, another problem or another package source is a miss (built, written);
-  with the switch off nothing is read or written;
+  with the switch off nothing is read or written; concurrent writers of one key (processes)
+  leave one whole entry and no temporary file;
 * the shipped robot file parses to the same dictionary with libyaml's parser.
 """
 
@@ -26,6 +28,7 @@ import numpy as np
 import pytest
 
 from kamambare_ocp import compiled, model_cache
+from kamambare_ocp import transcription as tr
 from kamambare_ocp.spec import load_problem
 from kamambare_ocp.stages import make_stage
 
@@ -63,10 +66,14 @@ def _values(stage) -> list[np.ndarray]:  # noqa: ANN001
     return out
 
 
-def test_a_build_from_the_cache_equals_a_symbolic_build(cache) -> None:
+def test_a_build_from_the_cache_equals_a_symbolic_build(cache, monkeypatch) -> None:
     fresh = make_stage(_problem())
     assert model_cache.STATS.stores == 2 and model_cache.STATS.hits == 0
+    sorts = []
+    arrays = tr._Assembler._arrays
+    monkeypatch.setattr(tr._Assembler, "_arrays", lambda *a: sorts.append(1) or arrays(*a))
     warm = make_stage(_problem())
+    assert not sorts  # the scatter matrices' arrays came from the cache
     assert model_cache.STATS.hits == 2 and model_cache.STATS.stores == 2
     assert warm.rows._sx is None  # the rows' expressions were not built
     assert warm.selection == fresh.selection and warm.nlp.rows == fresh.nlp.rows
@@ -106,6 +113,29 @@ def test_the_pushing_stage_from_the_cache_equals_a_symbolic_build(cache) -> None
         np.testing.assert_array_equal(a, b)
 
 
+def test_a_structure_that_does_not_fit_is_rebuilt() -> None:
+    """The scatter arrays of an NLP on 6 intervals given to one on 7: sorted again, and the
+    NLP equals one built without them (and one given its own arrays)."""
+    from test_collocation_error import _oscillator
+
+    dae, bnd = _oscillator(), tr.Boundary(np.zeros(2))
+
+    def nlp(n: int, structure=None):  # noqa: ANN001, ANN202
+        return tr.CollocationNLP(dae, bnd, tr.make_grid("radau", 3, n, 1.0), structure=structure)
+
+    six, seven = nlp(6), nlp(7)
+    for other in (nlp(7, six.structure), nlp(7, seven.structure)):
+        w = np.linspace(0.1, 0.9, seven.lbx.size)
+        for name in ("jac_g", "grad_f"):
+            for a, b in zip(other._fns[name](w, []), seven._fns[name](w, []), strict=True):
+                np.testing.assert_array_equal(np.array(a), np.array(b))
+        lam = np.linspace(-1, 1, seven.rows.size)
+        np.testing.assert_array_equal(
+            np.array(other._fns["hess_lag"](w, [], 0.5, lam)),
+            np.array(seven._fns["hess_lag"](w, [], 0.5, lam)),
+        )
+
+
 def test_a_new_process_reads_the_entries(cache) -> None:
     make_stage(_problem())
     code = (
@@ -142,6 +172,26 @@ def test_misses_damage_and_the_switch(cache, monkeypatch) -> None:
     hits = model_cache.STATS.hits
     make_stage(_problem())
     assert model_cache.STATS.stores == 7 and model_cache.STATS.hits == hits
+
+
+def _store_entry(_: int) -> bool:
+    """Store one entry under the same key (a process of the concurrent writers: equal
+    entries, as two builds of one problem write)."""
+    import casadi as ca
+
+    x = ca.SX.sym("x")
+    payload = {"f": ca.Function("f", [x], [2 * ca.sin(x)]), "a": np.arange(9.0)}
+    return model_cache.store("test", "same", payload)
+
+
+def test_concurrent_writers_leave_a_whole_entry(cache) -> None:
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(4) as pool:
+        assert all(pool.map(_store_entry, range(8)))
+    got = model_cache.load("test", "same")
+    assert float(got["f"](0.5)) == 2 * np.sin(0.5) and np.array_equal(got["a"], np.arange(9.0))
+    assert [p.name for p in (cache / model_cache.MODELS_DIR).iterdir()] == ["test-same.pkl"]
 
 
 def test_shipped_robot_file_parses_the_same_with_libyaml() -> None:

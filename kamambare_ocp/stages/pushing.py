@@ -117,10 +117,10 @@ class PushingStage:
         fs = 1.0 if self.continuation or (coul and coupler is not None) else None
         key = model_cache.problem_key("pushing-nlp", problem, self.robot)
         cached = model_cache.load("pushing-nlp", key) if key else None
-        self._cached: tuple[Any, Any] | None = None  # (the DAE, its per-point functions)
+        self._cached: tuple[Any, ...] | None = None  # (the DAE, its functions, structure)
         if cached is not None:
             self.dae, self.boundary, self.layout = cached["declared"]
-            self._cached = (self.dae, cached["functions"])
+            self._cached = (self.dae, cached["functions"], cached.get("structure"))
         elif coupler is not None:
             self.dae, self.boundary, self.layout = declare_minimal(
                 self.model, self.bounds, fs, coulomb=coul
@@ -138,6 +138,7 @@ class PushingStage:
             entry = {
                 "declared": (self.dae, self.boundary, self.layout),
                 "functions": (self.nlp.point_functions, self.nlp.compiled),
+                "structure": self.nlp.structure,  # (of this problem's grid: the key has it)
             }
             model_cache.store("pushing-nlp", key, entry)
         self._bounds = (self.nlp.lbx.copy(), self.nlp.ubx.copy())
@@ -167,6 +168,7 @@ class PushingStage:
             parallel=self.problem.strategy.threads,
             compile=self.problem.solver.compile,
             functions=known[1] if known is not None and known[0] is self.dae else None,
+            structure=known[2] if known is not None and known[0] is self.dae else None,
         )
 
     def _ipopt_options(self) -> dict[str, Any]:

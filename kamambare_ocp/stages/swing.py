@@ -472,7 +472,9 @@ class SwingStage:
         cached = model_cache.load("swing-nlp", key) if key else None
         if cached is not None:
             self.dae, self.boundary, self.layout = cached["declared"]
-            return self._nlp_on_grid(functions=cached["functions"])
+            return self._nlp_on_grid(
+                functions=cached["functions"], structure=cached.get("structure")
+            )
         self.dae, self.boundary, self.layout = declare_swing(
             self.model, self.rows, selection, self.bounds, self.grip_rows
         )
@@ -481,16 +483,17 @@ class SwingStage:
             entry = {
                 "declared": (self.dae, self.boundary, self.layout),
                 "functions": (nlp.point_functions, nlp.compiled),
+                "structure": nlp.structure,  # (of this problem's grid: the key has it)
             }
             model_cache.store("swing-nlp", key, entry)
         return nlp
 
     def _nlp_on_grid(
-        self, like: CollocationNLP | None = None, functions: Any = None
+        self, like: CollocationNLP | None = None, functions: Any = None, structure: Any = None
     ) -> CollocationNLP:
         """The NLP of the declared DAE on :attr:`grid` (``like``: an NLP of the same DAE whose
         per-point functions it reuses; ``functions``: its per-point functions and whether they
-        are compiled, from the model cache)."""
+        are compiled, ``structure``: its scatter matrices' arrays, from the model cache)."""
         fast = self.fast_ordering and self.friction == "coulomb"
         extra = {**SOLVE_OPTIONS, **(MUMPS_OPTIONS if fast else {})}
         return CollocationNLP(
@@ -503,6 +506,7 @@ class SwingStage:
             compile=self.problem.solver.compile,
             like=like,
             functions=functions,
+            structure=structure,
         )
 
     def on_mesh(self, mesh: np.ndarray) -> SwingStage:
