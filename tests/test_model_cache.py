@@ -13,7 +13,8 @@ functions: no C compiler run in the suite).
 * a second build in a new process reads both entries and writes none;
 * a damaged entry, another problem or another package source is a miss (built, written);
   with the switch off nothing is read or written; concurrent writers of one key (processes)
-  leave one whole entry and no temporary file;
+  leave one whole entry and no temporary file; an entry whose compiled library was deleted
+  is a miss in a new process;
 * the shipped robot file parses to the same dictionary with libyaml's parser.
 """
 
@@ -192,6 +193,27 @@ def test_concurrent_writers_leave_a_whole_entry(cache) -> None:
     got = model_cache.load("test", "same")
     assert float(got["f"](0.5)) == 2 * np.sin(0.5) and np.array_equal(got["a"], np.arange(9.0))
     assert [p.name for p in (cache / model_cache.MODELS_DIR).iterdir()] == ["test-same.pkl"]
+
+
+def test_an_entry_whose_library_was_deleted_is_a_miss(cache) -> None:
+    """An entry holding a compiled function: in a new process, after its library left the
+    cache, reading it fails (counted) and gives None; the build then builds again."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", 2)
+    (f,) = compiled.compile_functions([ca.Function("mc_f", [x], [ca.sin(x) * x[0]])], "mctest")
+    assert f.is_a("External")
+    assert model_cache.store("test", "compiled", {"f": f})
+    for lib in cache.glob("mctest-*.so"):
+        lib.unlink()
+    code = (
+        "from kamambare_ocp import model_cache\n"
+        "print(model_cache.load('test', 'compiled'), model_cache.STATS.failures)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.split() == ["None", "1"]
 
 
 def test_shipped_robot_file_parses_the_same_with_libyaml() -> None:
