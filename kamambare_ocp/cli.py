@@ -174,46 +174,27 @@ def cmd_solve(args: argparse.Namespace) -> int:
         if final.exists() and not args.force:
             raise InputError(str(final), "a result already exists; use --force to replace it")
     from .results import build_checked
-    from .solve_ahead import inherited, stop_ahead
 
     built = [build_checked(pr) for pr in problems]  # reachability and limits, before any solve
     render = _stage_render(args)
-    worst, pending, ahead = EXIT_OK, [], []
-    with inherited(built) as keys, _save_workers(args, render, len(problems)) as workers:
+    worst, pending = EXIT_OK, []
+    with _save_workers(args, render, len(problems)) as workers:
         try:
-            ahead = _solve_ahead(args, workers, problems, keys)
-            for k, (pr, b) in enumerate(zip(problems, built, strict=True)):
-                job = ahead[k - 1] if k and ahead else None
-                pending.append(_solve_start(pr, b, out, args, render, workers, job))
+            for pr, b in zip(problems, built, strict=True):
+                pending.append(_solve_start(pr, b, out, args, render, workers))
                 if len(pending) > 1:  # the previous result finishes while this one solved
                     worst = max(worst, _solve_end(*pending[-2]))
             worst = max(worst, _solve_end(*pending[-1]))
         except BaseException:  # the results solved before the stop are kept, as they were
-            stop_ahead(ahead, workers)
             for saving, lock in pending:
                 if saving.open:
                     _keep(saving, lock)
             raise
         finally:
-            stop_ahead(ahead, workers)
             for saving, lock in pending:
                 saving.discard()
                 lock.close()
     return worst
-
-
-def _solve_ahead(
-    args: argparse.Namespace, workers: Any, problems: list[Any], keys: list[str]
-) -> list[Any]:
-    """The problems after the first solved on the save workers while the first solves here
-    (their futures; none without workers, or when multi-starts go to a Dask cluster)."""
-    if workers is None or len(problems) < 2:
-        return []
-    if args.workers is not None or args.scheduler is not None:
-        return []
-    from .solve_ahead import submit_ahead
-
-    return submit_ahead(workers, problems[1:], keys[1:])
 
 
 def _save_workers(args: argparse.Namespace, render: Any, count: int) -> Any:
@@ -242,17 +223,10 @@ def _load_with_overrides(path: str, args: argparse.Namespace) -> Any:
 
 
 def _solve_start(
-    problem: Any,
-    built: Any,
-    out: Path,
-    args: argparse.Namespace,
-    render: Any,
-    workers: Any,
-    job: Any = None,
+    problem: Any, built: Any, out: Path, args: argparse.Namespace, render: Any, workers: Any
 ) -> tuple[Any, Any]:
-    """Solve one problem under the lock of its name (or take its result from ``job``, the
-    solve on a worker: :func:`kamambare_ocp.solve_ahead.submit_ahead`) and begin saving it;
-    returns the pending save and the lock (held until the save is finished)."""
+    """Solve one problem under the lock of its name and begin saving it; returns the pending
+    save and the lock (held until the save is finished)."""
     from contextlib import ExitStack
 
     from .atomic import name_lock, prepare_out
@@ -262,13 +236,7 @@ def _solve_start(
     lock = ExitStack()
     try:
         lock.enter_context(name_lock(prepare_out(out), problem.name))
-        if job is not None:
-            from .solve_ahead import collected
-
-            if log is not None:
-                log(f"waiting for {problem.name}, solving on a worker meanwhile")
-            result = collected(job, log)
-        elif args.workers is not None or args.scheduler is not None:
+        if args.workers is not None or args.scheduler is not None:
             from .sweep import solve_on_cluster  # multi-start farmed out to Dask workers
 
             result = solve_on_cluster(

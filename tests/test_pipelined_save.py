@@ -16,15 +16,12 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
-import yaml
 from acceptance import LOOSE as LOOSE_ARGS
 from acceptance import start_cli
 
-from kamambare_ocp.cli import main
 from kamambare_ocp.cycle import _finish_stages
 from kamambare_ocp.plots import render_result
 from kamambare_ocp.results import (
@@ -145,33 +142,28 @@ def test_a_cycle_keeps_the_stages_up_to_the_first_unverified(
 
 
 def test_an_interrupt_during_the_next_solve_keeps_the_solved_one(tmp_path: Path) -> None:
-    """``solve A B``: B solves on a worker while A solves here; SIGINT while B still solves
-    (the paper's push at N = 100, uncompiled as in the suite: a minute or more) exits 130 at
-    once (the worker's solve is stopped) and keeps A, which had been solved (its verification
-    and figures on the workers), as saving it before B began would have; nothing of B and no
-    temporary directory is left."""
-    push = yaml.safe_load((ROOT / "problems" / "pushing_stage.yaml").read_text())
-    push["name"], push["horizon"]["nodes"], push["transcription"]["mesh"] = "push", 100, None
-    (tmp_path / "push.yaml").write_text(yaml.safe_dump(push))
-    swing = yaml.safe_load((ROOT / "problems" / "leg_on_air.yaml").read_text())
-    swing["horizon"]["nodes"] = 8
-    (tmp_path / "leg_on_air.yaml").write_text(yaml.safe_dump(swing))
+    """``solve A B``: SIGINT while B iterates exits 130 and keeps A, which had been solved (its
+    verification and figures on the workers), as saving it before B began would have; nothing
+    of B and no temporary directory is left."""
+    two = tmp_path / "leg_two.yaml"
+    text = (ROOT / "problems" / "leg_on_air.yaml").read_text()
+    two.write_text(re.sub(r"(?m)^name: .*$", "name: leg_two", text))
     out = tmp_path / "out"
-    files = [str(tmp_path / f) for f in ("leg_on_air.yaml", "push.yaml")]
-    argv = ["solve", *files, "--out", str(out), *LOOSE_ARGS]
+    leg = str(ROOT / "problems" / "leg_on_air.yaml")
+    argv = ["solve", leg, str(two), "--nodes", "30", "--out", str(out), *LOOSE_ARGS]
     proc, timer = start_cli(argv)  # killed after 120 s: a hung child fails the test only
+    solves, seen = 0, 0
     assert proc.stdout is not None
-    waiting = False
     for line in proc.stdout:
-        if line.startswith("[kamambare-ocp] waiting for push"):  # A is solved and saving
-            waiting = True
-            proc.send_signal(signal.SIGINT)
-            break
-    t0 = time.perf_counter()
+        solves += line.startswith("[kamambare-ocp] built ")  # logged as each solve begins
+        if solves == 2 and ITER.match(line):
+            seen += 1
+            if seen == 5:
+                proc.send_signal(signal.SIGINT)
+                break
     output = proc.communicate()[0]
-    stopped = time.perf_counter() - t0
     timer.cancel()
-    assert waiting, output
+    assert seen == 5, "the second solve never iterated"
     assert proc.returncode == 130, output
     assert "Traceback" not in output
     assert output.strip().splitlines()[-1].startswith("kamambare-ocp: error: interrupted")
@@ -180,39 +172,6 @@ def test_an_interrupt_during_the_next_solve_keeps_the_solved_one(tmp_path: Path)
     assert not [p for p in out.iterdir() if p.name.startswith((".tmp-", ".old-"))]
     assert "currents.png" in _files(out / "leg_on_air")
     assert failures(verify_result(out / "leg_on_air", LOOSE), LOOSE) == []
-    assert stopped < 30, f"the push's worker went on for {stopped:.0f} s"
-
-
-def test_solving_ahead_gives_what_solving_in_turn_gives(tmp_path: Path, capsys) -> None:
-    """``solve A B`` solves B on a worker while A solves here: the same files, byte for byte
-    (but for the times in the summaries), as each solved by its own command; B's Ipopt output
-    is printed after A's result, in order."""
-    leg = ROOT / "problems" / "leg_on_air.yaml"
-    two = tmp_path / "leg_two.yaml"
-    text = leg.read_text().replace("name: leg_on_air", "name: leg_two")
-    two.write_text(re.sub(r"(?m)^(\s*)duration: 60.0", r"\1duration: 50.0", text))
-    common = ["--nodes", "8", "--no-plots", *LOOSE_ARGS]
-    assert main(["solve", str(leg), str(two), "--out", str(tmp_path / "ahead"), *common]) == 0
-    together = capsys.readouterr().out
-    for f in (leg, two):
-        assert main(["solve", str(f), "--out", str(tmp_path / "turn"), *common]) == 0
-    capsys.readouterr()
-    for name in ("leg_on_air", "leg_two"):
-        a, b = (tmp_path / d / name for d in ("ahead", "turn"))
-        assert (a / "trajectory.csv").read_bytes() == (b / "trajectory.csv").read_bytes()
-        sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
-        for k in ("iterations", "objective", "status", "solver_rounds", "acceptance"):
-            assert _untimed(sa[k]) == _untimed(sb[k]), (name, k)
-    assert together.index("leg_on_air") < together.index("leg_two")
-
-
-def _untimed(v: object) -> object:
-    """``v`` without the seconds it records (``*_time*`` keys), for comparing two runs."""
-    if isinstance(v, dict):
-        return {k: _untimed(x) for k, x in v.items() if "time" not in k}
-    if isinstance(v, list):
-        return [_untimed(x) for x in v]
-    return v
 
 
 def test_workers_are_forked_only_from_a_single_threaded_process() -> None:
