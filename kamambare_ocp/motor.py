@@ -87,6 +87,8 @@ class JointDrive:
         (``None``: :func:`smooth_abs`); ``friction_scale`` ``s`` as in :meth:`link_torque`.
         """
         m = self.motor
+        # the plain law keeps its own order of operations: the smoothed stages' generated code,
+        # and so their compiled libraries' digests and their results' last bits, stay the same
         if sign is None and current_abs is None and _is_one(friction_scale):
             return (
                 (1 - m.gear_efficiency)
@@ -106,7 +108,7 @@ class JointDrive:
         """Eq. 60, ``s c sgn(qd) + b qd``, N m (``sign``, ``friction_scale`` ``s`` as in
         :meth:`gear_loss_torque`)."""
         f = self.friction
-        if sign is None and _is_one(friction_scale):
+        if sign is None and _is_one(friction_scale):  # the plain law's own order (see above)
             return f.coulomb * smooth_sign(qd, f.sign_width) + f.viscous * qd
         sg = smooth_sign(qd, f.sign_width) if sign is None else sign
         return friction_scale * f.coulomb * sg + f.viscous * qd
